@@ -1,0 +1,417 @@
+//! Everything `dsmc check` can find wrong, as data. Each variant renders to one
+//! [`Diagnostic`] with a stable code, the spans involved and a hint on how to fix it.
+
+use crate::diagnostic::Diagnostic;
+use crate::source::Loc;
+use crate::units::Dimension;
+use dsm_grammar::ast::DeclKind;
+use std::path::PathBuf;
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum CheckError {
+    Syntax {
+        at: Loc,
+        message: String,
+        hint: Option<String>,
+    },
+    /// A root file (at: None) or an imported one that cannot be read.
+    Unreadable {
+        path: PathBuf,
+        reason: String,
+        at: Option<Loc>,
+    },
+    ImportCycle {
+        at: Loc,
+        chain: Vec<String>,
+    },
+    UnknownName {
+        at: Loc,
+        kind: DeclKind,
+        name: String,
+        suggestion: Option<String>,
+    },
+    DuplicateName {
+        at: Loc,
+        first: Loc,
+        kind: DeclKind,
+        name: String,
+    },
+    UnknownProperty {
+        at: Loc,
+        decl: DeclKind,
+        key: String,
+        suggestion: Option<String>,
+        allowed: Vec<&'static str>,
+    },
+    DuplicateProperty {
+        at: Loc,
+        first: Loc,
+        key: String,
+    },
+    MissingProperty {
+        at: Loc,
+        decl: DeclKind,
+        name: String,
+        key: &'static str,
+        example: &'static str,
+    },
+    ConflictingProperties {
+        at: Loc,
+        other: Loc,
+        key: String,
+        other_key: String,
+    },
+    /// A value of the wrong shape, e.g. a string where a part name belongs.
+    WrongValue {
+        at: Loc,
+        expected: String,
+        found: String,
+        hint: Option<String>,
+    },
+    /// A word outside an enumeration, e.g. `motion: pul`.
+    UnknownWord {
+        at: Loc,
+        what: &'static str,
+        word: String,
+        allowed: Vec<&'static str>,
+    },
+    UnknownUnit {
+        at: Loc,
+        unit: String,
+        suggestion: Option<String>,
+    },
+    WrongUnit {
+        at: Loc,
+        key: String,
+        expected: Dimension,
+        found: Dimension,
+        unit: String,
+    },
+    MissingUnit {
+        at: Loc,
+        key: String,
+        expected: Dimension,
+    },
+    UnexpectedUnit {
+        at: Loc,
+        key: String,
+        unit: String,
+    },
+    ProbabilityRange {
+        at: Loc,
+        key: String,
+        value: f64,
+    },
+    NotPositive {
+        at: Loc,
+        key: String,
+        value: f64,
+        allow_zero: bool,
+    },
+    InvalidGeometry {
+        at: Loc,
+        message: String,
+        hint: String,
+    },
+    MissingMesh {
+        at: Loc,
+        path: PathBuf,
+    },
+    InconsistentRates {
+        at: Loc,
+        first: Loc,
+        message: String,
+    },
+    ObserverCannotDetect {
+        at: Loc,
+        mode: &'static str,
+        detects: &'static str,
+    },
+    SecondProduct {
+        at: Loc,
+        first: Loc,
+    },
+    NoProduct {
+        at: Loc,
+    },
+    NoParts {
+        at: Loc,
+    },
+    EmptySelection {
+        at: Loc,
+        key: String,
+    },
+    /// Warning: in this product, a tool's tool matrix matches no part.
+    ToolSeparatesNothing {
+        at: Loc,
+        tool: String,
+    },
+    UnreachableTarget {
+        at: Loc,
+        part: String,
+        reason: String,
+    },
+    ConditionOnPair {
+        at: Loc,
+        message: String,
+    },
+}
+
+fn suggest(s: &Option<String>) -> Option<String> {
+    s.as_ref().map(|s| format!("did you mean `{s}`?"))
+}
+
+fn list(items: &[&str]) -> String {
+    items
+        .iter()
+        .map(|s| format!("`{s}`"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+impl CheckError {
+    pub fn diagnostic(&self) -> Diagnostic {
+        use CheckError::*;
+        match self {
+            Syntax { at, message, hint } => {
+                let d = Diagnostic::error("syntax", message).at(*at, "here");
+                match hint {
+                    Some(h) => d.hint(h),
+                    None => d,
+                }
+            }
+            Unreadable { path, reason, at } => {
+                let p = path.display();
+                let d = Diagnostic::error("unreadable-file", format!("cannot read `{p}`: {reason}"))
+                    .hint("check the path; imports and meshes are relative to the file that names them");
+                match at {
+                    Some(at) => d.at(*at, "imported here"),
+                    None => d,
+                }
+            }
+            ImportCycle { at, chain } => Diagnostic::error(
+                "import-cycle",
+                format!("import cycle: {}", chain.join(" -> ")),
+            )
+            .at(*at, "this import closes the cycle")
+            .hint("move the shared declarations into a file that imports neither"),
+            UnknownName {
+                at,
+                kind,
+                name,
+                suggestion,
+            } => {
+                let k = kind.keyword();
+                let d = Diagnostic::error("unknown-name", format!("no {k} named `{name}`"))
+                    .at(*at, format!("not a declared {k}"));
+                d.hint(suggest(suggestion).unwrap_or_else(|| {
+                    format!("declare it with `{k} {name} {{ ... }}`, here or in an imported file")
+                }))
+            }
+            DuplicateName {
+                at,
+                first,
+                kind,
+                name,
+            } => Diagnostic::error(
+                "duplicate-name",
+                format!("{} `{name}` is declared twice", kind.keyword()),
+            )
+            .at(*at, "declared again here")
+            .also(*first, "first declared here")
+            .hint("rename one of them; names are unique per kind of declaration"),
+            UnknownProperty {
+                at,
+                decl,
+                key,
+                suggestion,
+                allowed,
+            } => Diagnostic::error(
+                "unknown-property",
+                format!("a {} has no property `{key}`", decl.keyword()),
+            )
+            .at(*at, "unknown property")
+            .hint(match suggest(suggestion) {
+                Some(s) => s,
+                None => format!("a {} accepts {}", decl.keyword(), list(allowed)),
+            }),
+            DuplicateProperty { at, first, key } => {
+                Diagnostic::error("duplicate-property", format!("`{key}` is given twice"))
+                    .at(*at, "given again here")
+                    .also(*first, "first given here")
+                    .hint("keep one of them")
+            }
+            MissingProperty {
+                at,
+                decl,
+                name,
+                key,
+                example,
+            } => Diagnostic::error(
+                "missing-property",
+                format!("{} `{name}` needs `{key}`", decl.keyword()),
+            )
+            .at(*at, format!("`{key}` missing"))
+            .hint(format!("add `{key}: {example}` to its block")),
+            ConflictingProperties {
+                at,
+                other,
+                key,
+                other_key,
+            } => Diagnostic::error(
+                "conflicting-properties",
+                format!("`{key}` and `{other_key}` cannot be given together"),
+            )
+            .at(*at, format!("`{key}` here"))
+            .also(*other, format!("`{other_key}` here"))
+            .hint("keep the one you mean"),
+            WrongValue {
+                at,
+                expected,
+                found,
+                hint,
+            } => {
+                let d = Diagnostic::error("wrong-value", format!("expected {expected}, found {found}"))
+                    .at(*at, format!("expected {expected}"));
+                match hint {
+                    Some(h) => d.hint(h),
+                    None => d,
+                }
+            }
+            UnknownWord {
+                at,
+                what,
+                word,
+                allowed,
+            } => {
+                let near = strsim_best(word, allowed);
+                Diagnostic::error("unknown-word", format!("`{word}` is not a {what}"))
+                    .at(*at, format!("not a {what}"))
+                    .hint(match near {
+                        Some(n) => format!("did you mean `{n}`? ({what}s: {})", list(allowed)),
+                        None => format!("{what}s: {}", list(allowed)),
+                    })
+            }
+            UnknownUnit {
+                at,
+                unit,
+                suggestion,
+            } => Diagnostic::error("unknown-unit", format!("unknown unit `{unit}`"))
+                .at(*at, "unknown unit")
+                .hint(suggest(suggestion).unwrap_or_else(|| {
+                    "units: mm, cm, m, um, in; s, ms, min, h; deg, rad; speeds such as mm/s".into()
+                })),
+            WrongUnit {
+                at,
+                key,
+                expected,
+                found,
+                unit,
+            } => Diagnostic::error(
+                "wrong-unit",
+                format!("`{key}` is {expected}, but `{unit}` measures {found}"),
+            )
+            .at(*at, format!("{found}"))
+            .hint(format!("write {expected}, e.g. `{}`", expected.example())),
+            MissingUnit { at, key, expected } => Diagnostic::error(
+                "missing-unit",
+                format!("`{key}` is {expected} and needs a unit"),
+            )
+            .at(*at, "no unit")
+            .hint(format!("write e.g. `{}`", expected.example())),
+            UnexpectedUnit { at, key, unit } => Diagnostic::error(
+                "unexpected-unit",
+                format!("`{key}` is a plain number, but has the unit `{unit}`"),
+            )
+            .at(*at, "remove this unit")
+            .hint("probabilities and counts have no unit: write e.g. `0.5`"),
+            ProbabilityRange { at, key, value } => Diagnostic::error(
+                "probability-range",
+                format!("`{key}` is a probability, but {value} lies outside [0, 1]"),
+            )
+            .at(*at, "not in [0, 1]")
+            .hint("write a probability between 0 and 1, e.g. `0.3` for 30 %"),
+            NotPositive {
+                at,
+                key,
+                value,
+                allow_zero,
+            } => {
+                let want = if *allow_zero { "at least 0" } else { "greater than 0" };
+                Diagnostic::error("not-positive", format!("`{key}` must be {want}, not {value}"))
+                    .at(*at, format!("must be {want}"))
+                    .hint("check the sign and the number")
+            }
+            InvalidGeometry { at, message, hint } => {
+                Diagnostic::error("invalid-geometry", message.clone())
+                    .at(*at, "here")
+                    .hint(hint)
+            }
+            MissingMesh { at, path } => Diagnostic::error(
+                "missing-mesh",
+                format!("mesh file `{}` not found", path.display()),
+            )
+            .at(*at, "no such file")
+            .hint("mesh paths are relative to the .dsm file that names them"),
+            InconsistentRates { at, first, message } => {
+                Diagnostic::error("inconsistent-rates", message.clone())
+                    .at(*at, "this rate")
+                    .also(*first, "disagrees with this one")
+                    .hint("p_tp + p_fn = 1 and p_tn + p_fp = 1: give one rate of each pair")
+            }
+            ObserverCannotDetect { at, mode, detects } => Diagnostic::error(
+                "observer-cannot-detect",
+                format!("an `{mode}` observer cannot detect `{detects}`"),
+            )
+            .at(*at, "not observable this way")
+            .hint("action feedback tells whether an attempted part moved (`detects: stuck`); use `mode: direct_state` for other conditions"),
+            SecondProduct { at, first } => {
+                Diagnostic::error("second-product", "a specification describes one product")
+                    .at(*at, "second product")
+                    .also(*first, "first product")
+                    .hint("put each product in its own file; share cells through `import`")
+            }
+            NoProduct { at } => Diagnostic::error(
+                "no-product",
+                "parts are declared, but no product says what to recover",
+            )
+            .at(*at, "first part")
+            .hint("add `product NAME { targets: [PART] }`"),
+            NoParts { at } => Diagnostic::error("no-parts", "the product has no parts")
+                .at(*at, "this product")
+                .hint("declare its parts with `part NAME { shape: ... }` or `mesh: \"file.stl\"`"),
+            EmptySelection { at, key } => {
+                Diagnostic::error("empty-selection", format!("`{key}` selects nothing"))
+                    .at(*at, "empty list")
+                    .hint("name parts, `kind(NAME)`, `tag(NAME)` or `any`")
+            }
+            ToolSeparatesNothing { at, tool } => Diagnostic::warning(
+                "tool-separates-nothing",
+                format!("tool `{tool}` separates no part of this product"),
+            )
+            .at(*at, "matches no part")
+            .hint("check the kinds and tags in `separates`, or the parts' `kind` and `tags`"),
+            UnreachableTarget { at, part, reason } => Diagnostic::error(
+                "unreachable-target",
+                format!("target `{part}` can never be recovered: {reason}"),
+            )
+            .at(*at, "unreachable target")
+            .hint("add a non-destructive tool that separates it to a system, or widen a tool's `separates`"),
+            ConditionOnPair { at, message } => {
+                Diagnostic::error("invalid-condition", message.clone())
+                    .at(*at, "here")
+                    .hint("a condition names a part, and optionally `with:` the part it is relative to")
+            }
+        }
+    }
+}
+
+/// The closest of `candidates` to `word`, if any is close enough to be a likely typo.
+pub fn strsim_best<S: AsRef<str>>(word: &str, candidates: &[S]) -> Option<String> {
+    candidates
+        .iter()
+        .map(|c| (strsim::jaro_winkler(word, c.as_ref()), c.as_ref()))
+        .filter(|(score, c)| *score >= 0.8 || strsim::levenshtein(word, c) <= 1)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c.to_string())
+}

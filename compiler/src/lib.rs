@@ -1,0 +1,58 @@
+//! The dsm compiler: from a `.dsm` specification to a resolved, checked [`model::Model`].
+//!
+//! Stages (see ARCHITECTURE.md): [`load`] reads and parses the file and its imports,
+//! [`resolve`] binds names and lowers declarations with their units, [`checks`] decides
+//! what needs the whole product. Every problem is a [`error::CheckError`] rendered through
+//! [`diagnostic::Diagnostic`]. Nothing here panics on user input.
+
+pub mod checks;
+pub mod diagnostic;
+pub mod error;
+pub mod load;
+pub mod model;
+pub mod resolve;
+pub mod source;
+pub mod units;
+mod values;
+
+use diagnostic::Diagnostic;
+use source::{Provider, SourceDb};
+use std::path::Path;
+
+/// The outcome of checking one specification.
+pub struct Checked {
+    pub db: SourceDb,
+    /// `None` when the sources could not be read or parsed.
+    pub model: Option<model::Model>,
+    pub errors: Vec<error::CheckError>,
+}
+
+impl Checked {
+    pub fn diagnostics(&self) -> Vec<Diagnostic> {
+        self.errors.iter().map(error::CheckError::diagnostic).collect()
+    }
+
+    pub fn has_errors(&self) -> bool {
+        self.diagnostics().iter().any(Diagnostic::is_error)
+    }
+}
+
+/// Parses, resolves and checks the specification at `root` and its imports.
+pub fn check(root: &Path, provider: &dyn Provider) -> Checked {
+    let mut db = SourceDb::default();
+    let mut errors = Vec::new();
+    let files = load::load(root, provider, &mut db, &mut errors);
+    if !errors.is_empty() {
+        return Checked {
+            db,
+            model: None,
+            errors,
+        };
+    }
+    let (model, resolve_errors) = resolve::resolve(&files, &db, provider);
+    Checked {
+        db,
+        model: Some(model),
+        errors: resolve_errors,
+    }
+}

@@ -1,0 +1,366 @@
+//! The resolved model: every name bound, every quantity in canonical units
+//! (mm, s, mm/s, deg), every probability in [0, 1]. What geometry and graph building consume.
+
+use serde::{Serialize, Serializer};
+use std::marker::PhantomData;
+use std::path::PathBuf;
+
+/// A resolved reference to a declaration of kind `K`: its index in the model's list, and
+/// its name for messages. Serialises as the name, so snapshots read like the source.
+pub struct Ref<K> {
+    pub index: usize,
+    pub name: String,
+    kind: PhantomData<fn() -> K>,
+}
+
+impl<K> Ref<K> {
+    pub fn new(index: usize, name: impl Into<String>) -> Self {
+        Ref {
+            index,
+            name: name.into(),
+            kind: PhantomData,
+        }
+    }
+}
+
+impl<K> Clone for Ref<K> {
+    fn clone(&self) -> Self {
+        Ref::new(self.index, self.name.clone())
+    }
+}
+impl<K> PartialEq for Ref<K> {
+    fn eq(&self, o: &Self) -> bool {
+        self.index == o.index
+    }
+}
+impl<K> std::fmt::Debug for Ref<K> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}#{}", self.name, self.index)
+    }
+}
+impl<K> Serialize for Ref<K> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.name)
+    }
+}
+
+pub type PartRef = Ref<Part>;
+pub type ToolRef = Ref<Tool>;
+pub type SystemRef = Ref<System>;
+pub type ObserverRef = Ref<Observer>;
+pub type ConditionRef = Ref<Condition>;
+
+/// Everything one `.dsm` file and its imports declare.
+#[derive(Debug, Default, Serialize)]
+pub struct Model {
+    pub product: Option<Product>,
+    pub parts: Vec<Part>,
+    pub tools: Vec<Tool>,
+    pub systems: Vec<System>,
+    pub observers: Vec<Observer>,
+    pub conditions: Vec<Condition>,
+    pub scenarios: Vec<Scenario>,
+}
+
+impl Model {
+    /// The prior of every condition under `scenario` (or the declared priors for `None`),
+    /// in the order of `conditions`.
+    pub fn priors(&self, scenario: Option<&Scenario>) -> Vec<f64> {
+        self.conditions
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                scenario
+                    .and_then(|s| s.priors.iter().find(|p| p.condition.index == i))
+                    .map_or(c.prior, |p| p.prior)
+            })
+            .collect()
+    }
+
+    pub fn scenario(&self, name: &str) -> Option<&Scenario> {
+        self.scenarios.iter().find(|s| s.name == name)
+    }
+
+    pub fn system(&self, name: &str) -> Option<&System> {
+        self.systems.iter().find(|s| s.name == name)
+    }
+}
+
+#[derive(Debug, Serialize)]
+pub struct Product {
+    pub name: String,
+    pub title: Option<String>,
+    /// The parts to recover, intact.
+    pub targets: Vec<PartRef>,
+    /// Parts that must not be destroyed.
+    pub keep: Vec<PartRef>,
+    /// The robot cell commands use when none is named.
+    pub system: Option<SystemRef>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Part {
+    pub name: String,
+    pub geometry: Geometry,
+    pub placement: Placement,
+    pub kind: Option<String>,
+    pub tags: Vec<String>,
+    /// The paper's r_value: the penalty for destroying the part, in seconds of robot time.
+    pub value_s: f64,
+}
+
+/// A part's shape in its own frame; primitives are centred on the origin, axis along +z.
+#[derive(Debug, Serialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Geometry {
+    Mesh {
+        /// Resolved against the declaring file's folder.
+        path: PathBuf,
+        format: MeshFormat,
+        /// The object or group of a multi-object OBJ file.
+        object: Option<String>,
+        /// Factor from the file's units to mm.
+        scale_to_mm: f64,
+    },
+    Box {
+        size_mm: [f64; 3],
+    },
+    Cylinder {
+        radius_mm: f64,
+        length_mm: f64,
+    },
+    Tube {
+        outer_radius_mm: f64,
+        inner_radius_mm: f64,
+        length_mm: f64,
+    },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MeshFormat {
+    Stl,
+    Obj,
+}
+
+/// Where a part sits in the product frame: first rotated about the fixed x, y and z axes
+/// (in that order, degrees), then translated.
+#[derive(Debug, Default, Serialize)]
+pub struct Placement {
+    pub translation_mm: [f64; 3],
+    pub rotation_deg: [f64; 3],
+}
+
+/// A tool of a robot cell: the paper's capability (T_k, pi_k) and its tool matrix C_k.
+#[derive(Debug, Serialize)]
+pub struct Tool {
+    pub name: String,
+    pub motion: Motion,
+    /// Which parts the tool can separate (the tool matrix C_k, by name, kind or tag).
+    pub separates: Vec<Selector>,
+    pub p_success: f64,
+    pub time: ActionTime,
+    /// How far a pulled part travels before it counts as removed (pull motions only).
+    pub pull_distance_mm: Option<f64>,
+}
+
+/// The motion policy of a tool, which also says whether it destroys.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Motion {
+    Pull,
+    Unscrew,
+    Mill,
+    Cut,
+}
+
+impl Motion {
+    pub const ALL: [Motion; 4] = [Motion::Pull, Motion::Unscrew, Motion::Mill, Motion::Cut];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Motion::Pull => "pull",
+            Motion::Unscrew => "unscrew",
+            Motion::Mill => "mill",
+            Motion::Cut => "cut",
+        }
+    }
+
+    /// Destructive motions remove material and always succeed (the paper's T_mill).
+    pub fn is_destructive(self) -> bool {
+        matches!(self, Motion::Mill | Motion::Cut)
+    }
+}
+
+#[derive(Debug, Serialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum ActionTime {
+    /// A measured duration.
+    Fixed { seconds: f64 },
+    /// A pull at constant speed over the pull distance.
+    FromSpeed { speed_mm_s: f64 },
+    /// A destructive cut: toolpath length from geometry over the feed rate.
+    FromToolpath { feed_mm_s: f64 },
+}
+
+/// A set of parts named in a tool matrix or an observer.
+#[derive(Debug, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Selector {
+    Any,
+    Part(PartRef),
+    Kind(String),
+    Tag(String),
+}
+
+impl Selector {
+    pub fn matches(&self, index: usize, part: &Part) -> bool {
+        match self {
+            Selector::Any => true,
+            Selector::Part(r) => r.index == index,
+            Selector::Kind(k) => part.kind.as_deref() == Some(k),
+            Selector::Tag(t) => part.tags.iter().any(|x| x == t),
+        }
+    }
+}
+
+/// A robot cell: its tools and observers, and the times around every action.
+#[derive(Debug, Serialize)]
+pub struct System {
+    pub name: String,
+    pub tools: Vec<ToolRef>,
+    pub observers: Vec<ObserverRef>,
+    pub t_change_s: f64,
+    pub t_place_s: f64,
+}
+
+/// A sensor pipeline mapped to symbolic observations (the paper's O and its rates).
+#[derive(Debug, Serialize)]
+pub struct Observer {
+    pub name: String,
+    pub mode: ObserverMode,
+    pub detects: ConditionKind,
+    /// Which parts it observes.
+    pub parts: Vec<Selector>,
+    /// P(reports the condition | condition holds).
+    pub p_tp: f64,
+    /// P(reports the condition | condition does not hold).
+    pub p_fp: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObserverMode {
+    /// After every attempt on a part: did it move? (O_a)
+    ActionFeedback,
+    /// Once, at the start, irrespective of actions (O_s).
+    DirectState,
+}
+
+/// The EOL operators of the paper's Table I, plus a missing part.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ConditionKind {
+    Stuck,
+    Loosened,
+    Deformed,
+    Damaged,
+    Missing,
+}
+
+impl ConditionKind {
+    pub const ALL: [ConditionKind; 5] = [
+        ConditionKind::Stuck,
+        ConditionKind::Loosened,
+        ConditionKind::Deformed,
+        ConditionKind::Damaged,
+        ConditionKind::Missing,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ConditionKind::Stuck => "stuck",
+            ConditionKind::Loosened => "loosened",
+            ConditionKind::Deformed => "deformed",
+            ConditionKind::Damaged => "damaged",
+            ConditionKind::Missing => "missing",
+        }
+    }
+}
+
+/// A hidden EOL variable: an operator f_c on psi^0 that holds with some prior.
+#[derive(Debug, Serialize)]
+pub struct Condition {
+    pub name: String,
+    pub effect: Effect,
+    /// The prior when a scenario does not say otherwise (0: the nominal CAD model).
+    pub prior: f64,
+}
+
+/// What a condition does to the nominal relation psi^0 of `part` against `with` (or
+/// against every part when `with` is `None`).
+#[derive(Debug, Serialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Effect {
+    /// psi = 0: fretting corrosion, aged adhesive.
+    Stuck {
+        part: PartRef,
+        with: Option<PartRef>,
+    },
+    /// psi = psi^0 OR these directions: wear, loosening.
+    Loosened {
+        part: PartRef,
+        with: Option<PartRef>,
+        add: Vec<[f64; 3]>,
+    },
+    /// psi(theta, phi) = psi^0(theta + d_theta, phi + d_phi): plastic deformation.
+    Deformed {
+        part: PartRef,
+        with: Option<PartRef>,
+        d_theta_deg: f64,
+        d_phi_deg: f64,
+    },
+    /// psi = exactly these free directions: structural damage.
+    Damaged {
+        part: PartRef,
+        with: Option<PartRef>,
+        free: Vec<[f64; 3]>,
+    },
+    /// The part is absent: removed from the start.
+    Missing { part: PartRef },
+}
+
+impl Effect {
+    pub fn kind(&self) -> ConditionKind {
+        match self {
+            Effect::Stuck { .. } => ConditionKind::Stuck,
+            Effect::Loosened { .. } => ConditionKind::Loosened,
+            Effect::Deformed { .. } => ConditionKind::Deformed,
+            Effect::Damaged { .. } => ConditionKind::Damaged,
+            Effect::Missing { .. } => ConditionKind::Missing,
+        }
+    }
+
+    pub fn part(&self) -> &PartRef {
+        match self {
+            Effect::Stuck { part, .. }
+            | Effect::Loosened { part, .. }
+            | Effect::Deformed { part, .. }
+            | Effect::Damaged { part, .. }
+            | Effect::Missing { part } => part,
+        }
+    }
+}
+
+/// A named set of priors (the paper's scenarios I-V), overriding the conditions' own.
+#[derive(Debug, Serialize)]
+pub struct Scenario {
+    pub name: String,
+    pub priors: Vec<ScenarioPrior>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct ScenarioPrior {
+    pub condition: ConditionRef,
+    pub prior: f64,
+}

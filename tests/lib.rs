@@ -1,0 +1,1 @@
+//! Test-only crate; the tests live beside this file.
