@@ -170,6 +170,11 @@ fn list(items: &[&str]) -> String {
 }
 
 impl CheckError {
+    /// Everything is an error but the few findings that leave the model usable.
+    pub fn is_error(&self) -> bool {
+        !matches!(self, CheckError::ToolSeparatesNothing { .. })
+    }
+
     pub fn diagnostic(&self) -> Diagnostic {
         use CheckError::*;
         match self {
@@ -285,8 +290,9 @@ impl CheckError {
                 allowed,
             } => {
                 let near = strsim_best(word, allowed);
-                Diagnostic::error("unknown-word", format!("`{word}` is not a {what}"))
-                    .at(*at, format!("not a {what}"))
+                let a = article(what);
+                Diagnostic::error("unknown-word", format!("`{word}` is not {a} {what}"))
+                    .at(*at, format!("not {a} {what}"))
                     .hint(match near {
                         Some(n) => format!("did you mean `{n}`? ({what}s: {})", list(allowed)),
                         None => format!("{what}s: {}", list(allowed)),
@@ -404,6 +410,10 @@ impl CheckError {
             }
         }
     }
+}
+
+fn article(word: &str) -> &'static str {
+    if word.starts_with(['a', 'e', 'i', 'o', 'u', 'E']) { "an" } else { "a" }
 }
 
 /// The closest of `candidates` to `word`, if any is close enough to be a likely typo.

@@ -22,18 +22,21 @@ use std::path::Path;
 /// The outcome of checking one specification.
 pub struct Checked {
     pub db: SourceDb,
-    /// `None` when the sources could not be read or parsed.
+    /// The model, present exactly when no error (warnings aside) was found.
     pub model: Option<model::Model>,
     pub errors: Vec<error::CheckError>,
 }
 
 impl Checked {
+    /// The findings in source order (file, then position), as users read them.
     pub fn diagnostics(&self) -> Vec<Diagnostic> {
-        self.errors.iter().map(error::CheckError::diagnostic).collect()
+        let mut d: Vec<Diagnostic> = self.errors.iter().map(error::CheckError::diagnostic).collect();
+        d.sort_by_key(|d| d.primary.as_ref().map(|l| (l.loc.file, l.loc.span.start)));
+        d
     }
 
     pub fn has_errors(&self) -> bool {
-        self.diagnostics().iter().any(Diagnostic::is_error)
+        self.errors.iter().any(error::CheckError::is_error)
     }
 }
 
@@ -49,10 +52,6 @@ pub fn check(root: &Path, provider: &dyn Provider) -> Checked {
             errors,
         };
     }
-    let (model, resolve_errors) = resolve::resolve(&files, &db, provider);
-    Checked {
-        db,
-        model: Some(model),
-        errors: resolve_errors,
-    }
+    let (model, errors) = resolve::resolve(&files, &db, provider);
+    Checked { db, model, errors }
 }

@@ -12,7 +12,8 @@ pub struct Loaded {
 }
 
 /// Reads and parses `root` and everything it imports, depth first, each file once.
-/// Files come back root first, then imports in the order they are first reached.
+/// Files come back imports before their importers (the root last), so a name the root
+/// declares again is reported at the root, where the user can rename it.
 pub fn load(
     root: &Path,
     provider: &dyn Provider,
@@ -83,12 +84,12 @@ fn visit(
             Item::Decl(_) => None,
         })
         .collect();
-    loaded.push(Loaded { file, ast });
     stack.push(path);
     for (target, at) in imports {
         visit(target, Some(at), provider, db, errors, loaded, stack);
     }
     stack.pop();
+    loaded.push(Loaded { file, ast });
 }
 
 fn display(p: &Path) -> String {

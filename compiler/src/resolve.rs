@@ -13,9 +13,13 @@ use std::collections::BTreeMap;
 /// A declaration with the file it came from.
 type Declared<'a> = (FileId, &'a Decl);
 
-/// Binds names and lowers every declaration. Returns the model even when errors were
-/// found (with the faulty declarations left out), so editors can still use what is valid.
-pub fn resolve(files: &[Loaded], db: &SourceDb, provider: &dyn Provider) -> (Model, Vec<CheckError>) {
+/// Binds names and lowers every declaration; the model is returned only when it is wholly
+/// valid, so every later stage may rely on it.
+pub fn resolve(
+    files: &[Loaded],
+    db: &SourceDb,
+    provider: &dyn Provider,
+) -> (Option<Model>, Vec<CheckError>) {
     let mut cx = Cx {
         names: BTreeMap::new(),
         errors: vec![],
@@ -28,43 +32,39 @@ pub fn resolve(files: &[Loaded], db: &SourceDb, provider: &dyn Provider) -> (Mod
             }
         }
     }
+    // References are indices into these declaration lists. A declaration that fails to
+    // lower is reported and the model discarded, so indices never shift under a reference.
     let decls = |k: DeclKind| by_kind.get(&k).cloned().unwrap_or_default();
-    let mut model = Model {
-        parts: decls(DeclKind::Part)
-            .iter()
-            .filter_map(|(f, d)| part(&mut cx, db, provider, *f, d))
-            .collect(),
-        ..Model::default()
+    let parts = lower(&mut cx, &decls(DeclKind::Part), |cx, f, d| part(cx, db, provider, f, d));
+    let tools = lower(&mut cx, &decls(DeclKind::Tool), tool);
+    let observers = lower(&mut cx, &decls(DeclKind::Observer), observer);
+    let conditions = lower(&mut cx, &decls(DeclKind::Condition), condition);
+    let systems = lower(&mut cx, &decls(DeclKind::System), system);
+    let scenarios = lower(&mut cx, &decls(DeclKind::Scenario), scenario);
+    let product = decls(DeclKind::Product)
+        .first()
+        .map(|(f, d)| product(&mut cx, *f, d));
+    let whole = || -> Option<Model> {
+        Some(Model {
+            parts: parts.into_iter().collect::<Option<_>>()?,
+            tools: tools.into_iter().collect::<Option<_>>()?,
+            observers: observers.into_iter().collect::<Option<_>>()?,
+            conditions: conditions.into_iter().collect::<Option<_>>()?,
+            systems: systems.into_iter().collect::<Option<_>>()?,
+            scenarios: scenarios.into_iter().collect::<Option<_>>()?,
+            product: product.map_or(Some(None), |p| p.map(Some))?,
+        })
     };
-    // References are indices into the declaration lists: a declaration that failed to lower
-    // would shift them, so each stage runs only when the ones it refers to are whole.
-    if !cx.errors.is_empty() {
-        return (model, cx.errors);
-    }
-    model.tools = decls(DeclKind::Tool).iter().filter_map(|(f, d)| tool(&mut cx, *f, d)).collect();
-    model.observers = decls(DeclKind::Observer)
-        .iter()
-        .filter_map(|(f, d)| observer(&mut cx, *f, d))
-        .collect();
-    model.conditions = decls(DeclKind::Condition)
-        .iter()
-        .filter_map(|(f, d)| condition(&mut cx, *f, d))
-        .collect();
-    if !cx.errors.is_empty() {
-        return (model, cx.errors);
-    }
-    model.systems = decls(DeclKind::System).iter().filter_map(|(f, d)| system(&mut cx, *f, d)).collect();
-    model.scenarios = decls(DeclKind::Scenario)
-        .iter()
-        .filter_map(|(f, d)| scenario(&mut cx, *f, d))
-        .collect();
-    let products = decls(DeclKind::Product);
-    model.product = products.first().and_then(|(f, d)| product(&mut cx, *f, d));
-    if !cx.errors.is_empty() {
-        return (model, cx.errors);
-    }
+    let Some(model) = whole().filter(|_| cx.errors.is_empty()) else {
+        return (None, cx.errors);
+    };
     crate::checks::whole_product(&mut cx, &model, &by_kind);
-    (model, cx.errors)
+    let valid = !cx.errors.iter().any(CheckError::is_error);
+    (valid.then_some(model), cx.errors)
+}
+
+fn lower<T>(cx: &mut Cx, decls: &[Declared<'_>], f: impl Fn(&mut Cx, FileId, &Decl) -> Option<T>) -> Vec<Option<T>> {
+    decls.iter().map(|(file, d)| f(cx, *file, d)).collect()
 }
 
 fn declare<'a>(cx: &mut Cx, by_kind: &mut BTreeMap<DeclKind, Vec<Declared<'a>>>, file: FileId, d: &'a Decl) {

@@ -264,7 +264,10 @@ fn expected_items(e: &pest::error::Error<Rule>) -> Vec<String> {
         // Ranges (`a..z`) and built-ins print as such; they stand for rules named below.
         for tok in attempts.expected_tokens().iter().map(ToString::to_string) {
             let literal = tok != "BUILTIN_RULE" && !(tok.chars().count() == 4 && tok.contains(".."));
-            if literal && tok != "//" && !tok.trim().is_empty() {
+            // Single characters that start names, strings and signed values are covered by
+            // the rule names below ("a name", "a value") and only clutter the message.
+            let covered = ["//", "_", "+", "-", "\""].contains(&tok.as_str());
+            if literal && !covered && !tok.trim().is_empty() {
                 out.push(format!("`{tok}`"));
             }
         }
@@ -353,6 +356,9 @@ fn hint_for(expected: &[String], found: Option<&str>, text: &str, pos: usize) ->
         return Some(
             "a file holds imports and declarations such as `part housing { ... }`".into(),
         );
+    }
+    if found.is_none() && expects("`}`") {
+        return Some("a block opened with `{` is not closed: add `}`".into());
     }
     if expects("`:`") {
         return Some("properties are written `key: value`, one per line".into());

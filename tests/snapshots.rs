@@ -1,0 +1,60 @@
+//! Snapshot tests over every example and every bad input: a new file is a new test.
+//!
+//! Examples snapshot their resolved model (and must check clean); bad inputs snapshot the
+//! diagnostics exactly as a user sees them, and as editors receive them (JSON).
+
+use dsm_compiler::diagnostic::{render, to_json};
+use dsm_compiler::source::Provider;
+use std::path::{Path, PathBuf};
+
+/// Reads files relative to the workspace root, so paths in messages are the same on any
+/// machine and in any clone.
+struct Rooted(PathBuf);
+
+impl Provider for Rooted {
+    fn read(&self, path: &Path) -> std::io::Result<String> {
+        std::fs::read_to_string(self.0.join(path))
+    }
+    fn exists(&self, path: &Path) -> bool {
+        self.0.join(path).is_file()
+    }
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").canonicalize().expect("workspace root")
+}
+
+fn relative(path: &Path) -> PathBuf {
+    path.strip_prefix(root()).expect("inside the workspace").to_path_buf()
+}
+
+fn check(path: &Path) -> dsm_compiler::Checked {
+    dsm_compiler::check(&relative(path), &Rooted(root()))
+}
+
+#[test]
+fn examples_resolve_cleanly() {
+    insta::glob!("../examples", "*.dsm", |path| {
+        let checked = check(path);
+        let rendered = render(&checked.diagnostics(), &checked.db, false);
+        assert!(!checked.has_errors(), "{} does not check:\n{rendered}", path.display());
+        let model = checked.model.as_ref().expect("a model when there are no errors");
+        insta::assert_snapshot!(serde_json::to_string_pretty(model).expect("serialisable"));
+    });
+}
+
+#[test]
+fn bad_inputs_are_diagnosed() {
+    insta::glob!("bad/*.dsm", |path| {
+        let checked = check(path);
+        let diags = checked.diagnostics();
+        assert!(!diags.is_empty(), "{} gives no diagnostic", path.display());
+        let json: Vec<_> = diags.iter().map(|d| to_json(d, &checked.db)).collect();
+        let text = format!(
+            "{}\n--- json ---\n{}",
+            render(&diags, &checked.db, false),
+            serde_json::to_string_pretty(&json).expect("serialisable")
+        );
+        insta::assert_snapshot!(text);
+    });
+}
