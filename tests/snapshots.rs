@@ -4,41 +4,29 @@
 //! diagnostics exactly as a user sees them, and as editors receive them (JSON).
 
 use dsm_compiler::diagnostic::{render, to_json};
-use dsm_compiler::source::Provider;
-use std::path::{Path, PathBuf};
+mod common;
 
-/// Reads files relative to the workspace root, so paths in messages are the same on any
-/// machine and in any clone.
-struct Rooted(PathBuf);
-
-impl Provider for Rooted {
-    fn read(&self, path: &Path) -> std::io::Result<String> {
-        std::fs::read_to_string(self.0.join(path))
-    }
-    fn exists(&self, path: &Path) -> bool {
-        self.0.join(path).is_file()
-    }
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").canonicalize().expect("workspace root")
-}
-
-fn relative(path: &Path) -> PathBuf {
-    path.strip_prefix(root()).expect("inside the workspace").to_path_buf()
-}
+use common::{Rooted, relative};
+use std::path::Path;
 
 fn check(path: &Path) -> dsm_compiler::Checked {
-    dsm_compiler::check(&relative(path), &Rooted(root()))
+    dsm_compiler::check(&relative(path), &Rooted::new())
 }
 
 #[test]
 fn examples_resolve_cleanly() {
-    insta::glob!("../examples", "*.dsm", |path| {
+    insta::glob!("..", "{examples,tests/good}/*.dsm", |path| {
         let checked = check(path);
         let rendered = render(&checked.diagnostics(), &checked.db, false);
-        assert!(!checked.has_errors(), "{} does not check:\n{rendered}", path.display());
-        let model = checked.model.as_ref().expect("a model when there are no errors");
+        assert!(
+            !checked.has_errors(),
+            "{} does not check:\n{rendered}",
+            path.display()
+        );
+        let model = checked
+            .model
+            .as_ref()
+            .expect("a model when there are no errors");
         insta::assert_snapshot!(serde_json::to_string_pretty(model).expect("serialisable"));
     });
 }

@@ -4,8 +4,8 @@ use crate::error::CheckError;
 use crate::model::*;
 use crate::source::Loc;
 use crate::values::Cx;
-use dsm_grammar::ast::{Decl, DeclKind};
 use dsm_grammar::Span;
+use dsm_grammar::ast::{Decl, DeclKind};
 use std::collections::BTreeMap;
 
 type ByKind<'a> = BTreeMap<DeclKind, Vec<(crate::source::FileId, &'a Decl)>>;
@@ -33,7 +33,12 @@ pub fn whole_product(cx: &mut Cx, model: &Model, decls: &ByKind<'_>) {
         }
         Some(_) => {}
     }
-    for (i, tool) in model.tools.iter().enumerate() {
+    // Shared cells carry tools a product does not need: only the product's own cell counts.
+    let in_scope = |i: usize| match model.product.as_ref().and_then(|p| p.system.as_ref()) {
+        Some(s) => model.systems[s.index].tools.iter().any(|t| t.index == i),
+        None => true,
+    };
+    for (i, tool) in model.tools.iter().enumerate().filter(|(i, _)| in_scope(*i)) {
         let matches = model
             .parts
             .iter()
@@ -69,7 +74,8 @@ pub fn whole_product(cx: &mut Cx, model: &Model, decls: &ByKind<'_>) {
 fn unreachable(model: &Model, product: &Product, target: &PartRef) -> Option<String> {
     let part = &model.parts[target.index];
     let certainly_missing = model.conditions.iter().any(|c| {
-        matches!(&c.effect, Effect::Missing { part } if part.index == target.index) && c.prior >= 1.0
+        matches!(&c.effect, Effect::Missing { part } if part.index == target.index)
+            && c.prior >= 1.0
     });
     if certainly_missing {
         return Some("a condition declares it missing with prior 1".into());

@@ -80,7 +80,10 @@ impl Diagnostic {
 /// span underlined, and the hint.
 pub fn render(diags: &[Diagnostic], db: &SourceDb, color: bool) -> String {
     use ariadne::{Config, IndexType, Label as ALabel, Report, ReportKind};
-    let cache = ariadne::sources(db.iter().map(|(id, f)| (db.display_path(id), f.text.clone())));
+    let cache = ariadne::sources(
+        db.iter()
+            .map(|(id, f)| (db.display_path(id), f.text.clone())),
+    );
     let mut cache = cache;
     let mut out = Vec::new();
     for d in diags {

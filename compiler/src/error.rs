@@ -413,7 +413,11 @@ impl CheckError {
 }
 
 fn article(word: &str) -> &'static str {
-    if word.starts_with(['a', 'e', 'i', 'o', 'u', 'E']) { "an" } else { "a" }
+    if word.starts_with(['a', 'e', 'i', 'o', 'u', 'E']) {
+        "an"
+    } else {
+        "a"
+    }
 }
 
 /// The closest of `candidates` to `word`, if any is close enough to be a likely typo.

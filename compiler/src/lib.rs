@@ -30,7 +30,11 @@ pub struct Checked {
 impl Checked {
     /// The findings in source order (file, then position), as users read them.
     pub fn diagnostics(&self) -> Vec<Diagnostic> {
-        let mut d: Vec<Diagnostic> = self.errors.iter().map(error::CheckError::diagnostic).collect();
+        let mut d: Vec<Diagnostic> = self
+            .errors
+            .iter()
+            .map(error::CheckError::diagnostic)
+            .collect();
         d.sort_by_key(|d| d.primary.as_ref().map(|l| (l.loc.file, l.loc.span.start)));
         d
     }

@@ -22,7 +22,15 @@ pub fn load(
 ) -> Vec<Loaded> {
     let mut loaded = Vec::new();
     let mut stack = Vec::new();
-    visit(root.to_path_buf(), None, provider, db, errors, &mut loaded, &mut stack);
+    visit(
+        root.to_path_buf(),
+        None,
+        provider,
+        db,
+        errors,
+        &mut loaded,
+        &mut stack,
+    );
     loaded
 }
 

@@ -8,7 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "dsmc", version, about = "From CAD to POMDP: the dsm disassembly planner's compiler")]
+#[command(
+    name = "dsmc",
+    version,
+    about = "From CAD to POMDP: the dsm disassembly planner's compiler"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -59,7 +63,10 @@ fn check(file: &Path, format: Format) -> ExitCode {
             if errors == 0 {
                 eprintln!("{}: ok ({warnings} warning(s))", file.display());
             } else {
-                eprintln!("{}: {errors} error(s), {warnings} warning(s)", file.display());
+                eprintln!(
+                    "{}: {errors} error(s), {warnings} warning(s)",
+                    file.display()
+                );
             }
         }
         Format::Json => {
@@ -69,10 +76,17 @@ fn check(file: &Path, format: Format) -> ExitCode {
                 "warnings": warnings,
                 "diagnostics": diags.iter().map(|d| diagnostic::to_json(d, &checked.db)).collect::<Vec<_>>(),
             });
-            println!("{}", serde_json::to_string_pretty(&json).unwrap_or_default());
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&json).unwrap_or_default()
+            );
         }
     }
-    if errors == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) }
+    if errors == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
 }
 
 fn fmt(files: &[PathBuf], check_only: bool) -> ExitCode {
@@ -82,7 +96,11 @@ fn fmt(files: &[PathBuf], check_only: bool) -> ExitCode {
             Ok(true) => {}
             Ok(false) => {
                 failed = true;
-                eprintln!("{}: not formatted (run `dsmc fmt {}`)", file.display(), file.display());
+                eprintln!(
+                    "{}: not formatted (run `dsmc fmt {}`)",
+                    file.display(),
+                    file.display()
+                );
             }
             Err(d) => {
                 failed = true;
@@ -90,11 +108,18 @@ fn fmt(files: &[PathBuf], check_only: bool) -> ExitCode {
                 let text = std::fs::read_to_string(file).unwrap_or_default();
                 let id = db.add(file.clone(), text);
                 let d = d.with_file(id);
-                eprint!("{}", diagnostic::render(&[d], &db, std::io::stderr().is_terminal()));
+                eprint!(
+                    "{}",
+                    diagnostic::render(&[d], &db, std::io::stderr().is_terminal())
+                );
             }
         }
     }
-    if failed { ExitCode::from(1) } else { ExitCode::SUCCESS }
+    if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
 }
 
 /// Formats one file; `Ok(true)` when it was (or now is) formatted.
@@ -122,10 +147,8 @@ impl FmtError {
         match self {
             FmtError::Io(e) => Diagnostic::error("unreadable-file", format!("cannot format: {e}")),
             FmtError::Syntax(e) => {
-                let d = Diagnostic::error("syntax", e.message).at(
-                    dsm_compiler::source::Loc { file, span: e.span },
-                    "here",
-                );
+                let d = Diagnostic::error("syntax", e.message)
+                    .at(dsm_compiler::source::Loc { file, span: e.span }, "here");
                 match e.hint {
                     Some(h) => d.hint(h),
                     None => d,
@@ -138,8 +161,14 @@ impl FmtError {
 /// Writes through a temporary file in the same folder and renames it over the target, so
 /// an interrupted write never leaves a half-written file.
 fn write_atomic(path: &Path, contents: &str) -> std::io::Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.dsmc-tmp"));
     let mut f = std::fs::File::create(&tmp)?;
     f.write_all(contents.as_bytes())?;

@@ -35,7 +35,9 @@ pub fn resolve(
     // References are indices into these declaration lists. A declaration that fails to
     // lower is reported and the model discarded, so indices never shift under a reference.
     let decls = |k: DeclKind| by_kind.get(&k).cloned().unwrap_or_default();
-    let parts = lower(&mut cx, &decls(DeclKind::Part), |cx, f, d| part(cx, db, provider, f, d));
+    let parts = lower(&mut cx, &decls(DeclKind::Part), |cx, f, d| {
+        part(cx, db, provider, f, d)
+    });
     let tools = lower(&mut cx, &decls(DeclKind::Tool), tool);
     let observers = lower(&mut cx, &decls(DeclKind::Observer), observer);
     let conditions = lower(&mut cx, &decls(DeclKind::Condition), condition);
@@ -63,11 +65,20 @@ pub fn resolve(
     (valid.then_some(model), cx.errors)
 }
 
-fn lower<T>(cx: &mut Cx, decls: &[Declared<'_>], f: impl Fn(&mut Cx, FileId, &Decl) -> Option<T>) -> Vec<Option<T>> {
+fn lower<T>(
+    cx: &mut Cx,
+    decls: &[Declared<'_>],
+    f: impl Fn(&mut Cx, FileId, &Decl) -> Option<T>,
+) -> Vec<Option<T>> {
     decls.iter().map(|(file, d)| f(cx, *file, d)).collect()
 }
 
-fn declare<'a>(cx: &mut Cx, by_kind: &mut BTreeMap<DeclKind, Vec<Declared<'a>>>, file: FileId, d: &'a Decl) {
+fn declare<'a>(
+    cx: &mut Cx,
+    by_kind: &mut BTreeMap<DeclKind, Vec<Declared<'a>>>,
+    file: FileId,
+    d: &'a Decl,
+) {
     let at = Loc {
         file,
         span: d.name.span,
@@ -100,12 +111,20 @@ fn declare<'a>(cx: &mut Cx, by_kind: &mut BTreeMap<DeclKind, Vec<Declared<'a>>>,
     list.push((file, d));
 }
 
-fn part(cx: &mut Cx, db: &SourceDb, provider: &dyn Provider, file: FileId, d: &Decl) -> Option<Part> {
+fn part(
+    cx: &mut Cx,
+    db: &SourceDb,
+    provider: &dyn Provider,
+    file: FileId,
+    d: &Decl,
+) -> Option<Part> {
     let p = Props::new(
         cx,
         file,
         d,
-        &["shape", "mesh", "object", "units", "at", "rotate", "kind", "tags", "value"],
+        &[
+            "shape", "mesh", "object", "units", "at", "rotate", "kind", "tags", "value",
+        ],
     );
     let geometry = match (p.get("shape"), p.get("mesh")) {
         (Some(s), None) => {
@@ -132,7 +151,11 @@ fn part(cx: &mut Cx, db: &SourceDb, provider: &dyn Provider, file: FileId, d: &D
             None
         }
         (None, None) => {
-            p.required(cx, "shape", "box(size: [10, 10, 10] mm)` or `mesh: \"part.stl\"");
+            p.required(
+                cx,
+                "shape",
+                "box(size: [10, 10, 10] mm)` or `mesh: \"part.stl\"",
+            );
             None
         }
     };
@@ -176,7 +199,10 @@ fn part(cx: &mut Cx, db: &SourceDb, provider: &dyn Provider, file: FileId, d: &D
 const SHAPES: [&str; 3] = ["box", "cylinder", "tube"];
 
 fn shape(cx: &mut Cx, at: At<'_>) -> Option<Geometry> {
-    let Some(call) = at.call(cx, &["size", "radius", "length", "outer_radius", "inner_radius"]) else {
+    let Some(call) = at.call(
+        cx,
+        &["size", "radius", "length", "outer_radius", "inner_radius"],
+    ) else {
         at.wrong(
             cx,
             "a shape",
@@ -215,7 +241,9 @@ fn shape(cx: &mut Cx, at: At<'_>) -> Option<Geometry> {
     };
     match call.callee {
         "box" => {
-            let size = call.required(cx, "size", "[10, 10, 10] mm")?.vec3(cx, Dimension::Length)?;
+            let size = call
+                .required(cx, "size", "[10, 10, 10] mm")?
+                .vec3(cx, Dimension::Length)?;
             if size.iter().any(|s| *s <= 0.0) {
                 cx.err(CheckError::InvalidGeometry {
                     at: at.loc(),
@@ -234,7 +262,11 @@ fn shape(cx: &mut Cx, at: At<'_>) -> Option<Geometry> {
             })
         }
         _ => {
-            let (o, i, l) = (len(cx, "outer_radius"), len(cx, "inner_radius"), len(cx, "length"));
+            let (o, i, l) = (
+                len(cx, "outer_radius"),
+                len(cx, "inner_radius"),
+                len(cx, "length"),
+            );
             let (o, i, l) = (o?, i?, l?);
             if i >= o {
                 cx.err(CheckError::InvalidGeometry {
@@ -253,7 +285,13 @@ fn shape(cx: &mut Cx, at: At<'_>) -> Option<Geometry> {
     }
 }
 
-fn mesh(cx: &mut Cx, db: &SourceDb, provider: &dyn Provider, p: &Props<'_>, at: At<'_>) -> Option<Geometry> {
+fn mesh(
+    cx: &mut Cx,
+    db: &SourceDb,
+    provider: &dyn Provider,
+    p: &Props<'_>,
+    at: At<'_>,
+) -> Option<Geometry> {
     let rel = at.string(cx)?;
     let path = relative_to(&db.get(p.file).path, rel);
     let ext = path
@@ -267,7 +305,11 @@ fn mesh(cx: &mut Cx, db: &SourceDb, provider: &dyn Provider, p: &Props<'_>, at: 
             cx.err(CheckError::WrongValue {
                 at: at.loc(),
                 expected: "an .stl or .obj mesh file".into(),
-                found: if other.is_empty() { "a file without extension".into() } else { format!("a .{other} file") },
+                found: if other.is_empty() {
+                    "a file without extension".into()
+                } else {
+                    format!("a .{other} file")
+                },
                 hint: Some("export the part as STL (ASCII or binary) or OBJ".into()),
             });
             return None;
@@ -280,7 +322,11 @@ fn mesh(cx: &mut Cx, db: &SourceDb, provider: &dyn Provider, p: &Props<'_>, at: 
     let object = match p.get("object") {
         Some(o) if format == MeshFormat::Obj => Some(At::of(p, o).string(cx)?.to_string()),
         Some(o) => {
-            At::of(p, o).wrong(cx, "no `object` for an STL file", Some("`object` picks one named object of an OBJ file".into()));
+            At::of(p, o).wrong(
+                cx,
+                "no `object` for an STL file",
+                Some("`object` picks one named object of an OBJ file".into()),
+            );
             return None;
         }
         None => None,
@@ -327,7 +373,11 @@ fn selector(cx: &mut Cx, at: At<'_>) -> Option<Selector> {
             }
         }
         _ => {
-            at.wrong(cx, "a part selector", Some("write a part name, `kind(screw)`, `tag(glued)` or `any`".into()));
+            at.wrong(
+                cx,
+                "a part selector",
+                Some("write a part name, `kind(screw)`, `tag(glued)` or `any`".into()),
+            );
             None
         }
     }
@@ -346,15 +396,38 @@ fn selectors(cx: &mut Cx, at: At<'_>) -> Option<Vec<Selector>> {
 }
 
 fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
-    let p = Props::new(cx, file, d, &["motion", "separates", "p_success", "time", "speed", "pull_distance", "feed"]);
+    let p = Props::new(
+        cx,
+        file,
+        d,
+        &[
+            "motion",
+            "separates",
+            "p_success",
+            "time",
+            "speed",
+            "pull_distance",
+            "feed",
+        ],
+    );
     let motions: Vec<&'static str> = Motion::ALL.iter().map(|m| m.name()).collect();
-    let motion = p.required(cx, "motion", "pull").and_then(|m| At::of(&p, m).word(cx, "motion", &motions));
+    let motion = p
+        .required(cx, "motion", "pull")
+        .and_then(|m| At::of(&p, m).word(cx, "motion", &motions));
     let motion = Motion::ALL.into_iter().find(|m| Some(m.name()) == motion);
-    let separates = p.required(cx, "separates", "kind(screw)").and_then(|s| selectors(cx, At::of(&p, s)));
+    let separates = p
+        .required(cx, "separates", "kind(screw)")
+        .and_then(|s| selectors(cx, At::of(&p, s)));
     let motion = motion?;
     let p_success = match p.get("p_success") {
         Some(v) if motion.is_destructive() => {
-            At::of(&p, v).wrong(cx, "no `p_success` on a destructive tool", Some("destructive actions always succeed (the paper's T_mill = 1); remove it".into()));
+            At::of(&p, v).wrong(
+                cx,
+                "no `p_success` on a destructive tool",
+                Some(
+                    "destructive actions always succeed (the paper's T_mill = 1); remove it".into(),
+                ),
+            );
             None
         }
         Some(v) => At::of(&p, v).probability(cx),
@@ -365,7 +438,11 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
         (Motion::Pull, Some(v)) => Some(At::of(&p, v).positive(cx, Dimension::Length, false)),
         (Motion::Pull, None) => Some(Some(100.0)),
         (_, Some(v)) => {
-            At::of(&p, v).wrong(cx, "no `pull_distance` on this motion", Some("`pull_distance` belongs to `motion: pull`".into()));
+            At::of(&p, v).wrong(
+                cx,
+                "no `pull_distance` on this motion",
+                Some("`pull_distance` belongs to `motion: pull`".into()),
+            );
             None
         }
         (_, None) => Some(None),
@@ -382,19 +459,34 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
 
 fn tool_time(cx: &mut Cx, p: &Props<'_>, motion: Motion) -> Option<ActionTime> {
     let fixed = p.get("time");
-    let rate_key = if motion.is_destructive() { "feed" } else { "speed" };
-    let wrong_key = if motion.is_destructive() { "speed" } else { "feed" };
+    let rate_key = if motion.is_destructive() {
+        "feed"
+    } else {
+        "speed"
+    };
+    let wrong_key = if motion.is_destructive() {
+        "speed"
+    } else {
+        "feed"
+    };
     if let Some(w) = p.get(wrong_key) {
         At::of(p, w).wrong(
             cx,
             &format!("`{rate_key}` for `motion: {}`", motion.name()),
-            Some("`speed` times a pull over its distance; `feed` times a destructive toolpath".into()),
+            Some(
+                "`speed` times a pull over its distance; `feed` times a destructive toolpath"
+                    .into(),
+            ),
         );
         return None;
     }
     let rate = p.get(rate_key);
     if motion == Motion::Unscrew && rate.is_some() {
-        At::of(p, rate?).wrong(cx, "a measured `time` for unscrewing", Some("unscrewing has no pull speed; give `time: 25 s`".into()));
+        At::of(p, rate?).wrong(
+            cx,
+            "a measured `time` for unscrewing",
+            Some("unscrewing has no pull speed; give `time: 25 s`".into()),
+        );
         return None;
     }
     match (fixed, rate) {
@@ -431,15 +523,22 @@ fn tool_time(cx: &mut Cx, p: &Props<'_>, motion: Motion) -> Option<ActionTime> {
 }
 
 fn observer(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Observer> {
-    let p = Props::new(cx, file, d, &["mode", "detects", "parts", "p_tp", "p_fp", "p_tn", "p_fn"]);
-    let mode = p
-        .required(cx, "mode", "direct_state")
-        .and_then(|m| At::of(&p, m).word(cx, "observer mode", &["action_feedback", "direct_state"]));
+    let p = Props::new(
+        cx,
+        file,
+        d,
+        &["mode", "detects", "parts", "p_tp", "p_fp", "p_tn", "p_fn"],
+    );
+    let mode = p.required(cx, "mode", "direct_state").and_then(|m| {
+        At::of(&p, m).word(cx, "observer mode", &["action_feedback", "direct_state"])
+    });
     let kinds: Vec<&'static str> = ConditionKind::ALL.iter().map(|k| k.name()).collect();
     let detects = p
         .required(cx, "detects", "stuck")
         .and_then(|m| At::of(&p, m).word(cx, "condition kind", &kinds));
-    let detects = ConditionKind::ALL.into_iter().find(|k| Some(k.name()) == detects);
+    let detects = ConditionKind::ALL
+        .into_iter()
+        .find(|k| Some(k.name()) == detects);
     let parts = match p.get("parts") {
         Some(s) => selectors(cx, At::of(&p, s)),
         None => Some(vec![Selector::Any]),
@@ -471,7 +570,12 @@ fn observer(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Observer> {
 
 /// A rate given directly (`key`) or as its complement (`complement`), consistent if both.
 /// Without either, the observer is ideal (the paper's assumption).
-fn rate_pair(cx: &mut Cx, p: &Props<'_>, key: &'static str, complement: &'static str) -> Option<f64> {
+fn rate_pair(
+    cx: &mut Cx,
+    p: &Props<'_>,
+    key: &'static str,
+    complement: &'static str,
+) -> Option<f64> {
     let ideal = if key == "p_tp" { 1.0 } else { 0.0 };
     let direct = p.get(key).map(|v| (v, At::of(p, v).probability(cx)));
     let comp = p.get(complement).map(|v| (v, At::of(p, v).probability(cx)));
@@ -546,7 +650,10 @@ fn effect(cx: &mut Cx, at: At<'_>) -> Option<Effect> {
         at.wrong(cx, "an EOL operator", Some("write e.g. `stuck(screw1)`, `missing(screw2)` or `loosened(lid, with: housing, add: [+z])`".into()));
         return None;
     };
-    let Some(kind) = ConditionKind::ALL.into_iter().find(|k| k.name() == call.callee) else {
+    let Some(kind) = ConditionKind::ALL
+        .into_iter()
+        .find(|k| k.name() == call.callee)
+    else {
         cx.err(CheckError::UnknownWord {
             at: at.loc(),
             what: "EOL operator",
@@ -571,7 +678,9 @@ fn effect(cx: &mut Cx, at: At<'_>) -> Option<Effect> {
             return None;
         }
     }
-    let part_at = *call.positional(cx, 1, &format!("{}(screw1)", kind.name()))?.first()?;
+    let part_at = *call
+        .positional(cx, 1, &format!("{}(screw1)", kind.name()))?
+        .first()?;
     let (pi, pn) = part_at.reference(cx, DeclKind::Part)?;
     let part = Ref::new(pi, pn);
     let with = match call.named.get("with") {
@@ -680,7 +789,11 @@ fn product(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Product> {
         .map(|k| At::of(&p, k).references(cx, DeclKind::Part))
         .unwrap_or_default();
     let system = match p.get("system") {
-        Some(s) => Some(At::of(&p, s).reference(cx, DeclKind::System).map(|(i, n)| Ref::new(i, n))),
+        Some(s) => Some(
+            At::of(&p, s)
+                .reference(cx, DeclKind::System)
+                .map(|(i, n)| Ref::new(i, n)),
+        ),
         None => Some(None),
     };
     let refs = |v: Vec<(usize, String)>| v.into_iter().map(|(i, n)| Ref::new(i, n)).collect();

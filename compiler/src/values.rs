@@ -4,8 +4,8 @@
 use crate::error::{CheckError, strsim_best};
 use crate::source::{FileId, Loc};
 use crate::units::{Dimension, known_units, parse_unit};
-use dsm_grammar::ast::{Arg, DeclKind, Decl, Property, UnitLit, Value, ValueKind};
 use dsm_grammar::Span;
+use dsm_grammar::ast::{Arg, Decl, DeclKind, Property, UnitLit, Value, ValueKind};
 use std::collections::BTreeMap;
 
 /// Name tables and the error sink shared by all readers.
@@ -106,7 +106,12 @@ impl<'a> Props<'a> {
         self.loc(self.decl.name.span)
     }
 
-    pub fn required(&self, cx: &mut Cx, key: &'static str, example: &'static str) -> Option<&'a Property> {
+    pub fn required(
+        &self,
+        cx: &mut Cx,
+        key: &'static str,
+        example: &'static str,
+    ) -> Option<&'a Property> {
         let p = self.get(key);
         if p.is_none() {
             cx.err(CheckError::MissingProperty {
@@ -168,7 +173,11 @@ impl<'a> At<'a> {
     /// A number in the canonical unit of `dim`, with the unit checked.
     pub fn quantity(&self, cx: &mut Cx, dim: Dimension) -> Option<f64> {
         let ValueKind::Number { value, unit, .. } = &self.value.kind else {
-            self.wrong(cx, &dim.to_string(), Some(format!("write e.g. `{}`", dim.example())));
+            self.wrong(
+                cx,
+                &dim.to_string(),
+                Some(format!("write e.g. `{}`", dim.example())),
+            );
             return None;
         };
         let factor = self.unit_factor(cx, unit.as_ref(), dim)?;
@@ -248,7 +257,11 @@ impl<'a> At<'a> {
     /// `[x, y, z] mm` (or each element with its own unit) in the canonical unit of `dim`.
     pub fn vec3(&self, cx: &mut Cx, dim: Dimension) -> Option<[f64; 3]> {
         let ValueKind::List { items, unit } = &self.value.kind else {
-            self.wrong(cx, "a list of three numbers", Some(format!("write e.g. `[0, 0, 10] {}`", dim.canonical())));
+            self.wrong(
+                cx,
+                "a list of three numbers",
+                Some(format!("write e.g. `[0, 0, 10] {}`", dim.canonical())),
+            );
             return None;
         };
         if items.len() != 3 {
@@ -289,9 +302,18 @@ impl<'a> At<'a> {
     }
 
     /// A bare word from a fixed set, e.g. a motion or an observer mode.
-    pub fn word(&self, cx: &mut Cx, what: &'static str, allowed: &[&'static str]) -> Option<&'static str> {
+    pub fn word(
+        &self,
+        cx: &mut Cx,
+        what: &'static str,
+        allowed: &[&'static str],
+    ) -> Option<&'static str> {
         let ValueKind::Ident(w) = &self.value.kind else {
-            self.wrong(cx, &format!("a {what}"), Some(format!("{what}s: {}", allowed.join(", "))));
+            self.wrong(
+                cx,
+                &format!("a {what}"),
+                Some(format!("{what}s: {}", allowed.join(", "))),
+            );
             return None;
         };
         let found = allowed.iter().find(|a| **a == w.as_str()).copied();
@@ -310,7 +332,11 @@ impl<'a> At<'a> {
         match &self.value.kind {
             ValueKind::String(s) => Some(s),
             _ => {
-                self.wrong(cx, "a string", Some("write it in double quotes: \"...\"".into()));
+                self.wrong(
+                    cx,
+                    "a string",
+                    Some("write it in double quotes: \"...\"".into()),
+                );
                 None
             }
         }
@@ -357,7 +383,11 @@ impl<'a> At<'a> {
             return Some(d.vector());
         }
         if !matches!(self.value.kind, ValueKind::List { .. }) {
-            self.wrong(cx, "a direction", Some("write an axis such as `+z`, or a vector `[0, 1, 1]`".into()));
+            self.wrong(
+                cx,
+                "a direction",
+                Some("write an axis such as `+z`, or a vector `[0, 1, 1]`".into()),
+            );
             return None;
         }
         let v = self.vec3(cx, Dimension::None)?;
@@ -403,8 +433,23 @@ impl<'a> At<'a> {
                     });
                 }
                 Some(n) => {
-                    let key = allowed.iter().find(|a| **a == n.name).copied().unwrap_or("");
-                    if call.named.insert(key, At { file: self.file, key, value }).is_some() {
+                    let key = allowed
+                        .iter()
+                        .find(|a| **a == n.name)
+                        .copied()
+                        .unwrap_or("");
+                    if call
+                        .named
+                        .insert(
+                            key,
+                            At {
+                                file: self.file,
+                                key,
+                                value,
+                            },
+                        )
+                        .is_some()
+                    {
                         cx.err(CheckError::WrongValue {
                             at: self.loc_of(n.span),
                             expected: "each argument once".into(),
@@ -461,7 +506,11 @@ fn finite(cx: &mut Cx, at: &At<'_>, v: f64) -> Option<f64> {
     if v.is_finite() {
         Some(v)
     } else {
-        at.wrong(cx, "a finite number", Some("the number is too large".into()));
+        at.wrong(
+            cx,
+            "a finite number",
+            Some("the number is too large".into()),
+        );
         None
     }
 }

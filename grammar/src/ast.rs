@@ -152,7 +152,10 @@ pub enum ValueKind {
         unit: Option<UnitLit>,
     },
     /// `box(size: [1, 2, 3] mm)`, `stuck(screw1)`, `kind(screw)`.
-    Call { callee: Ident, args: Vec<Arg> },
+    Call {
+        callee: Ident,
+        args: Vec<Arg>,
+    },
 }
 
 /// A call argument, positional or `name: value`.

@@ -32,7 +32,8 @@ pub fn format(file: &SourceFile, text: &str) -> String {
         f.leading(item.span().start, "", blank);
         match item {
             Item::Import(i) => {
-                f.out.push_str(&format!("import {}", string_lit(&i.path.value)));
+                f.out
+                    .push_str(&format!("import {}", string_lit(&i.path.value)));
                 f.trailing(i.span.end);
             }
             Item::Decl(d) => f.decl(d),
@@ -127,6 +128,15 @@ impl Formatter<'_> {
         }
         // Comments before the closing brace stay inside the block.
         let close = Span::new(d.span.end as usize - 1, d.span.end as usize);
+        let comment_inside = self
+            .comments
+            .get(self.next_comment)
+            .is_some_and(|c| c.span.start < close.start);
+        if d.props.is_empty() && !comment_inside && self.out.ends_with('{') {
+            self.out.push('}');
+            self.trailing(close.end);
+            return;
+        }
         self.leading(close.start, INDENT, false);
         if self.out.ends_with(INDENT) {
             self.out.truncate(self.out.len() - INDENT.len());

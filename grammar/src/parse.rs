@@ -263,7 +263,8 @@ fn expected_items(e: &pest::error::Error<Rule>) -> Vec<String> {
     if let Some(attempts) = e.parse_attempts() {
         // Ranges (`a..z`) and built-ins print as such; they stand for rules named below.
         for tok in attempts.expected_tokens().iter().map(ToString::to_string) {
-            let literal = tok != "BUILTIN_RULE" && !(tok.chars().count() == 4 && tok.contains(".."));
+            let literal =
+                tok != "BUILTIN_RULE" && !(tok.chars().count() == 4 && tok.contains(".."));
             // Single characters that start names, strings and signed values are covered by
             // the rule names below ("a name", "a value") and only clutter the message.
             let covered = ["//", "_", "+", "-", "\""].contains(&tok.as_str());
@@ -280,11 +281,20 @@ fn expected_items(e: &pest::error::Error<Rule>) -> Vec<String> {
     }
     // Literal keyword alternatives of `decl_kind` read better as one description.
     if out.iter().any(|s| s == "`product`") {
-        out.retain(|s| !DeclKind::ALL.iter().any(|k| *s == format!("`{}`", k.keyword())));
+        out.retain(|s| {
+            !DeclKind::ALL
+                .iter()
+                .any(|k| *s == format!("`{}`", k.keyword()))
+        });
         out.push(DECLARATION.to_string());
     }
     let value_like = ["a number", "a string", "a name", "a direction", "`[`"];
-    if out.iter().filter(|s| value_like.contains(&s.as_str())).count() >= 3 {
+    if out
+        .iter()
+        .filter(|s| value_like.contains(&s.as_str()))
+        .count()
+        >= 3
+    {
         out.retain(|s| !value_like.contains(&s.as_str()));
         out.push("a value".to_string());
     }
@@ -353,9 +363,7 @@ fn hint_for(expected: &[String], found: Option<&str>, text: &str, pos: usize) ->
                 return Some(format!("did you mean `{k}`?"));
             }
         }
-        return Some(
-            "a file holds imports and declarations such as `part housing { ... }`".into(),
-        );
+        return Some("a file holds imports and declarations such as `part housing { ... }`".into());
     }
     if found.is_none() && expects("`}`") {
         return Some("a block opened with `{` is not closed: add `}`".into());
