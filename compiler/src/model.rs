@@ -364,3 +364,32 @@ pub struct ScenarioPrior {
     pub condition: ConditionRef,
     pub prior: f64,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scenario_priors_override_declared_ones() {
+        let cond = |name: &str, prior| Condition {
+            name: name.into(),
+            effect: Effect::Missing {
+                part: Ref::new(0, "a"),
+            },
+            prior,
+        };
+        let model = Model {
+            conditions: vec![cond("c0", 0.1), cond("c1", 0.0)],
+            scenarios: vec![Scenario {
+                name: "II".into(),
+                priors: vec![ScenarioPrior {
+                    condition: Ref::new(1, "c1"),
+                    prior: 0.4,
+                }],
+            }],
+            ..Model::default()
+        };
+        assert_eq!(model.priors(None), [0.1, 0.0]);
+        assert_eq!(model.priors(model.scenario("II")), [0.1, 0.4]);
+    }
+}

@@ -113,3 +113,26 @@ pub fn length_factor(text: &str) -> Option<f64> {
 pub fn length_unit_names() -> Vec<&'static str> {
     LENGTHS.iter().map(|x| x.0).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn units_convert_to_canonical() {
+        let u = |t| parse_unit(t).map(|u| (u.dimension, u.factor));
+        assert_eq!(u("cm"), Some((Dimension::Length, 10.0)));
+        assert_eq!(u("min"), Some((Dimension::Time, 60.0)));
+        assert_eq!(u("m/s"), Some((Dimension::Speed, 1000.0)));
+        assert_eq!(u("mm/min"), Some((Dimension::Speed, 1.0 / 60.0)));
+        assert_eq!(u("deg"), Some((Dimension::Angle, 1.0)));
+        assert!((parse_unit("rad").map_or(0.0, |u| u.factor) - 57.29577951308232).abs() < 1e-12);
+    }
+
+    #[test]
+    fn nonsense_units_are_unknown() {
+        for t in ["mmm", "s/mm", "deg/s", "", "mm/", "/s"] {
+            assert_eq!(parse_unit(t), None, "{t}");
+        }
+    }
+}
