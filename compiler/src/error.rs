@@ -155,6 +155,35 @@ pub enum CheckError {
         at: Loc,
         message: String,
     },
+    /// A mesh file that does not load; `at` is None when named on the command line.
+    BadMesh {
+        at: Option<Loc>,
+        part: String,
+        path: PathBuf,
+        reason: String,
+    },
+    /// Warning: the mesh has holes or edges shared by more than two triangles.
+    MeshNotClosed {
+        at: Option<Loc>,
+        part: String,
+        open_edges: usize,
+        non_manifold_edges: usize,
+    },
+    /// Warning: two parts overlap by more than the contact tolerance.
+    Interpenetration {
+        at: Option<Loc>,
+        other: Option<Loc>,
+        a: String,
+        b: String,
+        depth_mm: f64,
+        tolerance_mm: f64,
+    },
+    /// Warning: a part is ~1000x larger or smaller than the rest: a unit mistake.
+    SuspectUnits {
+        at: Option<Loc>,
+        part: String,
+        ratio: f64,
+    },
 }
 
 fn suggest(s: &Option<String>) -> Option<String> {
@@ -172,7 +201,13 @@ fn list(items: &[&str]) -> String {
 impl CheckError {
     /// Everything is an error but the few findings that leave the model usable.
     pub fn is_error(&self) -> bool {
-        !matches!(self, CheckError::ToolSeparatesNothing { .. })
+        !matches!(
+            self,
+            CheckError::ToolSeparatesNothing { .. }
+                | CheckError::MeshNotClosed { .. }
+                | CheckError::Interpenetration { .. }
+                | CheckError::SuspectUnits { .. }
+        )
     }
 
     pub fn diagnostic(&self) -> Diagnostic {
@@ -403,12 +438,52 @@ impl CheckError {
             )
             .at(*at, "unreachable target")
             .hint("add a non-destructive tool that separates it to a system, or widen a tool's `separates`"),
+            BadMesh { at, part, path, reason } => {
+                let d = Diagnostic::error("bad-mesh", format!("part `{part}`: mesh `{}` is {reason}", path.display()))
+                    .hint("export the part again as STL (ASCII or binary) or OBJ, with at least one closed solid");
+                located(d, at, "this mesh")
+            }
+            MeshNotClosed { at, part, open_edges, non_manifold_edges } => {
+                let d = Diagnostic::warning(
+                    "mesh-not-closed",
+                    format!("part `{part}`: the mesh is not a closed solid ({open_edges} open edge(s), {non_manifold_edges} non-manifold edge(s))"),
+                )
+                .hint("psi is computed on its surface, but parts inside it go unnoticed; export it as a closed solid");
+                located(d, at, "this mesh")
+            }
+            Interpenetration { at, other, a, b, depth_mm, tolerance_mm } => {
+                let d = Diagnostic::warning(
+                    "interpenetration",
+                    format!("parts `{a}` and `{b}` overlap by {depth_mm:.3} mm, more than the contact tolerance of {tolerance_mm} mm; they are treated as blocking each other in every direction"),
+                )
+                .hint(format!("model the hole the part sits in; if it is tessellation error, raise the tolerance above the overlap (e.g. `--tolerance {:.2}`)", (depth_mm * 1.3).max(tolerance_mm * 1.5)));
+                let d = located(d, at, format!("`{a}`"));
+                match other {
+                    Some(o) => d.also(*o, format!("`{b}`")),
+                    None => d,
+                }
+            }
+            SuspectUnits { at, part, ratio } => {
+                let d = Diagnostic::warning(
+                    "suspect-units",
+                    format!("part `{part}` is {ratio:.0} times the size of the other parts"),
+                )
+                .hint("check the mesh's `units:` (mm by default; m, cm and in are common in exports)");
+                located(d, at, "this part")
+            }
             ConditionOnPair { at, message } => {
                 Diagnostic::error("invalid-condition", message.clone())
                     .at(*at, "here")
                     .hint("a condition names a part, and optionally `with:` the part it is relative to")
             }
         }
+    }
+}
+
+fn located(d: Diagnostic, at: &Option<Loc>, label: impl Into<String>) -> Diagnostic {
+    match at {
+        Some(at) => d.at(*at, label),
+        None => d,
     }
 }
 

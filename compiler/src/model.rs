@@ -1,6 +1,7 @@
 //! The resolved model: every name bound, every quantity in canonical units
 //! (mm, s, mm/s, deg), every probability in [0, 1]. What geometry and graph building consume.
 
+use crate::source::Loc;
 use serde::{Serialize, Serializer};
 use std::marker::PhantomData;
 use std::path::PathBuf;
@@ -107,6 +108,9 @@ pub struct Part {
     pub tags: Vec<String>,
     /// The paper's r_value: the penalty for destroying the part, in seconds of robot time.
     pub value_s: f64,
+    /// Where its geometry is declared, for geometry diagnostics.
+    #[serde(skip)]
+    pub geometry_at: Loc,
 }
 
 /// A part's shape in its own frame; primitives are centred on the origin, axis along +z.

@@ -126,6 +126,11 @@ fn part(
             "shape", "mesh", "object", "units", "at", "rotate", "kind", "tags", "value",
         ],
     );
+    let geometry_at = p.loc(
+        p.get("mesh")
+            .or(p.get("shape"))
+            .map_or(d.name.span, |g| g.value.span),
+    );
     let geometry = match (p.get("shape"), p.get("mesh")) {
         (Some(s), None) => {
             for key in ["object", "units"] {
@@ -193,6 +198,7 @@ fn part(
         kind: kind?,
         tags: tags?,
         value_s: value_s?,
+        geometry_at,
     })
 }
 

@@ -27,6 +27,38 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Format::Human)]
         format: Format,
     },
+    /// Free directions of every part of an assembly given as meshes alone (no .dsm file).
+    Analyze {
+        /// STL or OBJ files; each file is a part named by its stem, each object of a
+        /// multi-object OBJ a part named by the object.
+        meshes: Vec<PathBuf>,
+        /// One OBJ file holding the whole assembly, one part per object.
+        #[arg(long)]
+        assembly: Option<PathBuf>,
+        /// The meshes' length unit.
+        #[arg(long, default_value = "mm")]
+        units: String,
+        #[command(flatten)]
+        geometry: GeometryArgs,
+        /// Print the documented JSON (docs/analyze.md) instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// psi_ij(theta, phi) between two parts of a product, or part i's removability.
+    Psi {
+        file: PathBuf,
+        part_i: String,
+        /// Without it: part i against every other part (the removability map).
+        part_j: Option<String>,
+        /// Write the map as SVG (like the paper's Fig. 3).
+        #[arg(long)]
+        svg: Option<PathBuf>,
+        #[command(flatten)]
+        geometry: GeometryArgs,
+        /// Recompute even when the cache (.dsm-cache beside the file) holds the result.
+        #[arg(long)]
+        no_cache: bool,
+    },
     /// Rewrite files in the canonical layout.
     Fmt {
         #[arg(required = true)]
@@ -37,17 +69,67 @@ enum Command {
     },
 }
 
+/// Options of every command that computes psi.
+#[derive(clap::Args)]
+struct GeometryArgs {
+    /// Directions sampled on the sphere, on top of the axes and geometry-derived ones.
+    #[arg(long, default_value_t = 2048)]
+    directions: usize,
+    /// Contact tolerance in mm: gaps and interferences below it count as touching.
+    #[arg(long, default_value_t = 0.1)]
+    tolerance: f64,
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum Format {
     Human,
     Json,
 }
 
+impl GeometryArgs {
+    fn options(&self) -> dsm_compiler::geometry::psi::Options {
+        dsm_compiler::geometry::psi::Options {
+            sampled: self.directions,
+            tolerance_mm: self.tolerance,
+        }
+    }
+}
+
+mod geometry_cmd;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Check { file, format } => check(&file, format),
         Command::Fmt { files, check } => fmt(&files, check),
+        Command::Analyze {
+            meshes,
+            assembly,
+            units,
+            geometry,
+            json,
+        } => geometry_cmd::analyze(
+            &meshes,
+            assembly.as_deref(),
+            &units,
+            geometry.options(),
+            json,
+        ),
+        Command::Psi {
+            file,
+            part_i,
+            part_j,
+            svg,
+            geometry,
+            no_cache,
+        } => geometry_cmd::psi(
+            &file,
+            &part_i,
+            part_j.as_deref(),
+            svg.as_deref(),
+            geometry.options(),
+            !no_cache,
+        ),
     }
 }
 
@@ -160,7 +242,7 @@ impl FmtError {
 
 /// Writes through a temporary file in the same folder and renames it over the target, so
 /// an interrupted write never leaves a half-written file.
-fn write_atomic(path: &Path, contents: &str) -> std::io::Result<()> {
+pub(crate) fn write_atomic(path: &Path, contents: &str) -> std::io::Result<()> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())

@@ -1,0 +1,178 @@
+//! From the resolved model, or from mesh files alone, to the solids psi is computed on:
+//! meshes loaded once per file, primitives tessellated, everything placed in the product
+//! frame in mm, with the defects a user should hear about.
+
+use super::features::cylinder_axes;
+use super::mesh::{Mesh, MeshError, V3, rotation};
+use super::psi::Solid;
+use crate::error::CheckError;
+use crate::model::{Geometry, MeshFormat, Model, Placement};
+use crate::source::{Loc, Provider};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Tessellation chord error of primitives, mm.
+pub const CHORD_MM: f64 = 0.01;
+
+/// A mesh to load: a file, maybe one object of it, its scale, where it sits.
+pub struct MeshSpec<'a> {
+    pub name: String,
+    pub path: &'a Path,
+    pub format: MeshFormat,
+    pub object: Option<&'a str>,
+    pub scale_to_mm: f64,
+    pub placement: &'a Placement,
+    pub at: Option<Loc>,
+}
+
+/// Reads mesh files at most once each.
+pub struct MeshCache<'p> {
+    provider: &'p dyn Provider,
+    files: BTreeMap<PathBuf, Result<Vec<u8>, String>>,
+}
+
+impl<'p> MeshCache<'p> {
+    pub fn new(provider: &'p dyn Provider) -> Self {
+        MeshCache {
+            provider,
+            files: BTreeMap::new(),
+        }
+    }
+
+    fn bytes(&mut self, path: &Path) -> Result<&[u8], String> {
+        let provider = self.provider;
+        let entry = self.files.entry(path.to_path_buf()).or_insert_with(|| {
+            provider
+                .read_bytes(path)
+                .map_err(|e| format!("unreadable ({e})"))
+        });
+        entry.as_deref().map_err(Clone::clone)
+    }
+
+    /// Loads, welds, scales and places one mesh; its own warnings go to `warnings`.
+    pub fn solid(
+        &mut self,
+        spec: &MeshSpec<'_>,
+        warnings: &mut Vec<CheckError>,
+    ) -> Result<Solid, CheckError> {
+        let bad = |reason: String| CheckError::BadMesh {
+            at: spec.at,
+            part: spec.name.clone(),
+            path: spec.path.to_path_buf(),
+            reason,
+        };
+        let bytes = self.bytes(spec.path).map_err(bad)?;
+        let mesh = match spec.format {
+            MeshFormat::Stl => Mesh::from_stl(bytes),
+            MeshFormat::Obj => std::str::from_utf8(bytes)
+                .map_err(|_| MeshError::Obj("not UTF-8 text".into()))
+                .and_then(|t| Mesh::from_obj(t, spec.object)),
+        }
+        .map_err(|e| bad(e.to_string()))?;
+        let mesh = weld(mesh).scaled(spec.scale_to_mm).placed(spec.placement);
+        if mesh.triangles.is_empty() {
+            return Err(bad(MeshError::Empty.to_string()));
+        }
+        let topo = mesh.topology();
+        if !topo.is_closed() {
+            warnings.push(CheckError::MeshNotClosed {
+                at: spec.at,
+                part: spec.name.clone(),
+                open_edges: topo.open_edges,
+                non_manifold_edges: topo.non_manifold_edges,
+            });
+        }
+        let axes = cylinder_axes(&mesh);
+        Ok(Solid {
+            name: spec.name.clone(),
+            mesh,
+            axes,
+        })
+    }
+}
+
+/// Welds coincident corners (STL keeps every triangle apart) at a size-relative epsilon.
+fn weld(mesh: Mesh) -> Mesh {
+    let (lo, hi) = mesh.aabb();
+    let size = (hi - lo).norm();
+    mesh.weld((size * 1e-7).max(1e-9))
+}
+
+/// The solids of a product, in the model's part order.
+pub fn solids(model: &Model, provider: &dyn Provider) -> (Vec<Solid>, Vec<CheckError>) {
+    let mut cache = MeshCache::new(provider);
+    let mut out = vec![];
+    let mut problems = vec![];
+    for part in &model.parts {
+        let solid = match &part.geometry {
+            Geometry::Mesh {
+                path,
+                format,
+                object,
+                scale_to_mm,
+            } => cache.solid(
+                &MeshSpec {
+                    name: part.name.clone(),
+                    path,
+                    format: *format,
+                    object: object.as_deref(),
+                    scale_to_mm: *scale_to_mm,
+                    placement: &part.placement,
+                    at: Some(part.geometry_at),
+                },
+                &mut problems,
+            ),
+            primitive => Ok(primitive_solid(&part.name, primitive, &part.placement)),
+        };
+        match solid {
+            Ok(s) => out.push(s),
+            Err(e) => problems.push(e),
+        }
+    }
+    let locs: Vec<Option<Loc>> = model.parts.iter().map(|p| Some(p.geometry_at)).collect();
+    if out.len() == model.parts.len() {
+        problems.extend(suspect_units(&out, &locs));
+    }
+    (out, problems)
+}
+
+fn primitive_solid(name: &str, g: &Geometry, placement: &Placement) -> Solid {
+    let mesh = Mesh::primitive(g, CHORD_MM)
+        .unwrap_or_default()
+        .placed(placement);
+    let axes = match g {
+        Geometry::Cylinder { .. } | Geometry::Tube { .. } => vec![rotation(placement) * V3::z()],
+        _ => vec![],
+    };
+    Solid {
+        name: name.to_string(),
+        mesh,
+        axes,
+    }
+}
+
+/// Parts about 1000 times larger or smaller than the median part: a file in m among mm.
+pub fn suspect_units(solids: &[Solid], locs: &[Option<Loc>]) -> Vec<CheckError> {
+    if solids.len() < 3 {
+        return vec![];
+    }
+    let size = |s: &Solid| {
+        let (lo, hi) = s.mesh.aabb();
+        (hi - lo).norm().max(1e-12)
+    };
+    let mut sizes: Vec<f64> = solids.iter().map(size).collect();
+    sizes.sort_by(f64::total_cmp);
+    let median = sizes[sizes.len() / 2];
+    solids
+        .iter()
+        .zip(locs)
+        .filter_map(|(s, at)| {
+            let ratio = size(s) / median;
+            (!(1.0 / 200.0..=200.0).contains(&ratio)).then(|| CheckError::SuspectUnits {
+                at: *at,
+                part: s.name.clone(),
+                ratio: if ratio > 1.0 { ratio } else { 1.0 / ratio },
+            })
+        })
+        .collect()
+}

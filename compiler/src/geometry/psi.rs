@@ -1,0 +1,401 @@
+//! The free-direction relation psi_ij(d) of the paper (Sec. IV.1): 1 when part i can
+//! translate along d to infinity without colliding with part j.
+//!
+//! Method: the moving part is eroded by the contact tolerance (every face moved inwards by
+//! `tolerance`, see `Mesh::eroded`) and shape-cast with parry against the fixed part along d.
+//! Touching faces then block motion into each other (the eroded part meets the face after
+//! `tolerance`) but not along or away from each other, and coaxial fits whose tessellation
+//! interferes by less than the tolerance come out free along their axis. Triangle-triangle
+//! casts are exact continuous collision, so edge-edge contacts need no surface sampling.
+//! Parts that still overlap after erosion, or sit inside each other's solid, are
+//! interpenetrating: blocked in every direction, and reported with their depth.
+
+use super::directions::{Directions, Origin};
+use super::mesh::{Mesh, V3};
+use parry3d::math::{Isometry, Point, Vector};
+use parry3d::query::{PointQuery, ShapeCastOptions};
+use parry3d::shape::{TriMesh, TriMeshFlags};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// A part ready for analysis: its mesh in the product frame (mm) and the axes of its
+/// cylindrical features.
+pub struct Solid {
+    pub name: String,
+    pub mesh: Mesh,
+    pub axes: Vec<V3>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Options {
+    /// Fibonacci directions on top of the axes and the derived ones.
+    pub sampled: usize,
+    /// Contact tolerance in mm: gaps and interferences below it count as touching.
+    pub tolerance_mm: f64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            sampled: 2048,
+            tolerance_mm: 0.1,
+        }
+    }
+}
+
+/// A set of directions, one bit each.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Bits(pub Vec<u64>);
+
+impl Bits {
+    pub fn new(n: usize, value: bool) -> Bits {
+        let mut b = Bits(vec![if value { u64::MAX } else { 0 }; n.div_ceil(64)]);
+        b.trim(n);
+        b
+    }
+    fn trim(&mut self, n: usize) {
+        if !n.is_multiple_of(64) {
+            if let Some(last) = self.0.last_mut() {
+                *last &= (1u64 << (n % 64)) - 1;
+            }
+        }
+    }
+    pub fn get(&self, k: usize) -> bool {
+        self.0[k / 64] >> (k % 64) & 1 == 1
+    }
+    pub fn set(&mut self, k: usize, v: bool) {
+        if v {
+            self.0[k / 64] |= 1 << (k % 64);
+        } else {
+            self.0[k / 64] &= !(1 << (k % 64));
+        }
+    }
+    pub fn and(&mut self, o: &Bits) {
+        self.0.iter_mut().zip(&o.0).for_each(|(a, b)| *a &= b);
+    }
+    pub fn any(&self) -> bool {
+        self.0.iter().any(|w| *w != 0)
+    }
+    pub fn count(&self) -> usize {
+        self.0.iter().map(|w| w.count_ones() as usize).sum()
+    }
+    pub fn ones(&self) -> impl Iterator<Item = usize> + '_ {
+        self.0.iter().enumerate().flat_map(|(w, bits)| {
+            (0..64)
+                .filter(move |b| bits >> b & 1 == 1)
+                .map(move |b| w * 64 + b)
+        })
+    }
+}
+
+/// Two parts overlapping by more than the tolerance.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Interference {
+    pub a: usize,
+    pub b: usize,
+    /// Deepest vertex of one part inside the other's solid, mm (0 when only surfaces cross).
+    pub depth_mm: f64,
+}
+
+/// The result of analysing an assembly.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Analysis {
+    pub names: Vec<String>,
+    pub directions: Directions,
+    pub tolerance_mm: f64,
+    /// psi[i * n + j]: the directions along which i is free against j (all for i == j).
+    pub psi: Vec<Bits>,
+    /// The liaison graph: pairs (i < j) in contact or interpenetrating.
+    pub contacts: Vec<(usize, usize)>,
+    pub interferences: Vec<Interference>,
+}
+
+struct Prepared {
+    moving: TriMesh,
+    fixed: TriMesh,
+    closed: bool,
+    lo: V3,
+    hi: V3,
+}
+
+fn to_parry(m: &Mesh, oriented: bool) -> Option<TriMesh> {
+    let vertices = m
+        .vertices
+        .iter()
+        .map(|v| Point::new(v.x as f32, v.y as f32, v.z as f32))
+        .collect();
+    let flags = if oriented {
+        TriMeshFlags::ORIENTED | TriMeshFlags::HALF_EDGE_TOPOLOGY
+    } else {
+        TriMeshFlags::empty()
+    };
+    TriMesh::with_flags(vertices, m.triangles.clone(), flags)
+        .or_else(|_| {
+            TriMesh::with_flags(
+                m.vertices
+                    .iter()
+                    .map(|v| Point::new(v.x as f32, v.y as f32, v.z as f32))
+                    .collect(),
+                m.triangles.clone(),
+                TriMeshFlags::empty(),
+            )
+        })
+        .ok()
+}
+
+fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
+    let closed = s.mesh.topology().is_closed();
+    let mesh = if closed && s.mesh.volume() < 0.0 {
+        s.mesh.clone().flipped()
+    } else {
+        s.mesh.clone()
+    };
+    let (lo, hi) = mesh.aabb();
+    Some(Prepared {
+        moving: to_parry(&mesh.eroded(tolerance), false)?,
+        fixed: to_parry(&mesh, closed)?,
+        closed,
+        lo,
+        hi,
+    })
+}
+
+fn p(v: &V3) -> Point<f32> {
+    Point::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+/// Computes psi for every ordered pair of `solids` on a direction set derived from them.
+/// `progress` is called once per ordered pair done. Results do not depend on thread count.
+pub fn analyze(
+    solids: &[Solid],
+    opts: Options,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Analysis, String> {
+    let tol = opts.tolerance_mm;
+    let prepared: Vec<Prepared> = solids
+        .par_iter()
+        .map(|s| {
+            prepare(s, tol).ok_or_else(|| format!("part `{}`: its mesh cannot be indexed", s.name))
+        })
+        .collect::<Result<_, _>>()?;
+    let n = solids.len();
+    let near = |i: usize, j: usize| {
+        let (a, b) = (&prepared[i], &prepared[j]);
+        (0..3).all(|k| a.lo[k] <= b.hi[k] + 2.0 * tol && b.lo[k] <= a.hi[k] + 2.0 * tol)
+    };
+    let pairs: Vec<(usize, usize)> = (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .filter(|&(i, j)| near(i, j))
+        .collect();
+    let touch: Vec<Touch> = pairs
+        .par_iter()
+        .map(|&(i, j)| touching(solids, &prepared, i, j, tol))
+        .collect();
+
+    let mut derived: Vec<(V3, Origin)> = solids
+        .iter()
+        .flat_map(|s| s.axes.iter().map(|a| (*a, Origin::Feature)))
+        .collect();
+    derived.extend(
+        touch
+            .iter()
+            .flat_map(|t| t.normals.iter().map(|n| (*n, Origin::Contact))),
+    );
+    let directions = Directions::build(&derived, opts.sampled);
+
+    let mut blocked_all = vec![false; n * n];
+    let mut contacts = vec![];
+    let mut interferences = vec![];
+    for (&(i, j), t) in pairs.iter().zip(&touch) {
+        if t.contact || t.interference.is_some() {
+            contacts.push((i, j));
+        }
+        if let Some(depth_mm) = t.interference {
+            interferences.push(Interference {
+                a: i,
+                b: j,
+                depth_mm,
+            });
+            blocked_all[i * n + j] = true;
+            blocked_all[j * n + i] = true;
+        }
+    }
+    let (lo, hi) = prepared.iter().fold(
+        (V3::repeat(f64::INFINITY), V3::repeat(f64::NEG_INFINITY)),
+        |(lo, hi), q| (lo.inf(&q.lo), hi.sup(&q.hi)),
+    );
+    let reach = (hi - lo).norm() * 2.0 + 10.0 * tol + 1.0;
+    let ordered: Vec<(usize, usize)> = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).collect();
+    let psi = ordered
+        .par_iter()
+        .map(|&(i, j)| {
+            let bits = if i == j {
+                Bits::new(directions.len(), true)
+            } else if blocked_all[i * n + j] {
+                Bits::new(directions.len(), false)
+            } else {
+                free_set(&prepared[i], &prepared[j], &directions, reach, tol)
+            };
+            progress();
+            bits
+        })
+        .collect();
+    Ok(Analysis {
+        names: solids.iter().map(|s| s.name.clone()).collect(),
+        directions,
+        tolerance_mm: tol,
+        psi,
+        contacts,
+        interferences,
+    })
+}
+
+/// The directions along which `a` (eroded) can leave without hitting `b`.
+fn free_set(a: &Prepared, b: &Prepared, dirs: &Directions, reach: f64, tol: f64) -> Bits {
+    let mut bits = Bits::new(dirs.len(), true);
+    let id = Isometry::identity();
+    let step = 3.0 * tol;
+    let opts = ShapeCastOptions {
+        max_time_of_impact: reach as f32,
+        target_distance: 0.0,
+        stop_at_penetration: true,
+        compute_impact_geometry_on_penetration: false,
+    };
+    for k in 0..dirs.len() {
+        let d = dirs.get(k);
+        if !swept_boxes_meet(a, b, &d) {
+            continue;
+        }
+        let vel = Vector::new(d.x as f32, d.y as f32, d.z as f32);
+        // Most blocked directions run straight into a contact: a short step already
+        // overlaps, and a static test is far cheaper than a cast.
+        let stepped = Isometry::translation(
+            vel.x * step as f32,
+            vel.y * step as f32,
+            vel.z * step as f32,
+        );
+        if parry3d::query::intersection_test(&stepped, &a.moving, &id, &b.fixed).unwrap_or(true) {
+            bits.set(k, false);
+            continue;
+        }
+        let hit = parry3d::query::cast_shapes(
+            &id,
+            &vel,
+            &a.moving,
+            &id,
+            &Vector::zeros(),
+            &b.fixed,
+            opts,
+        );
+        // An unsupported query cannot happen for two meshes; count it as blocked to be safe.
+        if !matches!(hit, Ok(None)) {
+            bits.set(k, false);
+        }
+    }
+    bits
+}
+
+/// Whether a's bounding box, swept along d, meets b's (a cheap test before casting).
+fn swept_boxes_meet(a: &Prepared, b: &Prepared, d: &V3) -> bool {
+    // The ray from a's centre against b's box grown by a's half extents.
+    let c = (a.lo + a.hi) / 2.0;
+    let h = (a.hi - a.lo) / 2.0;
+    let (lo, hi) = (b.lo - h, b.hi + h);
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for k in 0..3 {
+        if d[k].abs() < 1e-15 {
+            if c[k] < lo[k] || c[k] > hi[k] {
+                return false;
+            }
+        } else {
+            let (mut ta, mut tb) = ((lo[k] - c[k]) / d[k], (hi[k] - c[k]) / d[k]);
+            if ta > tb {
+                std::mem::swap(&mut ta, &mut tb);
+            }
+            t0 = t0.max(ta);
+            t1 = t1.min(tb);
+            if t0 > t1 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// Contact faces within this angle form one contact normal.
+const GROUP_COS: f64 = 0.9994; // 2 degrees
+/// A contact normal must carry this share of the pair's contact area.
+const MIN_CONTACT_SHARE: f64 = 0.1;
+const MAX_CONTACT_NORMALS: usize = 8;
+
+struct Touch {
+    contact: bool,
+    interference: Option<f64>,
+    normals: Vec<V3>,
+}
+
+/// Contact, interpenetration and contact normals of a nearby pair.
+fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -> Touch {
+    let id = Isometry::identity();
+    let overlaps = |a: usize, b: usize| {
+        parry3d::query::intersection_test(&id, &prep[a].moving, &id, &prep[b].fixed).unwrap_or(true)
+    };
+    let depth = |a: usize, b: usize| -> f64 {
+        if !prep[b].closed {
+            return 0.0;
+        }
+        solids[a]
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| {
+                // `contains_point` uses the pseudo-normals; a boundary projection gives the depth.
+                if !prep[b].fixed.contains_point(&id, &p(v)) {
+                    return 0.0;
+                }
+                let proj = prep[b].fixed.project_point(&id, &p(v), false);
+                (proj.point - p(v)).norm() as f64
+            })
+            .fold(0.0, f64::max)
+    };
+    let deepest = depth(i, j).max(depth(j, i));
+    let interference = (overlaps(i, j) || overlaps(j, i) || deepest > tol).then_some(deepest);
+    let mut normals = vec![];
+    let mut contact = false;
+    for (a, b) in [(i, j), (j, i)] {
+        let m = &solids[a].mesh;
+        // Contact faces grouped by normal, with their area.
+        let mut groups: Vec<(V3, f64)> = vec![];
+        for t in &m.triangles {
+            let [x, y, z] = t.map(|k| m.vertices[k as usize]);
+            let near = [x, y, z, (x + y + z) / 3.0].iter().any(|q| {
+                let proj = prep[b].fixed.project_point(&id, &p(q), false);
+                ((proj.point - p(q)).norm() as f64) < 2.0 * tol
+            });
+            if !near {
+                continue;
+            }
+            contact = true;
+            let area = (y - x).cross(&(z - x)).norm() / 2.0;
+            let n = m.normal(*t);
+            if n == V3::zeros() {
+                continue;
+            }
+            match groups.iter_mut().find(|(g, _)| g.dot(&n) > GROUP_COS) {
+                Some((_, total)) => *total += area,
+                None => groups.push((n, area)),
+            }
+        }
+        // Planar contacts matter; the many small facets of a tessellated cylinder do not
+        // (its axis comes from the feature detection instead).
+        let total: f64 = groups.iter().map(|g| g.1).sum();
+        groups.retain(|g| g.1 >= MIN_CONTACT_SHARE * total);
+        groups.sort_by(|x, y| y.1.total_cmp(&x.1));
+        normals.extend(groups.into_iter().take(MAX_CONTACT_NORMALS).map(|g| g.0));
+    }
+    Touch {
+        contact,
+        interference,
+        normals,
+    }
+}
