@@ -390,3 +390,38 @@ fn results_do_not_depend_on_the_thread_count() {
     assert_eq!(one.psi, two.psi);
     assert_eq!(one.directions.vectors, two.directions.vectors);
 }
+
+#[test]
+fn the_shortcuts_never_change_an_answer() {
+    use dsm_compiler::geometry::psi::analyze_unaccelerated;
+    let opts = Options {
+        sampled: 48,
+        tolerance_mm: 0.1,
+    };
+    for solids in [lid_with_screws(), peg_in_hole(false, 5.0), stacked_boxes()] {
+        assert_eq!(
+            run(&solids, opts).psi,
+            analyze_unaccelerated(&solids, opts).expect("analysis").psi
+        );
+    }
+    for product in ["motor_one_lid", "motor_two_lids", "angle_grinder"] {
+        let (solids, _) = dsm_compiler::geometry::assemble::solids(
+            &example_model(product),
+            &dsm_compiler::source::FsProvider,
+        );
+        assert_eq!(
+            run(&solids, opts).psi,
+            analyze_unaccelerated(&solids, opts).expect("analysis").psi,
+            "on {product}'s meshes"
+        );
+    }
+}
+
+fn example_model(name: &str) -> dsm_compiler::model::Model {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../examples/{name}.dsm"));
+    let checked = dsm_compiler::check(&path, &dsm_compiler::source::FsProvider);
+    checked
+        .model
+        .unwrap_or_else(|| panic!("{name} checks: {:?}", checked.errors))
+}

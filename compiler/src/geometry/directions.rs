@@ -26,7 +26,7 @@ pub struct Directions {
 }
 
 /// Two directions closer than this (radians) are one.
-const SAME: f64 = 1e-4;
+const SAME: f64 = 1e-3;
 
 pub const AXIS_NAMES: [&str; 6] = ["+x", "-x", "+y", "-y", "+z", "-z"];
 

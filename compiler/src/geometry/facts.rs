@@ -34,24 +34,39 @@ impl Analysis {
     }
 
     /// The pull direction for `i`: of its free directions, the one farthest from any
-    /// blocked direction (most clearance for an imprecise robot); ties go to the lower index,
-    /// so axes win. `None` when the part cannot leave.
+    /// blocked direction (most clearance for an imprecise robot). Within one sampling step of
+    /// that best clearance an axis or geometry-derived direction is preferred, so a thin
+    /// free band around a peg's axis pulls along the axis itself. `None`: it cannot leave.
     pub fn best_pull(&self, i: usize, present: &[bool]) -> Option<usize> {
         let free = self.removable(i, present);
         let blocked: Vec<V3> = (0..self.directions.len())
             .filter(|&k| !free.get(k))
             .map(|k| self.directions.get(k))
             .collect();
-        let mut best: Option<(usize, f64)> = None;
-        for k in free.ones() {
+        // The angle to the nearest blocked direction.
+        let clearance = |k: usize| {
             let d = self.directions.get(k);
-            let clearance = blocked.iter().map(|b| b.dot(&d)).fold(-1.0, f64::max);
-            // A smaller largest cosine is a larger angle to the nearest blocked direction.
-            if best.is_none_or(|(_, c)| clearance < c - 1e-12) {
-                best = Some((k, clearance));
-            }
-        }
-        best.map(|(k, _)| k)
+            blocked
+                .iter()
+                .map(|b| b.dot(&d))
+                .fold(-1.0f64, f64::max)
+                .clamp(-1.0, 1.0)
+                .acos()
+        };
+        let scored: Vec<(usize, f64)> = free.ones().map(|k| (k, clearance(k))).collect();
+        let best = scored.iter().map(|s| s.1).fold(f64::NEG_INFINITY, f64::max);
+        let step = (4.0 * std::f64::consts::PI / self.directions.len().max(1) as f64).sqrt();
+        let rank = |k: usize| self.directions.origins[k] as u8;
+        scored
+            .iter()
+            .filter(|(_, c)| *c >= best - step)
+            .min_by(|a, b| {
+                rank(a.0)
+                    .cmp(&rank(b.0))
+                    .then(b.1.total_cmp(&a.1))
+                    .then(a.0.cmp(&b.0))
+            })
+            .map(|(k, _)| *k)
     }
 
     /// The parts that block `i` along direction `k`.

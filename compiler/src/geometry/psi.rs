@@ -13,7 +13,7 @@
 use super::directions::{Directions, Origin};
 use super::mesh::{Mesh, V3};
 use parry3d::math::{Isometry, Point, Vector};
-use parry3d::query::{PointQuery, ShapeCastOptions};
+use parry3d::query::{PointQuery, RayCast, ShapeCastOptions};
 use parry3d::shape::{TriMesh, TriMeshFlags};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -111,8 +111,15 @@ pub struct Analysis {
 }
 
 struct Prepared {
+    /// Outward-facing, as the contact samples need.
+    mesh: Mesh,
     moving: TriMesh,
     fixed: TriMesh,
+    /// Bounding sphere (centre, radius): a sweep that misses it misses the part.
+    sphere: (V3, f64),
+    /// Vertices of the moving and the fixed shape, in an order that spreads over the part.
+    moving_points: Vec<Point<f32>>,
+    fixed_points: Vec<Point<f32>>,
     closed: bool,
     lo: V3,
     hi: V3,
@@ -151,13 +158,28 @@ fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
         s.mesh.clone()
     };
     let (lo, hi) = mesh.aabb();
+    let eroded = mesh.eroded(tolerance);
     Some(Prepared {
-        moving: to_parry(&mesh.eroded(tolerance), false)?,
+        moving: to_parry(&eroded, false)?,
         fixed: to_parry(&mesh, closed)?,
+        sphere: bounding_sphere(&mesh),
+        moving_points: spread(&eroded),
+        fixed_points: spread(&mesh),
+        mesh,
         closed,
         lo,
         hi,
     })
+}
+
+/// The vertices in a strided order, so the first few already cover the whole part.
+fn spread(m: &Mesh) -> Vec<Point<f32>> {
+    let n = m.vertices.len();
+    let stride = (n as f64).sqrt().ceil().max(1.0) as usize;
+    (0..stride)
+        .flat_map(|s| (s..n).step_by(stride))
+        .map(|i| p(&m.vertices[i]))
+        .collect()
 }
 
 fn p(v: &V3) -> Point<f32> {
@@ -170,6 +192,21 @@ pub fn analyze(
     solids: &[Solid],
     opts: Options,
     progress: &(dyn Fn() + Sync),
+) -> Result<Analysis, String> {
+    analyze_with(solids, opts, progress, true)
+}
+
+/// The same analysis with every shortcut off: each direction decided by a full shape cast.
+/// Slow; it exists so tests can check that the shortcuts never change an answer.
+pub fn analyze_unaccelerated(solids: &[Solid], opts: Options) -> Result<Analysis, String> {
+    analyze_with(solids, opts, &|| {}, false)
+}
+
+fn analyze_with(
+    solids: &[Solid],
+    opts: Options,
+    progress: &(dyn Fn() + Sync),
+    shortcuts: bool,
 ) -> Result<Analysis, String> {
     let tol = opts.tolerance_mm;
     let prepared: Vec<Prepared> = solids
@@ -203,6 +240,11 @@ pub fn analyze(
     );
     let directions = Directions::build(&derived, opts.sampled);
 
+    let mut samples: std::collections::BTreeMap<(usize, usize), Vec<Sample>> = Default::default();
+    for (&(i, j), t) in pairs.iter().zip(&touch) {
+        samples.insert((i, j), t.samples[0].clone());
+        samples.insert((j, i), t.samples[1].clone());
+    }
     let mut blocked_all = vec![false; n * n];
     let mut contacts = vec![];
     let mut interferences = vec![];
@@ -234,7 +276,18 @@ pub fn analyze(
             } else if blocked_all[i * n + j] {
                 Bits::new(directions.len(), false)
             } else {
-                free_set(&prepared[i], &prepared[j], &directions, reach, tol)
+                let samples = samples.get(&(i, j)).map_or(&[][..], Vec::as_slice);
+                free_set(
+                    &Pair {
+                        a: &prepared[i],
+                        b: &prepared[j],
+                        samples,
+                        shortcuts,
+                    },
+                    &directions,
+                    reach,
+                    tol,
+                )
             };
             progress();
             bits
@@ -250,49 +303,113 @@ pub fn analyze(
     })
 }
 
-/// The directions along which `a` (eroded) can leave without hitting `b`.
-fn free_set(a: &Prepared, b: &Prepared, dirs: &Directions, reach: f64, tol: f64) -> Bits {
+/// An ordered pair to decide: `a` moves (eroded), `b` stays.
+struct Pair<'a> {
+    a: &'a Prepared,
+    b: &'a Prepared,
+    samples: &'a [Sample],
+    /// Off, every direction goes to the exact cast (for validation).
+    shortcuts: bool,
+}
+
+/// The directions along which `a` can leave without hitting `b`.
+fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
+    let (a, b) = (pair.a, pair.b);
     let mut bits = Bits::new(dirs.len(), true);
     let id = Isometry::identity();
-    let step = 3.0 * tol;
-    let opts = ShapeCastOptions {
+    let opts = cast_options(reach);
+    for k in 0..dirs.len() {
+        let d = dirs.get(k);
+        let vel = Vector::new(d.x as f32, d.y as f32, d.z as f32);
+        let verdict = if pair.shortcuts {
+            quick_verdict(pair, &d, &vel, reach, tol)
+        } else {
+            None
+        };
+        let free = verdict.unwrap_or_else(|| {
+            let hit = parry3d::query::cast_shapes(
+                &id,
+                &vel,
+                &a.moving,
+                &id,
+                &Vector::zeros(),
+                &b.fixed,
+                opts,
+            );
+            // An unsupported query cannot happen for two meshes; count it as blocked to be safe.
+            matches!(hit, Ok(None))
+        });
+        bits.set(k, free);
+    }
+    bits
+}
+
+fn cast_options(reach: f64) -> ShapeCastOptions {
+    ShapeCastOptions {
         max_time_of_impact: reach as f32,
         target_distance: 0.0,
         stop_at_penetration: true,
         compute_impact_geometry_on_penetration: false,
-    };
-    for k in 0..dirs.len() {
-        let d = dirs.get(k);
-        if !swept_boxes_meet(a, b, &d) {
-            continue;
-        }
-        let vel = Vector::new(d.x as f32, d.y as f32, d.z as f32);
-        // Most blocked directions run straight into a contact: a short step already
-        // overlaps, and a static test is far cheaper than a cast.
-        let stepped = Isometry::translation(
-            vel.x * step as f32,
-            vel.y * step as f32,
-            vel.z * step as f32,
-        );
-        if parry3d::query::intersection_test(&stepped, &a.moving, &id, &b.fixed).unwrap_or(true) {
-            bits.set(k, false);
-            continue;
-        }
-        let hit = parry3d::query::cast_shapes(
-            &id,
-            &vel,
-            &a.moving,
-            &id,
-            &Vector::zeros(),
-            &b.fixed,
-            opts,
-        );
-        // An unsupported query cannot happen for two meshes; count it as blocked to be safe.
-        if !matches!(hit, Ok(None)) {
-            bits.set(k, false);
-        }
     }
-    bits
+}
+
+/// The cheap tests, each sound on its own, most decisive first: `Some(free)` when one of
+/// them decides the direction, `None` when only the exact cast can.
+fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f64) -> Option<bool> {
+    let (a, b) = (pair.a, pair.b);
+    let id = Isometry::identity();
+    if !swept_boxes_meet(a, b, d) {
+        return Some(true);
+    }
+    // Straight into a face the parts share.
+    if pair.samples.iter().any(|s| d.dot(&s.normal) < -s.min_cos) {
+        return Some(false);
+    }
+    // Bounding spheres that never meet: the parts cannot either. (Convex hulls would prune
+    // more, but parry's convex-convex queries miss containment; spheres are exact.)
+    if !swept_spheres_meet(a.sphere, b.sphere, d) {
+        return Some(true);
+    }
+    // Into a contact after a short step: a static overlap test is far cheaper than a cast.
+    let step = (3.0 * tol) as f32;
+    let moved = Isometry::translation(vel.x * step, vel.y * step, vel.z * step);
+    if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.fixed).unwrap_or(true) {
+        return Some(false);
+    }
+    // A vertex of one part running into the other's surface; rays are cheap and usually
+    // find it within the first few (spread) vertices.
+    let ray_hits = |from: &[Point<f32>], dir: Vector<f32>, target: &TriMesh| {
+        from.iter()
+            .any(|o| target.intersects_ray(&id, &parry3d::query::Ray::new(*o, dir), reach as f32))
+    };
+    if ray_hits(&a.moving_points, *vel, &b.fixed) || ray_hits(&b.fixed_points, -*vel, &a.moving) {
+        return Some(false);
+    }
+    None
+}
+
+fn bounding_sphere(m: &Mesh) -> (V3, f64) {
+    let (lo, hi) = m.aabb();
+    let c = (lo + hi) / 2.0;
+    let r = m
+        .vertices
+        .iter()
+        .map(|v| (v - c).norm())
+        .fold(0.0, f64::max);
+    (c, r)
+}
+
+/// Whether sphere a, moving along unit d from its place, ever touches sphere b.
+fn swept_spheres_meet(a: (V3, f64), b: (V3, f64), d: &V3) -> bool {
+    let w = b.0 - a.0;
+    let along = w.dot(d);
+    // The closest approach of the centres: at t = along when ahead, else now.
+    let closest = if along > 0.0 {
+        (w - d * along).norm()
+    } else {
+        w.norm()
+    };
+    closest <= a.1 + b.1
 }
 
 /// Whether a's bounding box, swept along d, meets b's (a cheap test before casting).
@@ -332,6 +449,18 @@ struct Touch {
     contact: bool,
     interference: Option<f64>,
     normals: Vec<V3>,
+    /// Face contacts of (i moving against j, j moving against i).
+    samples: [Vec<Sample>; 2],
+}
+
+/// A face of the fixed part that a face of the moving part rests on: moving into it with
+/// `d . normal < -min_cos` collides for certain, because the contact point is still over
+/// the face when it has crossed the tolerance gap.
+#[derive(Clone, Debug)]
+struct Sample {
+    /// Outward normal of the fixed face, towards the moving part.
+    normal: V3,
+    min_cos: f64,
 }
 
 /// Contact, interpenetration and contact normals of a nearby pair.
@@ -362,8 +491,9 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
     let interference = (overlaps(i, j) || overlaps(j, i) || deepest > tol).then_some(deepest);
     let mut normals = vec![];
     let mut contact = false;
-    for (a, b) in [(i, j), (j, i)] {
-        let m = &solids[a].mesh;
+    let mut samples: [Vec<Sample>; 2] = [vec![], vec![]];
+    for (side, (a, b)) in [(i, j), (j, i)].into_iter().enumerate() {
+        let m = &prep[a].mesh;
         // Contact faces grouped by normal, with their area.
         let mut groups: Vec<(V3, f64)> = vec![];
         for t in &m.triangles {
@@ -381,6 +511,9 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
             if n == V3::zeros() {
                 continue;
             }
+            if let Some(s) = face_sample(&prep[b], &((x + y + z) / 3.0), &n, tol) {
+                add_sample(&mut samples[side], s);
+            }
             match groups.iter_mut().find(|(g, _)| g.dot(&n) > GROUP_COS) {
                 Some((_, total)) => *total += area,
                 None => groups.push((n, area)),
@@ -397,5 +530,53 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
         contact,
         interference,
         normals,
+        samples,
+    }
+}
+
+/// The contact of the moving face at `point` (normal `n`) with the fixed face it lies on,
+/// if that face is opposed to it and the point projects well inside it.
+fn face_sample(fixed: &Prepared, point: &V3, n: &V3, tol: f64) -> Option<Sample> {
+    let (proj, feature) = fixed.fixed.project_local_point_and_get_feature(&p(point));
+    let parry3d::shape::FeatureId::Face(f) = feature else {
+        return None;
+    };
+    let tri = fixed.mesh.triangles.get(f as usize)?;
+    let normal = fixed.mesh.normal(*tri);
+    if normal.dot(n) > -0.999 {
+        return None;
+    }
+    let q = V3::new(
+        proj.point.x as f64,
+        proj.point.y as f64,
+        proj.point.z as f64,
+    );
+    let gap = (q - point).norm() + tol;
+    let [a, b, c] = tri.map(|k| fixed.mesh.vertices[k as usize]);
+    // In-plane distance from q to the triangle's edges: how far it may slide and still hit.
+    let room = [(a, b), (b, c), (c, a)]
+        .iter()
+        .map(|(u, v)| {
+            let e = (v - u).normalize();
+            let w = q - u;
+            (w - e * w.dot(&e)).norm()
+        })
+        .fold(f64::INFINITY, f64::min);
+    // Moving at cosine c into the face, the point slides about gap / c before it hits.
+    let min_cos = 1.5 * gap / room.max(1e-12);
+    (min_cos < 0.95).then_some(Sample {
+        normal,
+        min_cos: min_cos.max(0.02),
+    })
+}
+
+/// Keeps, per normal, the sample that blocks the widest cone.
+fn add_sample(list: &mut Vec<Sample>, s: Sample) {
+    match list
+        .iter_mut()
+        .find(|x| x.normal.dot(&s.normal) > GROUP_COS)
+    {
+        Some(x) => x.min_cos = x.min_cos.min(s.min_cos),
+        None => list.push(s),
     }
 }

@@ -1,0 +1,198 @@
+//! psi on small public CAD assemblies (../shared/assemblies): what their design implies.
+
+use dsm_compiler::geometry::assemble::{MeshCache, MeshSpec};
+use dsm_compiler::geometry::mesh::V3;
+use dsm_compiler::geometry::psi::{Analysis, Options, analyze};
+use dsm_compiler::model::{MeshFormat, Placement};
+use dsm_compiler::source::FsProvider;
+use std::path::{Path, PathBuf};
+
+fn shared(rel: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/assemblies")
+        .join(rel);
+    assert!(
+        p.exists(),
+        "test data missing: {} (the shared/ folder beside the repository)",
+        p.display()
+    );
+    p
+}
+
+fn load(dir: &str, ext: &str, opts: Options) -> Analysis {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(shared(dir))
+        .expect("readable folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == ext))
+        .collect();
+    files.sort();
+    let mut cache = MeshCache::new(&FsProvider);
+    let placement = Placement::default();
+    let format = if ext == "stl" {
+        MeshFormat::Stl
+    } else {
+        MeshFormat::Obj
+    };
+    let solids: Vec<_> = files
+        .iter()
+        .map(|f| {
+            let name = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let spec = MeshSpec {
+                name,
+                path: f,
+                format,
+                object: None,
+                scale_to_mm: 1.0,
+                placement: &placement,
+                at: None,
+            };
+            cache.solid(&spec, &mut vec![]).expect("loads")
+        })
+        .collect();
+    analyze(&solids, opts, &|| {}).expect("analysis")
+}
+
+fn only_along(a: &Analysis, i: usize, present: &[bool], axis: V3) -> bool {
+    let free = a.removable(i, present);
+    free.any()
+        && free
+            .ones()
+            .all(|k| a.directions.get(k).dot(&axis) > 1f64.to_radians().cos())
+}
+
+#[test]
+fn as1_comes_apart_in_the_order_its_design_implies() {
+    // Tessellated coaxial fits interfere by up to ~0.2 mm (SOURCE.md): a 0.3 mm tolerance.
+    let a = load(
+        "as1_step_ap214/stl",
+        "stl",
+        Options {
+            sampled: 256,
+            tolerance_mm: 0.3,
+        },
+    );
+    assert!(a.interferences.is_empty(), "{:?}", a.interferences);
+    let idx = |n: &str| a.index(n).unwrap_or_else(|| panic!("part {n}"));
+    let all = vec![true; a.len()];
+    let without = |gone: &[&str]| -> Vec<bool> {
+        a.names
+            .iter()
+            .map(|n| !gone.contains(&n.as_str()))
+            .collect()
+    };
+    let (x, z) = (V3::x(), V3::z());
+
+    let bolt_nut = [
+        ("04_bolt", "05_nut"),
+        ("06_bolt", "07_nut"),
+        ("08_bolt", "09_nut"),
+        ("12_bolt", "13_nut"),
+        ("14_bolt", "15_nut"),
+        ("16_bolt", "17_nut"),
+    ];
+    let nuts: Vec<&str> = bolt_nut.iter().map(|b| b.1).collect();
+    for nut in &nuts {
+        assert!(
+            only_along(&a, idx(nut), &all, -z),
+            "{nut} leaves along -z first"
+        );
+    }
+    // Bolts leave along +z once the nuts are off; the two under the rod need the rod out too.
+    let rod_and_nuts: Vec<&str> = nuts
+        .iter()
+        .copied()
+        .chain(["01_nut", "02_nut", "03_rod"])
+        .collect();
+    for (bolt, _) in bolt_nut {
+        assert!(
+            only_along(&a, idx(bolt), &without(&rod_and_nuts), z),
+            "{bolt} leaves along +z once nuts and rod are out"
+        );
+        let under_rod = a.blockers(idx(bolt), 4).contains(&idx("03_rod"));
+        assert_eq!(
+            under_rod,
+            ["04_bolt", "12_bolt"].contains(&bolt),
+            "{bolt}: which bolts sit under the rod"
+        );
+        if !under_rod {
+            assert!(
+                only_along(&a, idx(bolt), &without(&nuts), z),
+                "{bolt} leaves along +z once its nut is off"
+            );
+        }
+    }
+    // The rod's nuts leave along the rod's axis (x), then the rod.
+    assert!(only_along(&a, idx("01_nut"), &all, x) || only_along(&a, idx("01_nut"), &all, -x));
+    assert!(only_along(&a, idx("02_nut"), &all, x) || only_along(&a, idx("02_nut"), &all, -x));
+    let rod_free = a.removable(idx("03_rod"), &without(&["01_nut", "02_nut"]));
+    assert!(
+        rod_free.get(0) || rod_free.get(1),
+        "the rod leaves along its axis"
+    );
+    assert!(
+        rod_free
+            .ones()
+            .all(|k| a.directions.get(k).dot(&x).abs() > 1f64.to_radians().cos())
+    );
+    // A bracket is held until its bolts are out.
+    for (bracket, bolts) in [
+        ("10_l-bracket", ["04_bolt", "06_bolt", "08_bolt"]),
+        ("18_l-bracket", ["12_bolt", "14_bolt", "16_bolt"]),
+    ] {
+        let rod_out = ["01_nut", "02_nut", "03_rod"];
+        assert!(
+            !a.removable(idx(bracket), &without(&rod_out)).any(),
+            "{bracket} is held by its bolts"
+        );
+        let gone: Vec<&str> = rod_out.iter().chain(&bolts).copied().collect();
+        assert!(
+            a.removable(idx(bracket), &without(&gone)).get(4),
+            "{bracket} lifts off along +z once its bolts are out"
+        );
+    }
+}
+
+#[test]
+fn burr_puzzle_first_recorded_move_is_free() {
+    let truth: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(shared("burr6_puzzle0/ground_truth.json")).expect("ground truth"),
+    )
+    .expect("json");
+    let first = &truth["disassembly"][0];
+    let piece = first["pieces"][0].as_u64().expect("piece") as usize;
+    let dir: Vec<f64> = first["direction"]
+        .as_array()
+        .expect("direction")
+        .iter()
+        .map(|v| v.as_f64().unwrap_or(0.0))
+        .collect();
+    let a = load(
+        "burr6_puzzle0",
+        "obj",
+        Options {
+            sampled: 256,
+            tolerance_mm: 0.05,
+        },
+    );
+    let i = a.index(&format!("piece{piece}")).expect("piece");
+    let d = V3::new(dir[0], dir[1], dir[2]);
+    let k = (0..6)
+        .find(|&k| a.directions.get(k).dot(&d) > 0.999)
+        .expect("an axis direction");
+    let all = vec![true; a.len()];
+    assert!(
+        a.removable(i, &all).get(k),
+        "piece{piece} must be free along {dir:?} at the start"
+    );
+    // Nothing else can move at the start of this puzzle.
+    for j in (0..a.len()).filter(|&j| j != i) {
+        assert!(
+            !a.removable(j, &all).any(),
+            "{} should be locked at the start",
+            a.names[j]
+        );
+    }
+}
