@@ -183,6 +183,7 @@ pub enum CheckError {
         at: Option<Loc>,
         part: String,
         ratio: f64,
+        larger: bool,
     },
 }
 
@@ -454,7 +455,11 @@ impl CheckError {
             Interpenetration { at, other, a, b, depth_mm, tolerance_mm } => {
                 let d = Diagnostic::warning(
                     "interpenetration",
-                    format!("parts `{a}` and `{b}` overlap by {depth_mm:.3} mm, more than the contact tolerance of {tolerance_mm} mm; they are treated as blocking each other in every direction"),
+                    if *depth_mm > 1e-3 {
+                        format!("parts `{a}` and `{b}` overlap by {depth_mm:.3} mm, more than the contact tolerance of {tolerance_mm} mm; they are treated as blocking each other in every direction")
+                    } else {
+                        format!("the surfaces of parts `{a}` and `{b}` cross by more than the contact tolerance of {tolerance_mm} mm; they are treated as blocking each other in every direction")
+                    },
                 )
                 .hint(format!("model the hole the part sits in; if it is tessellation error, raise the tolerance above the overlap (e.g. `--tolerance {:.2}`)", (depth_mm * 1.3).max(tolerance_mm * 1.5)));
                 let d = located(d, at, format!("`{a}`"));
@@ -463,10 +468,14 @@ impl CheckError {
                     None => d,
                 }
             }
-            SuspectUnits { at, part, ratio } => {
+            SuspectUnits { at, part, ratio, larger } => {
                 let d = Diagnostic::warning(
                     "suspect-units",
-                    format!("part `{part}` is {ratio:.0} times the size of the other parts"),
+                    if *larger {
+                        format!("part `{part}` is {ratio:.0} times larger than the typical part")
+                    } else {
+                        format!("part `{part}` is {ratio:.0} times smaller than the typical part")
+                    },
                 )
                 .hint("check the mesh's `units:` (mm by default; m, cm and in are common in exports)");
                 located(d, at, "this part")

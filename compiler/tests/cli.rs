@@ -151,3 +151,145 @@ fn broken_inputs_through_the_binary_never_panic() {
         assert!(!err.contains("panicked"), "input {i} panicked: {err}");
     }
 }
+
+#[test]
+fn analyze_prints_the_documented_json() {
+    let out = dsmc(
+        &[
+            "analyze",
+            "tests/good/meshes/peg_block.obj",
+            "--directions",
+            "8",
+            "--json",
+        ],
+        &workspace(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    for key in [
+        "directions",
+        "parts",
+        "pairs",
+        "liaisons",
+        "interferences",
+        "tolerance_mm",
+    ] {
+        assert!(v.get(key).is_some(), "missing `{key}`");
+    }
+    assert_eq!(
+        v["directions"][4],
+        serde_json::json!([0.0, 0.0, 1.0]),
+        "axes first: +z at index 4"
+    );
+    let names: Vec<&str> = v["parts"]
+        .as_array()
+        .expect("parts")
+        .iter()
+        .filter_map(|p| p["name"].as_str())
+        .collect();
+    assert_eq!(names, ["block", "peg"], "OBJ objects are parts, by name");
+    let peg = &v["parts"][1];
+    assert!(
+        peg["free_axes"]
+            .as_array()
+            .expect("axes")
+            .contains(&serde_json::json!("+z"))
+    );
+    assert!(
+        !peg["free_axes"]
+            .as_array()
+            .expect("axes")
+            .contains(&serde_json::json!("-z")),
+        "the peg cannot sink into the block"
+    );
+    assert_eq!(peg["blocked_by"]["-z"], serde_json::json!(["block"]));
+    assert_eq!(v["liaisons"], serde_json::json!([["block", "peg"]]));
+    insta::assert_snapshot!(text(&out.stdout));
+}
+
+#[test]
+fn analyze_reports_bad_meshes_by_name() {
+    let dir = scratch("badmesh");
+    std::fs::write(
+        dir.join("broken.stl"),
+        "solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0\n",
+    )
+    .expect("write");
+    std::fs::write(dir.join("notes.txt"), "hello").expect("write");
+    let out = dsmc(&["analyze", "broken.stl", "notes.txt", "missing.obj"], &dir);
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    for needle in ["broken.stl", "notes.txt", "missing.obj"] {
+        assert!(err.contains(needle), "{needle} not named in:\n{err}");
+    }
+    assert!(!err.contains("panicked"));
+    assert_eq!(
+        dsmc(&["analyze"], &dir).status.code(),
+        Some(2),
+        "no input is a usage error"
+    );
+    assert_eq!(
+        dsmc(&["analyze", "x.stl", "--units", "furlong"], &dir)
+            .status
+            .code(),
+        Some(2)
+    );
+}
+
+#[test]
+fn psi_draws_the_map_and_caches_the_analysis() {
+    let base = scratch("psi");
+    let dir = base.join("tests/good");
+    let src = workspace().join("tests/good");
+    std::fs::create_dir_all(dir.join("meshes")).expect("dir");
+    for f in [
+        "every_feature.dsm",
+        "meshes/peg_block.obj",
+        "meshes/cube.stl",
+    ] {
+        std::fs::copy(src.join(f), dir.join(f)).expect("copy");
+    }
+    // The spec imports ../../examples/cells.dsm: give it one at that place.
+    let cells = base.join("examples");
+    std::fs::create_dir_all(&cells).expect("dir");
+    std::fs::copy(
+        workspace().join("examples/cells.dsm"),
+        cells.join("cells.dsm"),
+    )
+    .expect("copy");
+    let args = [
+        "psi",
+        "every_feature.dsm",
+        "peg",
+        "block",
+        "--svg",
+        "map.svg",
+        "--directions",
+        "64",
+    ];
+    let first = dsmc(&args, &dir);
+    assert_eq!(first.status.code(), Some(0), "{}", text(&first.stderr));
+    let svg = std::fs::read_to_string(dir.join("map.svg")).expect("svg written");
+    assert!(
+        svg.starts_with("<svg") && svg.contains("theta"),
+        "an SVG map"
+    );
+    let cached: Vec<_> = std::fs::read_dir(dir.join(".dsm-cache"))
+        .expect("cache folder")
+        .collect();
+    assert_eq!(cached.len(), 1, "one cache entry");
+    let second = dsmc(&args, &dir);
+    assert_eq!(
+        text(&first.stdout),
+        text(&second.stdout),
+        "the cached result is the same"
+    );
+    // A damaged cache entry is recomputed, not trusted.
+    let entry = cached[0].as_ref().expect("entry").path();
+    std::fs::write(&entry, "{ not json").expect("damage");
+    let third = dsmc(&args, &dir);
+    assert_eq!(text(&first.stdout), text(&third.stdout));
+    let unknown = dsmc(&["psi", "every_feature.dsm", "peg", "nothing"], &dir);
+    assert_eq!(unknown.status.code(), Some(2));
+    assert!(text(&unknown.stderr).contains("no part `nothing`"));
+}

@@ -172,6 +172,7 @@ pub fn suspect_units(solids: &[Solid], locs: &[Option<Loc>]) -> Vec<CheckError> 
                 at: *at,
                 part: s.name.clone(),
                 ratio: if ratio > 1.0 { ratio } else { 1.0 / ratio },
+                larger: ratio > 1.0,
             })
         })
         .collect()
