@@ -10,6 +10,7 @@ pub mod mesh;
 pub mod plot;
 pub mod psi;
 pub mod report;
+pub mod synthetic;
 
 use crate::error::CheckError;
 use crate::model::Model;

@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 /// A part ready for analysis: its mesh in the product frame (mm) and the axes of its
 /// cylindrical features.
+#[derive(Clone, Debug)]
 pub struct Solid {
     pub name: String,
     pub mesh: Mesh,

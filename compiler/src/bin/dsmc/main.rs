@@ -59,6 +59,16 @@ enum Command {
         #[arg(long)]
         no_cache: bool,
     },
+    /// Measure the psi stage: raw parry queries, each product, scaling with parts and directions.
+    Bench {
+        /// What to measure (`psi`).
+        #[arg(value_enum)]
+        stage: BenchStage,
+        /// Products to time (e.g. examples/*.dsm).
+        specs: Vec<PathBuf>,
+        #[command(flatten)]
+        geometry: GeometryArgs,
+    },
     /// Rewrite files in the canonical layout.
     Fmt {
         #[arg(required = true)]
@@ -81,6 +91,11 @@ struct GeometryArgs {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum BenchStage {
+    Psi,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum Format {
     Human,
     Json,
@@ -95,6 +110,7 @@ impl GeometryArgs {
     }
 }
 
+mod bench_cmd;
 mod geometry_cmd;
 
 fn main() -> ExitCode {
@@ -102,6 +118,11 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Check { file, format } => check(&file, format),
         Command::Fmt { files, check } => fmt(&files, check),
+        Command::Bench {
+            stage: BenchStage::Psi,
+            specs,
+            geometry,
+        } => bench_cmd::psi(&specs, geometry.directions, geometry.tolerance),
         Command::Analyze {
             meshes,
             assembly,
