@@ -49,7 +49,7 @@ fn time_analysis(solids: &[Solid], opts: Options, runs: usize) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-fn load(spec: &PathBuf) -> Result<(String, Vec<Solid>), String> {
+fn load(spec: &std::path::Path) -> Result<(String, Vec<Solid>), String> {
     let checked = dsm_compiler::check(spec, &FsProvider);
     let model = checked
         .model
@@ -72,7 +72,7 @@ pub fn psi(specs: &[PathBuf], directions: usize, tolerance: f64) -> ExitCode {
         sampled: directions,
         tolerance_mm: tolerance,
     };
-    let products: Vec<(String, Vec<Solid>)> = match specs.iter().map(load).collect() {
+    let products: Vec<(String, Vec<Solid>)> = match specs.iter().map(|s| load(s)).collect() {
         Ok(p) => p,
         Err(e) => {
             eprintln!("error: {e}");
