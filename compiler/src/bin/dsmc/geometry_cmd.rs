@@ -314,7 +314,7 @@ pub fn psi(
         ),
         None => (
             a.removable(i, &vec![true; n]),
-            format!("removability of {part_i}: free against every other part"),
+            format!("removability of {part_i}: free against all other parts together"),
         ),
     };
     let axes: Vec<&str> = (0..6)
@@ -332,6 +332,23 @@ pub fn psi(
             axes.join(" ")
         }
     );
+    if j.is_none() {
+        // What is in the way along each axis, the first thing a user asks.
+        for (k, name) in AXIS_NAMES.iter().enumerate() {
+            let blockers: Vec<&str> = a
+                .blockers(i, k)
+                .into_iter()
+                .map(|b| a.names[b].as_str())
+                .collect();
+            if !blockers.is_empty() {
+                println!("  {name}: blocked by {}", blockers.join(", "));
+            }
+        }
+        if let Some(k) = a.best_pull(i, &vec![true; n]) {
+            let v = a.directions.get(k);
+            println!("  pull along [{:.4}, {:.4}, {:.4}]", v.x, v.y, v.z);
+        }
+    }
     if let Some(out) = svg {
         let drawn = dsm_compiler::geometry::plot::svg(&a, &bits, &title)
             .and_then(|s| crate::write_atomic(out, &s).map_err(|e| e.to_string()));
