@@ -43,7 +43,7 @@ pub fn whole_product(cx: &mut Cx, model: &Model, decls: &ByKind<'_>) {
             .parts
             .iter()
             .enumerate()
-            .any(|(pi, p)| tool.separates.iter().any(|s| s.matches(pi, p)));
+            .any(|(pi, p)| tool.separates_part(pi, p));
         if !matches {
             if let Some(at) = separates_loc(decls, i) {
                 cx.err(CheckError::ToolSeparatesNothing {
@@ -92,9 +92,9 @@ fn unreachable(model: &Model, product: &Product, target: &PartRef) -> Option<Str
             .flat_map(|s| s.tools.iter().map(|t| &model.tools[t.index]))
             .collect()
     };
-    let can = tools.iter().any(|t| {
-        !t.motion.is_destructive() && t.separates.iter().any(|s| s.matches(target.index, part))
-    });
+    let can = tools
+        .iter()
+        .any(|t| !t.motion.is_destructive() && t.separates_part(target.index, part));
     if can {
         return None;
     }

@@ -178,6 +178,15 @@ pub enum CheckError {
         depth_mm: f64,
         tolerance_mm: f64,
     },
+    /// The graph could not be built (too many states or variables); the message says why.
+    Graph {
+        message: String,
+    },
+    /// `--system` names no system, or the product has none to default to.
+    NoSystem {
+        name: Option<String>,
+        available: Vec<String>,
+    },
     /// Warning: a part is ~1000x larger or smaller than the rest: a unit mistake.
     SuspectUnits {
         at: Option<Loc>,
@@ -468,6 +477,16 @@ impl CheckError {
                     None => d,
                 }
             }
+            Graph { message } => Diagnostic::error("graph", message.clone())
+                .hint("see docs/model.md for what makes graphs grow"),
+            NoSystem { name, available } => Diagnostic::error(
+                "no-system",
+                match name {
+                    Some(n) => format!("no system named `{n}`"),
+                    None => "no system given, and the product names none".into(),
+                },
+            )
+            .hint(format!("pass `--system NAME` (systems: {})", if available.is_empty() { "none declared".into() } else { available.join(", ") })),
             SuspectUnits { at, part, ratio, larger } => {
                 let d = Diagnostic::warning(
                     "suspect-units",

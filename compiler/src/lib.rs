@@ -9,6 +9,7 @@ pub mod checks;
 pub mod diagnostic;
 pub mod error;
 pub mod geometry;
+pub mod graph;
 pub mod load;
 pub mod model;
 pub mod resolve;

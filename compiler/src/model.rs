@@ -160,12 +160,22 @@ pub struct Placement {
 pub struct Tool {
     pub name: String,
     pub motion: Motion,
-    /// Which parts the tool can separate (the tool matrix C_k, by name, kind or tag).
+    /// Which parts the tool can separate (the tool matrix C_k, by name, kind or tag)...
     pub separates: Vec<Selector>,
+    /// ...except these.
+    pub except: Vec<Selector>,
     pub p_success: f64,
     pub time: ActionTime,
     /// How far a pulled part travels before it counts as removed (pull motions only).
     pub pull_distance_mm: Option<f64>,
+}
+
+impl Tool {
+    /// Whether the tool matrix C_k admits part `index`.
+    pub fn separates_part(&self, index: usize, part: &Part) -> bool {
+        self.separates.iter().any(|s| s.matches(index, part))
+            && !self.except.iter().any(|s| s.matches(index, part))
+    }
 }
 
 /// The motion policy of a tool, which also says whether it destroys.

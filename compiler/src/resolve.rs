@@ -409,6 +409,7 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
         &[
             "motion",
             "separates",
+            "except",
             "p_success",
             "time",
             "speed",
@@ -424,6 +425,10 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
     let separates = p
         .required(cx, "separates", "kind(screw)")
         .and_then(|s| selectors(cx, At::of(&p, s)));
+    let except = match p.get("except") {
+        Some(e) => selectors(cx, At::of(&p, e)),
+        None => Some(vec![]),
+    };
     let motion = motion?;
     let p_success = match p.get("p_success") {
         Some(v) if motion.is_destructive() => {
@@ -457,6 +462,7 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
         name: d.name.name.clone(),
         motion,
         separates: separates?,
+        except: except?,
         p_success: p_success?,
         time: time?,
         pull_distance_mm: pull_distance_mm?,

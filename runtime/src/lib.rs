@@ -1,4 +1,9 @@
 //! The dsm runtime: what ships to a robot cell without the geometry stack.
 //!
-//! It will hold the compiled graph format, the planners, the belief filter and the
-//! execution engine (issues 4-6). Its one rule: it never depends on the compiler.
+//! It owns the compiled graph format ([`graph`]), its exports ([`export`]) and the
+//! Cassandra `.pomdp` reader and writer ([`pomdp`]); planners, the belief filter and the
+//! execution engine follow (issues 5-6). Its one rule: it never depends on the compiler.
+
+pub mod export;
+pub mod graph;
+pub mod pomdp;

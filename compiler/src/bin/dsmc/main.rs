@@ -59,6 +59,44 @@ enum Command {
         #[arg(long)]
         no_cache: bool,
     },
+    /// Build the POMDP graph of a product on one robot system (docs/model.md).
+    Compile {
+        file: PathBuf,
+        /// The robot cell; default: the product's `system`.
+        #[arg(long)]
+        system: Option<String>,
+        /// Where to write the graph; default: FILE.SYSTEM.graph.json beside the spec.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// States beyond this are an error, not an out-of-memory.
+        #[arg(long, default_value_t = 200_000)]
+        max_states: usize,
+        /// The reward of giving up; default: minus the targets' total value.
+        #[arg(long)]
+        failure_penalty: Option<f64>,
+        #[command(flatten)]
+        geometry: GeometryArgs,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Recompute psi even when the cache holds it.
+        #[arg(long)]
+        no_cache: bool,
+    },
+    /// Export a compiled graph: Graphviz DOT, or a flat Cassandra .pomdp for other solvers.
+    Export {
+        graph: PathBuf,
+        #[arg(long, value_enum)]
+        format: ExportFormat,
+        /// The scenario whose priors form the start belief (.pomdp); default: declared priors.
+        #[arg(long)]
+        scenario: Option<String>,
+        /// Discount factor for .pomdp (must be below 1).
+        #[arg(long, default_value_t = 0.99)]
+        gamma: f64,
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
     /// Measure the psi stage: raw parry queries, each product, scaling with parts and directions.
     Bench {
         /// What to measure (`psi`).
@@ -91,6 +129,14 @@ struct GeometryArgs {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum ExportFormat {
+    /// A line per state and action, for people.
+    Text,
+    Dot,
+    Pomdp,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum BenchStage {
     Psi,
 }
@@ -112,12 +158,55 @@ impl GeometryArgs {
 
 mod bench_cmd;
 mod geometry_cmd;
+mod graph_cmd;
 
 fn main() -> ExitCode {
+    // Die quietly when a reader such as `head` closes the pipe, like other command-line
+    // tools, instead of panicking on the failed write.
+    #[cfg(unix)]
+    // SAFETY: restoring the default action of one signal before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     match cli.command {
         Command::Check { file, format } => check(&file, format),
         Command::Fmt { files, check } => fmt(&files, check),
+        Command::Compile {
+            file,
+            system,
+            output,
+            max_states,
+            failure_penalty,
+            geometry,
+            json,
+            no_cache,
+        } => graph_cmd::compile(graph_cmd::CompileArgs {
+            file: &file,
+            system: system.as_deref(),
+            output: output.as_deref(),
+            geometry: geometry.options(),
+            graph: dsm_compiler::graph::build::GraphOptions {
+                max_states,
+                failure_penalty: failure_penalty.map(f64::abs),
+            },
+            json,
+            cache: !no_cache,
+        }),
+        Command::Export {
+            graph,
+            format,
+            scenario,
+            gamma,
+            output,
+        } => {
+            let f = match format {
+                ExportFormat::Text => "text",
+                ExportFormat::Dot => "dot",
+                ExportFormat::Pomdp => "pomdp",
+            };
+            graph_cmd::export(&graph, f, scenario.as_deref(), gamma, output.as_deref())
+        }
         Command::Bench {
             stage: BenchStage::Psi,
             specs,

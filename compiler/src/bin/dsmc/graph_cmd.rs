@@ -1,0 +1,169 @@
+//! `dsmc compile` and `dsmc export`: the POMDP graph from the command line.
+
+use dsm_compiler::diagnostic::{self, Diagnostic};
+use dsm_compiler::error::CheckError;
+use dsm_compiler::geometry::psi::Options;
+use dsm_compiler::graph::build::GraphOptions;
+use dsm_compiler::source::FsProvider;
+use dsm_runtime::graph::Graph;
+use std::io::IsTerminal;
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::Instant;
+
+fn show(diags: &[Diagnostic], db: &dsm_compiler::source::SourceDb) {
+    eprint!(
+        "{}",
+        diagnostic::render(diags, db, std::io::stderr().is_terminal())
+    );
+}
+
+pub struct CompileArgs<'a> {
+    pub file: &'a Path,
+    pub system: Option<&'a str>,
+    pub output: Option<&'a Path>,
+    pub geometry: Options,
+    pub graph: GraphOptions,
+    pub json: bool,
+    pub cache: bool,
+}
+
+pub fn compile(args: CompileArgs<'_>) -> ExitCode {
+    let t0 = Instant::now();
+    let checked = dsm_compiler::check(args.file, &FsProvider);
+    let t_check = t0.elapsed();
+    let diags = checked.diagnostics();
+    let Some(model) = checked.model else {
+        show(&diags, &checked.db);
+        return ExitCode::from(1);
+    };
+    let cache_dir = args
+        .file
+        .parent()
+        .map(|d| d.join(".dsm-cache"))
+        .filter(|_| args.cache);
+    let result = dsm_compiler::graph::compile(
+        &model,
+        &checked.db,
+        &FsProvider,
+        args.system,
+        (args.geometry, args.graph),
+        cache_dir.as_deref(),
+    );
+    let (graph, warnings, timings) = match result {
+        Ok(r) => r,
+        Err(errors) => {
+            let all: Vec<Diagnostic> = diags
+                .into_iter()
+                .chain(errors.iter().map(CheckError::diagnostic))
+                .collect();
+            show(&all, &checked.db);
+            return ExitCode::from(1);
+        }
+    };
+    let all: Vec<Diagnostic> = diags
+        .into_iter()
+        .chain(warnings.iter().map(CheckError::diagnostic))
+        .collect();
+    show(&all, &checked.db);
+    let default_out;
+    let out = match args.output {
+        Some(o) => o,
+        None => {
+            default_out = args
+                .file
+                .with_extension(format!("{}.graph.json", graph.system));
+            &default_out
+        }
+    };
+    if let Err(e) = crate::write_atomic(out, &graph.to_json()) {
+        eprintln!("error: cannot write {}: {e}", out.display());
+        return ExitCode::from(1);
+    }
+    let summary = serde_json::json!({
+        "product": graph.product,
+        "system": graph.system,
+        "output": out.to_string_lossy(),
+        "parts": graph.parts.len(),
+        "hidden_variables": graph.hidden.len(),
+        "actions": graph.actions.len(),
+        "states": graph.states.len(),
+        "edges": graph.edges(),
+        "time_ms": {
+            "check": t_check.as_secs_f64() * 1e3,
+            "geometry": timings.geometry.as_secs_f64() * 1e3,
+            "graph": timings.graph.as_secs_f64() * 1e3,
+        },
+    });
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&summary).unwrap_or_default()
+        );
+    } else {
+        println!(
+            "{} on system {}: {} parts, {} hidden variables, {} states, {} actions, {} edges -> {}",
+            graph.product,
+            graph.system,
+            graph.parts.len(),
+            graph.hidden.len(),
+            graph.states.len(),
+            graph.actions.len(),
+            graph.edges(),
+            out.display()
+        );
+        println!(
+            "time: check {:.0} ms, geometry {:.0} ms, graph {:.0} ms",
+            t_check.as_secs_f64() * 1e3,
+            timings.geometry.as_secs_f64() * 1e3,
+            timings.graph.as_secs_f64() * 1e3
+        );
+    }
+    ExitCode::SUCCESS
+}
+
+pub fn load_graph(path: &Path) -> Result<Graph, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    Graph::from_json(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+pub fn export(
+    graph: &Path,
+    format: &str,
+    scenario: Option<&str>,
+    gamma: f64,
+    output: Option<&Path>,
+) -> ExitCode {
+    let g = match load_graph(graph) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let text = match format {
+        "dot" => Ok(dsm_runtime::export::dot(&g)),
+        "text" => Ok(dsm_runtime::export::text(&g)),
+        _ => dsm_runtime::pomdp::flatten(&g, scenario, gamma)
+            .map(|m| m.to_text())
+            .map_err(|e| e.to_string()),
+    };
+    let text = match text {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    match output {
+        Some(o) => {
+            if let Err(e) = crate::write_atomic(o, &text) {
+                eprintln!("error: cannot write {}: {e}", o.display());
+                return ExitCode::from(1);
+            }
+        }
+        None => print!("{text}"),
+    }
+    ExitCode::SUCCESS
+}

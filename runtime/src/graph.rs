@@ -1,0 +1,401 @@
+//! The precomputed POMDP graph (the paper's Sec. V): observable product states, actions
+//! with their motion parameters, and outcomes whose probability depends on hidden EOL
+//! variables, stored symbolically so that one compiled graph serves every scenario.
+//!
+//! Semantics (docs/model.md): a state is the set of parts no longer present (removed,
+//! destroyed, or found absent) plus the mounted tool; goal and failure are absorbing.
+//! An outcome's probability under a hidden assignment h is the sum of its cases' `p` whose
+//! truth table holds at h.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+pub const FORMAT: &str = "dsm-graph";
+pub const VERSION: u32 = 1;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Graph {
+    pub format: String,
+    pub version: u32,
+    pub product: String,
+    pub system: String,
+    /// Hashes of every file the graph came from, to tell a stale graph from a fresh one.
+    pub sources: Vec<SourceHash>,
+    pub parts: Vec<PartInfo>,
+    pub tools: Vec<String>,
+    pub hidden: Vec<Hidden>,
+    pub scenarios: Vec<ScenarioPriors>,
+    pub observers: Observers,
+    /// The reward of giving up: the targets' value is lost.
+    pub failure_penalty: f64,
+    pub start: usize,
+    pub goal: usize,
+    pub failure: usize,
+    pub states: Vec<State>,
+    pub actions: Vec<Action>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SourceHash {
+    pub path: String,
+    pub xxh3: String,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PartInfo {
+    pub name: String,
+    pub value_s: f64,
+    pub target: bool,
+    pub keep: bool,
+}
+
+/// One hidden EOL variable: a condition that holds or not, with its declared prior.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Hidden {
+    pub name: String,
+    pub kind: String,
+    pub part: usize,
+    pub with: Option<usize>,
+    pub prior: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioPriors {
+    pub name: String,
+    /// One prior per hidden variable.
+    pub priors: Vec<f64>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Observers {
+    /// After every attempt: did the part move? `None` when the cell cannot tell.
+    pub feedback: Option<Feedback>,
+    /// At the start: one noisy reading of a hidden variable each.
+    pub direct: Vec<Direct>,
+}
+
+/// P(report "not moved" | not moved) = p_tp; P(report "not moved" | moved) = p_fp.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Feedback {
+    pub observer: String,
+    pub p_tp: f64,
+    pub p_fp: f64,
+}
+
+/// P(reports the variable true | true) = p_tp; P(reports it true | false) = p_fp.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Direct {
+    pub observer: String,
+    pub variable: usize,
+    pub p_tp: f64,
+    pub p_fp: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    pub id: usize,
+    /// Parts no longer present, ascending indices.
+    pub removed: Vec<usize>,
+    /// Of those, the destroyed ones.
+    pub destroyed: Vec<usize>,
+    /// The mounted tool (index into `tools`), `None` before the first action.
+    pub tool: Option<usize>,
+    pub terminal: Option<Terminal>,
+    /// Indices into `actions` of the actions available here.
+    pub actions: Vec<usize>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Terminal {
+    Goal,
+    Failure,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Action {
+    pub id: usize,
+    pub state: usize,
+    pub kind: ActionKind,
+    pub part: Option<usize>,
+    pub tool: Option<usize>,
+    /// The action's own duration, without tool change or placing.
+    pub time_s: f64,
+    pub motion: Option<MotionParams>,
+    pub outcomes: Vec<Outcome>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionKind {
+    /// A non-destructive tool separates the part (a_k(i)).
+    Remove,
+    /// A destructive tool cuts the part out and removes it (a_mill(i)).
+    Destroy,
+    /// Stop: the failure terminal, at the price of the targets.
+    GiveUp,
+}
+
+/// What the motion layer needs: pull along `pull` for `distance_mm`, approaching along
+/// `approach`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MotionParams {
+    pub pull: [f64; 3],
+    pub distance_mm: f64,
+    pub approach: [f64; 3],
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Outcome {
+    pub result: ActionResult,
+    pub next: usize,
+    pub reward: f64,
+    pub cases: Vec<Case>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionResult {
+    Moved,
+    NotMoved,
+    Absent,
+    Destroyed,
+    GaveUp,
+}
+
+impl ActionResult {
+    pub fn name(self) -> &'static str {
+        match self {
+            ActionResult::Moved => "moved",
+            ActionResult::NotMoved => "not_moved",
+            ActionResult::Absent => "absent",
+            ActionResult::Destroyed => "destroyed",
+            ActionResult::GaveUp => "gave_up",
+        }
+    }
+}
+
+/// `p` applies when the hidden variables `vars` take an assignment whose entry in `table`
+/// is `1`; entry k is the assignment with `vars[b]` true exactly when bit b of k is set.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Case {
+    pub vars: Vec<usize>,
+    pub table: String,
+    pub p: f64,
+}
+
+impl Case {
+    pub fn holds(&self, h: &[bool]) -> bool {
+        let k = self.vars.iter().enumerate().fold(0usize, |k, (b, &v)| {
+            k | (usize::from(h.get(v).copied().unwrap_or(false)) << b)
+        });
+        self.table.as_bytes().get(k) == Some(&b'1')
+    }
+}
+
+impl Outcome {
+    /// The probability of this outcome under the full hidden assignment `h`.
+    pub fn probability(&self, h: &[bool]) -> f64 {
+        self.cases.iter().filter(|c| c.holds(h)).map(|c| c.p).sum()
+    }
+}
+
+/// Why a graph file was refused.
+#[derive(Debug, PartialEq)]
+pub enum GraphError {
+    Json(String),
+    NotAGraph,
+    Version { found: u32 },
+    Invalid(String),
+}
+
+impl fmt::Display for GraphError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            GraphError::Json(e) => write!(f, "not a dsm graph file ({e})"),
+            GraphError::NotAGraph => {
+                write!(f, "not a dsm graph file (no \"format\": \"{FORMAT}\")")
+            }
+            GraphError::Version { found } => write!(
+                f,
+                "graph format version {found}, but this dsmc reads version {VERSION}: recompile the product with `dsmc compile`"
+            ),
+            GraphError::Invalid(e) => write!(f, "inconsistent graph: {e}"),
+        }
+    }
+}
+
+impl Graph {
+    /// Reads a graph, refusing other formats and versions with a message that says what to do.
+    pub fn from_json(text: &str) -> std::result::Result<Graph, GraphError> {
+        let v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| GraphError::Json(e.to_string()))?;
+        if v.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
+            return Err(GraphError::NotAGraph);
+        }
+        let version = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
+        if version != VERSION {
+            return Err(GraphError::Version { found: version });
+        }
+        let g: Graph = serde_json::from_value(v).map_err(|e| GraphError::Json(e.to_string()))?;
+        g.validate().map_err(GraphError::Invalid)?;
+        Ok(g)
+    }
+
+    pub fn to_json(&self) -> String {
+        let mut s = serde_json::to_string_pretty(self).unwrap_or_default();
+        s.push('\n');
+        s
+    }
+
+    pub fn edges(&self) -> usize {
+        self.actions.iter().map(|a| a.outcomes.len()).sum()
+    }
+
+    /// The full prior vector of a scenario, or the declared priors for `None`.
+    pub fn priors(&self, scenario: Option<&str>) -> Option<Vec<f64>> {
+        match scenario {
+            None => Some(self.hidden.iter().map(|h| h.prior).collect()),
+            Some(name) => self
+                .scenarios
+                .iter()
+                .find(|s| s.name == name)
+                .map(|s| s.priors.clone()),
+        }
+    }
+
+    /// Structural checks, and that every action's outcomes sum to 1 under every assignment
+    /// of the variables it mentions.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let n = self.states.len();
+        for s in [self.start, self.goal, self.failure] {
+            if s >= n {
+                return Err(format!("state {s} out of range"));
+            }
+        }
+        for a in &self.actions {
+            if a.state >= n || a.outcomes.iter().any(|o| o.next >= n) {
+                return Err(format!("action {} points outside the states", a.id));
+            }
+            let mut vars: Vec<usize> = a
+                .outcomes
+                .iter()
+                .flat_map(|o| o.cases.iter().flat_map(|c| c.vars.iter().copied()))
+                .collect();
+            vars.sort_unstable();
+            vars.dedup();
+            if vars.len() > 20 || vars.iter().any(|&v| v >= self.hidden.len()) {
+                return Err(format!("action {} mentions bad hidden variables", a.id));
+            }
+            for k in 0..(1usize << vars.len()) {
+                let mut h = vec![false; self.hidden.len()];
+                for (b, &v) in vars.iter().enumerate() {
+                    h[v] = k >> b & 1 == 1;
+                }
+                let total: f64 = a.outcomes.iter().map(|o| o.probability(&h)).sum();
+                if (total - 1.0).abs() > 1e-9 {
+                    return Err(format!(
+                        "action {}'s outcomes sum to {total} under assignment {k}",
+                        a.id
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The paper's prerequisite preq(a) = T(part removed | state, a) > delta under a
+    /// prior vector: the chance that a removal succeeds, marginalised over the hidden
+    /// variables (independent, with these priors). Destroying and giving up always pass.
+    pub fn preq(&self, a: &Action, priors: &[f64], delta: f64) -> bool {
+        if a.kind != ActionKind::Remove {
+            return true;
+        }
+        let moved: Vec<&Outcome> = a
+            .outcomes
+            .iter()
+            .filter(|o| o.result == ActionResult::Moved)
+            .collect();
+        let mut vars: Vec<usize> = moved
+            .iter()
+            .flat_map(|o| o.cases.iter().flat_map(|c| c.vars.iter().copied()))
+            .collect();
+        vars.sort_unstable();
+        vars.dedup();
+        let mut p_success = 0.0;
+        for k in 0..(1usize << vars.len()) {
+            let mut h = vec![false; self.hidden.len()];
+            let mut weight = 1.0;
+            for (b, &v) in vars.iter().enumerate() {
+                h[v] = k >> b & 1 == 1;
+                weight *= if h[v] { priors[v] } else { 1.0 - priors[v] };
+            }
+            p_success += weight * moved.iter().map(|o| o.probability(&h)).sum::<f64>();
+        }
+        p_success > delta
+    }
+
+    /// Human-readable name of an action: `unscrew screw1 (screwdriver)`.
+    pub fn action_label(&self, a: &Action) -> String {
+        let part = a.part.map_or("", |p| self.parts[p].name.as_str());
+        let tool = a.tool.map_or("", |t| self.tools[t].as_str());
+        match a.kind {
+            ActionKind::Remove => format!("remove {part} ({tool})"),
+            ActionKind::Destroy => format!("destroy {part} ({tool})"),
+            ActionKind::GiveUp => "give up".to_string(),
+        }
+    }
+
+    /// The removed parts of a state, by name: how states are labelled.
+    pub fn state_label(&self, s: &State) -> String {
+        match s.terminal {
+            Some(Terminal::Goal) => return "goal".into(),
+            Some(Terminal::Failure) => return "failure".into(),
+            None => {}
+        }
+        if s.removed.is_empty() {
+            return "start".into();
+        }
+        s.removed
+            .iter()
+            .map(|&p| {
+                let mark = if s.destroyed.contains(&p) { "x" } else { "" };
+                format!("{mark}{}", self.parts[p].name)
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cases_read_their_truth_table_by_bit() {
+        let c = Case {
+            vars: vec![2, 0],
+            table: "0100".into(),
+            p: 0.5,
+        };
+        // Entry 1: vars[0] = h[2] true, vars[1] = h[0] false.
+        assert!(c.holds(&[false, false, true]));
+        assert!(!c.holds(&[true, false, true]));
+        assert!(!c.holds(&[false, false, false]));
+    }
+
+    #[test]
+    fn foreign_and_old_files_are_refused_clearly() {
+        assert_eq!(
+            Graph::from_json("{\"format\": \"other\"}"),
+            Err(GraphError::NotAGraph)
+        );
+        let old = Graph::from_json("{\"format\": \"dsm-graph\", \"version\": 0}");
+        assert_eq!(old, Err(GraphError::Version { found: 0 }));
+        assert!(old.unwrap_err().to_string().contains("recompile"));
+        assert!(matches!(
+            Graph::from_json("not json"),
+            Err(GraphError::Json(_))
+        ));
+    }
+}

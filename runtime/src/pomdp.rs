@@ -1,0 +1,768 @@
+//! Cassandra's `.pomdp` text format (pomdp.org; see ../shared/pomdp-bench/FORMAT.md): a
+//! reader for the models solvers are validated on, and a writer that flattens a dsm graph
+//! for established solvers (SARSOP, pomdp-solve, POMDPs.jl, pomdp_py).
+
+use crate::graph::{ActionKind, Graph};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+/// A flat POMDP. Transitions and rewards are sparse per (action, state).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pomdp {
+    pub discount: f64,
+    pub states: Vec<String>,
+    pub actions: Vec<String>,
+    pub observations: Vec<String>,
+    pub start: Vec<f64>,
+    /// t[a][s]: s' -> probability.
+    pub t: Vec<Vec<BTreeMap<usize, f64>>>,
+    /// o[a][s']: probability of each observation (conditioned on the end state).
+    pub o: Vec<Vec<Vec<f64>>>,
+    /// r[a][s]: s' -> reward per observation.
+    pub r: Vec<Vec<BTreeMap<usize, Vec<f64>>>>,
+}
+
+impl Pomdp {
+    /// The expected immediate reward R(s, a) = sum_s' T sum_o O R, as solvers compute it.
+    pub fn reward(&self, a: usize, s: usize) -> f64 {
+        self.t[a][s]
+            .iter()
+            .map(|(&s2, &p)| {
+                let rs = self.r[a][s].get(&s2);
+                let e: f64 = rs.map_or(0.0, |r| {
+                    r.iter().zip(&self.o[a][s2]).map(|(r, o)| r * o).sum()
+                });
+                p * e
+            })
+            .sum()
+    }
+
+    /// Rows of T and O and the start distribution must each sum to 1.
+    pub fn validate(&self) -> Result<(), String> {
+        let close = |x: f64| (x - 1.0).abs() <= 1e-5;
+        if !close(self.start.iter().sum()) {
+            return Err("the start distribution does not sum to 1".into());
+        }
+        for a in 0..self.actions.len() {
+            for s in 0..self.states.len() {
+                if !close(self.t[a][s].values().sum()) {
+                    return Err(format!(
+                        "T row of action {} in state {} does not sum to 1",
+                        self.actions[a], self.states[s]
+                    ));
+                }
+                if !self.observations.is_empty() && !close(self.o[a][s].iter().sum()) {
+                    return Err(format!(
+                        "O row of action {} in state {} does not sum to 1",
+                        self.actions[a], self.states[s]
+                    ));
+                }
+            }
+        }
+        if !(0.0..=1.0).contains(&self.discount) {
+            return Err(format!("discount {} is not in [0, 1]", self.discount));
+        }
+        Ok(())
+    }
+
+    /// The model in the .pomdp text format: `values: reward`, every entry explicit.
+    pub fn to_text(&self) -> String {
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "# written by dsm\ndiscount: {}\nvalues: reward",
+            self.discount
+        );
+        let _ = writeln!(out, "states: {}", self.states.join(" "));
+        let _ = writeln!(out, "actions: {}", self.actions.join(" "));
+        let _ = writeln!(out, "observations: {}", self.observations.join(" "));
+        let start: Vec<String> = self.start.iter().map(|p| num(*p)).collect();
+        let _ = writeln!(out, "start: {}\n", start.join(" "));
+        for (a, name) in self.actions.iter().enumerate() {
+            for (s, row) in self.t[a].iter().enumerate() {
+                for (s2, p) in row {
+                    let _ = writeln!(
+                        out,
+                        "T: {name} : {} : {} {}",
+                        self.states[s],
+                        self.states[*s2],
+                        num(*p)
+                    );
+                }
+            }
+        }
+        for (a, name) in self.actions.iter().enumerate() {
+            for (s2, row) in self.o[a].iter().enumerate() {
+                let v: Vec<String> = row.iter().map(|p| num(*p)).collect();
+                let _ = writeln!(out, "O: {name} : {} {}", self.states[s2], v.join(" "));
+            }
+        }
+        for (a, name) in self.actions.iter().enumerate() {
+            for (s, row) in self.r[a].iter().enumerate() {
+                for (s2, rs) in row {
+                    if rs.iter().all(|x| *x == rs[0]) {
+                        if rs[0] != 0.0 {
+                            let _ = writeln!(
+                                out,
+                                "R: {name} : {} : {} : * {}",
+                                self.states[s],
+                                self.states[*s2],
+                                num(rs[0])
+                            );
+                        }
+                    } else {
+                        let v: Vec<String> = rs.iter().map(|x| num(*x)).collect();
+                        let _ = writeln!(
+                            out,
+                            "R: {name} : {} : {} {}",
+                            self.states[s],
+                            self.states[*s2],
+                            v.join(" ")
+                        );
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// A number the format's grammar accepts (no leading '.', no bare exponent).
+fn num(x: f64) -> String {
+    let s = format!("{x}");
+    if s == "-0" { "0".into() } else { s }
+}
+
+/// Why a graph cannot be flattened.
+#[derive(Debug, PartialEq)]
+pub enum ExportError {
+    UnknownScenario(String),
+    TooLarge { hidden: usize, states: usize },
+    Discount(f64),
+}
+
+impl std::fmt::Display for ExportError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ExportError::UnknownScenario(s) => write!(f, "no scenario `{s}` in the graph"),
+            ExportError::TooLarge { hidden, states } => write!(
+                f,
+                "flattening {states} states over {hidden} hidden variables gives more than {MAX_FLAT} flat states; the .pomdp format has no factored states"
+            ),
+            ExportError::Discount(g) => write!(
+                f,
+                "discount {g} must lie in (0, 1): point-based solvers need gamma < 1"
+            ),
+        }
+    }
+}
+
+pub const MAX_FLAT: usize = 500_000;
+
+/// Flattens `g` under a scenario's priors: one flat state per (graph state, assignment of
+/// every hidden variable). Goal and failure absorb with reward 0; an action not available
+/// in a state loops with `invalid_reward` (well below any real plan). The initial
+/// inspection (direct-state observers) is not part of the flat model: its start belief is
+/// the prior. Observations: `moved`, `not-moved`, `absent` after an attempt, else `none`.
+pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp, ExportError> {
+    if !(discount > 0.0 && discount < 1.0) {
+        return Err(ExportError::Discount(discount));
+    }
+    let priors = g
+        .priors(scenario)
+        .ok_or_else(|| ExportError::UnknownScenario(scenario.unwrap_or("").into()))?;
+    let m = g.hidden.len();
+    let flat = g
+        .states
+        .len()
+        .saturating_mul(1usize.checked_shl(m as u32).unwrap_or(usize::MAX));
+    if m > 20 || flat > MAX_FLAT {
+        return Err(ExportError::TooLarge {
+            hidden: m,
+            states: g.states.len(),
+        });
+    }
+    let h_count = 1usize << m;
+    let idx = |node: usize, h: usize| node * h_count + h;
+    let assignment = |h: usize| -> Vec<bool> { (0..m).map(|v| h >> v & 1 == 1).collect() };
+    let states: Vec<String> = (0..g.states.len())
+        .flat_map(|n| (0..h_count).map(move |h| format!("s{n}h{h}")))
+        .collect();
+    // Distinct action labels across states, in first-seen order.
+    let mut labels: Vec<String> = vec![];
+    let label = |a: &crate::graph::Action| match a.kind {
+        ActionKind::Remove => format!(
+            "remove-{}-{}",
+            g.parts[a.part.unwrap_or(0)].name,
+            g.tools[a.tool.unwrap_or(0)]
+        ),
+        ActionKind::Destroy => format!(
+            "destroy-{}-{}",
+            g.parts[a.part.unwrap_or(0)].name,
+            g.tools[a.tool.unwrap_or(0)]
+        ),
+        ActionKind::GiveUp => "give-up".to_string(),
+    };
+    for a in &g.actions {
+        let l = label(a);
+        if !labels.contains(&l) {
+            labels.push(l);
+        }
+    }
+    let observations: Vec<String> = ["moved", "not-moved", "absent", "none"]
+        .map(String::from)
+        .to_vec();
+    let worst = g
+        .actions
+        .iter()
+        .flat_map(|a| a.outcomes.iter().map(|o| o.reward.abs()))
+        .fold(g.failure_penalty, f64::max);
+    let invalid_reward = -10.0 * (worst + 1.0);
+    let na = labels.len();
+    let ns = states.len();
+    let mut t = vec![vec![BTreeMap::new(); ns]; na];
+    let mut r = vec![vec![BTreeMap::new(); ns]; na];
+    let mut o = vec![vec![vec![0.0; 4]; ns]; na];
+    for (n, state) in g.states.iter().enumerate() {
+        let available: BTreeMap<String, &crate::graph::Action> = state
+            .actions
+            .iter()
+            .map(|&a| (label(&g.actions[a]), &g.actions[a]))
+            .collect();
+        for h in 0..h_count {
+            let s = idx(n, h);
+            let hv = assignment(h);
+            for (ai, l) in labels.iter().enumerate() {
+                match (state.terminal, available.get(l)) {
+                    (None, Some(action)) => {
+                        for out in &action.outcomes {
+                            let p = out.probability(&hv);
+                            if p > 0.0 {
+                                let s2 = idx(out.next, h);
+                                *t[ai][s].entry(s2).or_insert(0.0) += p;
+                                r[ai][s].insert(s2, vec![out.reward; 4]);
+                            }
+                        }
+                    }
+                    (None, None) => {
+                        t[ai][s].insert(s, 1.0);
+                        r[ai][s].insert(s, vec![invalid_reward; 4]);
+                    }
+                    (Some(_), _) => {
+                        t[ai][s].insert(s, 1.0);
+                    }
+                }
+            }
+        }
+    }
+    // Observations, from the end state: did the attempted part leave?
+    for (ai, l) in labels.iter().enumerate() {
+        let sample = g.actions.iter().find(|a| &label(a) == l);
+        for (n, state) in g.states.iter().enumerate() {
+            for h in 0..h_count {
+                let s2 = idx(n, h);
+                let row = &mut o[ai][s2];
+                let Some(a) = sample.filter(|a| a.kind == ActionKind::Remove) else {
+                    row[3] = 1.0;
+                    continue;
+                };
+                let part = a.part.unwrap_or(0);
+                let gone = state.terminal.is_some() || state.removed.contains(&part);
+                let absent = g
+                    .hidden
+                    .iter()
+                    .enumerate()
+                    .any(|(v, x)| x.kind == "missing" && x.part == part && h >> v & 1 == 1);
+                let (p_tp, p_fp) = g
+                    .observers
+                    .feedback
+                    .as_ref()
+                    .map_or((1.0, 0.0), |f| (f.p_tp, f.p_fp));
+                if g.observers.feedback.is_none() {
+                    row[3] = 1.0;
+                } else if gone && absent {
+                    row[2] = 1.0;
+                } else if gone {
+                    row[0] = 1.0 - p_fp;
+                    row[1] = p_fp;
+                } else {
+                    row[1] = p_tp;
+                    row[0] = 1.0 - p_tp;
+                }
+            }
+        }
+    }
+    let mut start = vec![0.0; ns];
+    for h in 0..h_count {
+        start[idx(g.start, h)] = (0..m)
+            .map(|v| {
+                if h >> v & 1 == 1 {
+                    priors[v]
+                } else {
+                    1.0 - priors[v]
+                }
+            })
+            .product();
+    }
+    Ok(Pomdp {
+        discount,
+        states,
+        actions: labels,
+        observations,
+        start,
+        t,
+        o,
+        r,
+    })
+}
+
+/// Why a .pomdp text was refused: the line and what was wrong.
+#[derive(Debug, PartialEq)]
+pub struct ParseError {
+    pub line: usize,
+    pub message: String,
+}
+
+impl std::fmt::Display for ParseError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "line {}: {}", self.line, self.message)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+struct Tok {
+    text: String,
+    line: usize,
+}
+
+fn tokenize(text: &str) -> Vec<Tok> {
+    let mut out = vec![];
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("");
+        let mut word = String::new();
+        let flush = |word: &mut String, out: &mut Vec<Tok>| {
+            if !word.is_empty() {
+                out.push(Tok {
+                    text: std::mem::take(word),
+                    line: n + 1,
+                });
+            }
+        };
+        for c in line.chars() {
+            if c.is_whitespace() {
+                flush(&mut word, &mut out);
+            } else if c == ':' || c == '*' {
+                flush(&mut word, &mut out);
+                out.push(Tok {
+                    text: c.to_string(),
+                    line: n + 1,
+                });
+            } else {
+                word.push(c);
+            }
+        }
+        flush(&mut word, &mut out);
+    }
+    out
+}
+
+struct Parser {
+    toks: Vec<Tok>,
+    pos: usize,
+}
+
+impl Parser {
+    fn peek(&self) -> Option<&str> {
+        self.toks.get(self.pos).map(|t| t.text.as_str())
+    }
+    fn line(&self) -> usize {
+        self.toks
+            .get(self.pos)
+            .or(self.toks.last())
+            .map_or(0, |t| t.line)
+    }
+    fn err<T>(&self, message: impl Into<String>) -> Result<T, ParseError> {
+        Err(ParseError {
+            line: self.line(),
+            message: message.into(),
+        })
+    }
+    fn next(&mut self) -> Result<String, ParseError> {
+        match self.toks.get(self.pos) {
+            Some(t) => {
+                self.pos += 1;
+                Ok(t.text.clone())
+            }
+            None => self.err("unexpected end of file"),
+        }
+    }
+    fn expect(&mut self, s: &str) -> Result<(), ParseError> {
+        let t = self.next()?;
+        if t == s {
+            Ok(())
+        } else {
+            Err(ParseError {
+                line: self.toks[self.pos - 1].line,
+                message: format!("expected `{s}`, found `{t}`"),
+            })
+        }
+    }
+    fn is_number(s: &str) -> bool {
+        let s = s.strip_prefix(['+', '-']).unwrap_or(s);
+        s.chars().next().is_some_and(|c| c.is_ascii_digit()) && s.parse::<f64>().is_ok()
+    }
+    fn number(&mut self) -> Result<f64, ParseError> {
+        let t = self.next()?;
+        if Self::is_number(&t) {
+            t.parse()
+                .or_else(|_| self.err(format!("`{t}` is not a number")))
+        } else {
+            Err(ParseError {
+                line: self.toks[self.pos - 1].line,
+                message: format!("expected a number, found `{t}`"),
+            })
+        }
+    }
+    fn numbers(&mut self, n: usize) -> Result<Vec<f64>, ParseError> {
+        (0..n).map(|_| self.number()).collect()
+    }
+    /// A list of names or a count after `states:` and the like.
+    fn names(&mut self, prefix: &str) -> Result<Vec<String>, ParseError> {
+        let first = self.next()?;
+        if let Ok(n) = first.parse::<usize>() {
+            return Ok((0..n).map(|i| format!("{prefix}{i}")).collect());
+        }
+        let mut out = vec![first];
+        while let Some(t) = self.peek() {
+            if matches!(
+                t,
+                "discount"
+                    | "values"
+                    | "states"
+                    | "actions"
+                    | "observations"
+                    | "start"
+                    | "T"
+                    | "O"
+                    | "R"
+            ) {
+                break;
+            }
+            out.push(self.next()?);
+        }
+        Ok(out)
+    }
+}
+
+/// Indices an entry position names: one by name or number, or all for `*`.
+fn resolve(tok: &str, names: &[String], what: &str, line: usize) -> Result<Vec<usize>, ParseError> {
+    if tok == "*" {
+        return Ok((0..names.len()).collect());
+    }
+    if let Some(i) = names.iter().position(|n| n == tok) {
+        return Ok(vec![i]);
+    }
+    match tok.parse::<usize>() {
+        Ok(i) if i < names.len() => Ok(vec![i]),
+        _ => Err(ParseError {
+            line,
+            message: format!("unknown {what} `{tok}`"),
+        }),
+    }
+}
+
+/// Reads a .pomdp text. Unspecified entries are 0; later entries override earlier ones.
+pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
+    let mut p = Parser {
+        toks: tokenize(text),
+        pos: 0,
+    };
+    let (mut discount, mut cost) = (None, false);
+    let (mut states, mut actions, mut observations): (Vec<String>, Vec<String>, Vec<String>) =
+        (vec![], vec![], vec![]);
+    // Preamble.
+    while let Some(t) = p.peek() {
+        match t {
+            "discount" => {
+                p.next()?;
+                p.expect(":")?;
+                discount = Some(p.number()?);
+            }
+            "values" => {
+                p.next()?;
+                p.expect(":")?;
+                cost = match p.next()?.as_str() {
+                    "reward" => false,
+                    "cost" => true,
+                    other => {
+                        return p.err(format!("`values:` takes reward or cost, not `{other}`"));
+                    }
+                };
+            }
+            "states" => {
+                p.next()?;
+                p.expect(":")?;
+                states = p.names("s")?;
+            }
+            "actions" => {
+                p.next()?;
+                p.expect(":")?;
+                actions = p.names("a")?;
+            }
+            "observations" => {
+                p.next()?;
+                p.expect(":")?;
+                observations = p.names("o")?;
+            }
+            _ => break,
+        }
+    }
+    let (ns, na, no) = (states.len(), actions.len(), observations.len());
+    if ns == 0 || na == 0 {
+        return p.err("the preamble must declare states and actions");
+    }
+    let mut m = Pomdp {
+        discount: discount.unwrap_or(1.0),
+        states: states.clone(),
+        actions: actions.clone(),
+        observations: observations.clone(),
+        start: vec![1.0 / ns as f64; ns],
+        t: vec![vec![BTreeMap::new(); ns]; na],
+        o: vec![vec![vec![0.0; no.max(1)]; ns]; na],
+        r: vec![vec![BTreeMap::new(); ns]; na],
+    };
+    if no == 0 {
+        m.observations = vec![];
+    }
+    while let Some(t) = p.peek().map(str::to_string) {
+        let line = p.line();
+        match t.as_str() {
+            "start" => {
+                p.next()?;
+                match p.peek() {
+                    Some("include") | Some("exclude") => {
+                        let include = p.next()? == "include";
+                        p.expect(":")?;
+                        let mut set = vec![!include; ns];
+                        while let Some(tok) = p.peek() {
+                            if matches!(tok, "T" | "O" | "R") {
+                                break;
+                            }
+                            let tok = p.next()?;
+                            for s in resolve(&tok, &states, "state", line)? {
+                                set[s] = include;
+                            }
+                        }
+                        let k = set.iter().filter(|b| **b).count().max(1) as f64;
+                        m.start = set.iter().map(|&b| if b { 1.0 / k } else { 0.0 }).collect();
+                    }
+                    _ => {
+                        p.expect(":")?;
+                        match p.peek() {
+                            Some("uniform") => {
+                                p.next()?;
+                            }
+                            Some(tok) if !Parser::is_number(tok) => {
+                                let tok = p.next()?;
+                                let s = resolve(&tok, &states, "state", line)?;
+                                m.start = vec![0.0; ns];
+                                m.start[s[0]] = 1.0;
+                            }
+                            _ => m.start = p.numbers(ns)?,
+                        }
+                    }
+                }
+            }
+            "T" => {
+                p.next()?;
+                p.expect(":")?;
+                let a = resolve(&p.next()?, &actions, "action", line)?;
+                if p.peek() == Some(":") {
+                    p.next()?;
+                    let s = resolve(&p.next()?, &states, "state", line)?;
+                    if p.peek() == Some(":") {
+                        p.next()?;
+                        let s2 = resolve(&p.next()?, &states, "state", line)?;
+                        let v = p.number()?;
+                        for &a in &a {
+                            for &s in &s {
+                                for &s2 in &s2 {
+                                    set(&mut m.t[a][s], s2, v);
+                                }
+                            }
+                        }
+                    } else {
+                        let row = row_or_keyword(&mut p, ns, &m.start)?;
+                        for &a in &a {
+                            for &s in &s {
+                                m.t[a][s] = dense_to_map(&row);
+                            }
+                        }
+                    }
+                } else {
+                    let matrix = matrix_or_keyword(&mut p, ns, ns)?;
+                    for &a in &a {
+                        for (s, row) in matrix.iter().enumerate() {
+                            m.t[a][s] = dense_to_map(row);
+                        }
+                    }
+                }
+            }
+            "O" => {
+                p.next()?;
+                p.expect(":")?;
+                let a = resolve(&p.next()?, &actions, "action", line)?;
+                if p.peek() == Some(":") {
+                    p.next()?;
+                    let s2 = resolve(&p.next()?, &states, "state", line)?;
+                    if p.peek() == Some(":") {
+                        p.next()?;
+                        let o = resolve(&p.next()?, &observations, "observation", line)?;
+                        let v = p.number()?;
+                        for &a in &a {
+                            for &s2 in &s2 {
+                                for &o in &o {
+                                    m.o[a][s2][o] = v;
+                                }
+                            }
+                        }
+                    } else {
+                        let row = row_or_keyword(&mut p, no, &[])?;
+                        for &a in &a {
+                            for &s2 in &s2 {
+                                m.o[a][s2] = row.clone();
+                            }
+                        }
+                    }
+                } else {
+                    let matrix = matrix_or_keyword(&mut p, ns, no)?;
+                    for &a in &a {
+                        m.o[a][..ns].clone_from_slice(&matrix[..ns]);
+                    }
+                }
+            }
+            "R" => {
+                p.next()?;
+                p.expect(":")?;
+                let a = resolve(&p.next()?, &actions, "action", line)?;
+                p.expect(":")?;
+                let s = resolve(&p.next()?, &states, "state", line)?;
+                let mut s2 = None;
+                let mut o = None;
+                if p.peek() == Some(":") {
+                    p.next()?;
+                    s2 = Some(resolve(&p.next()?, &states, "state", line)?);
+                    if p.peek() == Some(":") {
+                        p.next()?;
+                        o = Some(resolve(&p.next()?, &observations, "observation", line)?);
+                    }
+                }
+                let sign = if cost { -1.0 } else { 1.0 };
+                let width = no.max(1);
+                match (s2, o) {
+                    (Some(s2), Some(o)) => {
+                        let v = sign * p.number()?;
+                        for &a in &a {
+                            for &s in &s {
+                                for &s2 in &s2 {
+                                    let e = m.r[a][s].entry(s2).or_insert_with(|| vec![0.0; width]);
+                                    for &o in &o {
+                                        e[o] = v;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    (Some(s2), None) => {
+                        let v: Vec<f64> = p.numbers(width)?.into_iter().map(|x| sign * x).collect();
+                        for &a in &a {
+                            for &s in &s {
+                                for &s2 in &s2 {
+                                    m.r[a][s].insert(s2, v.clone());
+                                }
+                            }
+                        }
+                    }
+                    (None, _) => {
+                        let v: Vec<f64> = p
+                            .numbers(ns * width)?
+                            .into_iter()
+                            .map(|x| sign * x)
+                            .collect();
+                        for &a in &a {
+                            for &s in &s {
+                                for s2 in 0..ns {
+                                    m.r[a][s].insert(s2, v[s2 * width..(s2 + 1) * width].to_vec());
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            other => return p.err(format!("unexpected `{other}`: expected start, T, O or R")),
+        }
+    }
+    if no == 0 {
+        for row in m.o.iter_mut().flatten() {
+            row[0] = 1.0;
+        }
+    }
+    m.validate()
+        .map_err(|message| ParseError { line: 0, message })?;
+    Ok(m)
+}
+
+fn set(row: &mut BTreeMap<usize, f64>, k: usize, v: f64) {
+    if v == 0.0 {
+        row.remove(&k);
+    } else {
+        row.insert(k, v);
+    }
+}
+
+fn dense_to_map(row: &[f64]) -> BTreeMap<usize, f64> {
+    row.iter()
+        .enumerate()
+        .filter(|(_, p)| **p != 0.0)
+        .map(|(i, p)| (i, *p))
+        .collect()
+}
+
+/// A row: numbers, `uniform`, or `reset` (the start distribution).
+fn row_or_keyword(p: &mut Parser, n: usize, start: &[f64]) -> Result<Vec<f64>, ParseError> {
+    match p.peek() {
+        Some("uniform") => {
+            p.next()?;
+            Ok(vec![1.0 / n as f64; n])
+        }
+        Some("reset") => {
+            p.next()?;
+            Ok(start.to_vec())
+        }
+        _ => p.numbers(n),
+    }
+}
+
+/// A matrix: numbers, `uniform`, or `identity`.
+fn matrix_or_keyword(
+    p: &mut Parser,
+    rows: usize,
+    cols: usize,
+) -> Result<Vec<Vec<f64>>, ParseError> {
+    match p.peek() {
+        Some("uniform") => {
+            p.next()?;
+            Ok(vec![vec![1.0 / cols as f64; cols]; rows])
+        }
+        Some("identity") => {
+            p.next()?;
+            Ok((0..rows)
+                .map(|i| (0..cols).map(|j| f64::from(u8::from(i == j))).collect())
+                .collect())
+        }
+        _ => {
+            let v = p.numbers(rows * cols)?;
+            Ok(v.chunks(cols).map(<[f64]>::to_vec).collect())
+        }
+    }
+}
