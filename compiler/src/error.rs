@@ -168,6 +168,13 @@ pub enum CheckError {
         part: String,
         open_edges: usize,
         non_manifold_edges: usize,
+        misoriented_edges: usize,
+    },
+    /// Warning: a part thinner than about twice the tolerance: erosion swallows it.
+    ThinPart {
+        at: Option<Loc>,
+        part: String,
+        tolerance_mm: f64,
     },
     /// Warning: two parts overlap by more than the contact tolerance.
     Interpenetration {
@@ -215,6 +222,7 @@ impl CheckError {
             self,
             CheckError::ToolSeparatesNothing { .. }
                 | CheckError::MeshNotClosed { .. }
+                | CheckError::ThinPart { .. }
                 | CheckError::Interpenetration { .. }
                 | CheckError::SuspectUnits { .. }
         )
@@ -449,17 +457,25 @@ impl CheckError {
             .at(*at, "unreachable target")
             .hint("add a non-destructive tool that separates it to a system, or widen a tool's `separates`"),
             BadMesh { at, part, path, reason } => {
-                let d = Diagnostic::error("bad-mesh", format!("part `{part}`: mesh `{}` is {reason}", path.display()))
+                let d = Diagnostic::error("bad-mesh", format!("part `{part}`, mesh `{}`: {reason}", path.display()))
                     .hint("export the part again as STL (ASCII or binary) or OBJ, with at least one closed solid");
                 located(d, at, "this mesh")
             }
-            MeshNotClosed { at, part, open_edges, non_manifold_edges } => {
+            MeshNotClosed { at, part, open_edges, non_manifold_edges, misoriented_edges } => {
                 let d = Diagnostic::warning(
                     "mesh-not-closed",
-                    format!("part `{part}`: the mesh is not a closed solid ({open_edges} open edge(s), {non_manifold_edges} non-manifold edge(s))"),
+                    format!("part `{part}`: the mesh is not a closed, consistently wound solid ({open_edges} open, {non_manifold_edges} non-manifold and {misoriented_edges} flipped edge(s))"),
                 )
                 .hint("psi is computed on its surface, but parts inside it go unnoticed; export it as a closed solid");
                 located(d, at, "this mesh")
+            }
+            ThinPart { at, part, tolerance_mm } => {
+                let d = Diagnostic::warning(
+                    "thin-part",
+                    format!("part `{part}` is thinner than about twice the contact tolerance ({tolerance_mm} mm): eroding it by the tolerance leaves almost nothing, so its free directions are unreliable"),
+                )
+                .hint("lower `--tolerance`, or check the mesh's `units:`");
+                located(d, at, "this part")
             }
             Interpenetration { at, other, a, b, depth_mm, tolerance_mm } => {
                 let d = Diagnostic::warning(

@@ -391,6 +391,9 @@ impl<'a> At<'a> {
             return None;
         }
         let v = self.vec3(cx, Dimension::None)?;
+        // Scale by the largest component first, so huge vectors do not overflow.
+        let big = v.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        let v = if big > 0.0 { v.map(|c| c / big) } else { v };
         let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         if n < 1e-12 {
             cx.err(CheckError::WrongValue {

@@ -293,3 +293,163 @@ fn psi_draws_the_map_and_caches_the_analysis() {
     assert_eq!(unknown.status.code(), Some(2));
     assert!(text(&unknown.stderr).contains("no part `nothing`"));
 }
+
+#[test]
+fn compile_writes_the_graph_and_summarises_it() {
+    let dir = scratch("compile");
+    let out = dir.join("m2.graph.json");
+    let args = [
+        "compile",
+        "examples/motor_two_lids.dsm",
+        "--system",
+        "A",
+        "--directions",
+        "256",
+        "--no-cache",
+        "--json",
+        "-o",
+    ];
+    let run = Command::new(env!("CARGO_BIN_EXE_dsmc"))
+        .args(args)
+        .arg(&out)
+        .current_dir(workspace())
+        .output()
+        .expect("runs");
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON summary");
+    for key in ["parts", "hidden_variables", "actions", "states", "edges"] {
+        assert!(
+            summary[key].as_u64().is_some_and(|n| n > 0),
+            "`{key}` in {summary}"
+        );
+    }
+    assert_eq!(summary["hidden_variables"], 5);
+    let graph = std::fs::read_to_string(&out).expect("graph written");
+    let g = dsm_runtime::graph::Graph::from_json(&graph).expect("a valid graph");
+    assert_eq!(
+        (g.product.as_str(), g.system.as_str()),
+        ("motor_two_lids", "A")
+    );
+    assert!(
+        g.sources
+            .iter()
+            .any(|s| s.path.ends_with("motor_two_lids.dsm"))
+            && g.sources.iter().any(|s| s.path.ends_with(".stl"))
+    );
+    for (format, needle) in [
+        ("text", "s2 [start]"),
+        ("dot", "digraph"),
+        ("pomdp", "values: reward"),
+    ] {
+        let e = Command::new(env!("CARGO_BIN_EXE_dsmc"))
+            .args(["export", "--format", format, "--scenario", "III"])
+            .arg(&out)
+            .output()
+            .expect("runs");
+        assert_eq!(e.status.code(), Some(0), "{format}: {}", text(&e.stderr));
+        assert!(text(&e.stdout).contains(needle), "{format}");
+    }
+}
+
+#[test]
+fn compile_and_export_errors_say_what_to_do() {
+    let unknown = dsmc(
+        &[
+            "compile",
+            "examples/motor_two_lids.dsm",
+            "--system",
+            "Z",
+            "--directions",
+            "16",
+        ],
+        &workspace(),
+    );
+    assert_eq!(unknown.status.code(), Some(1));
+    assert!(
+        text(&unknown.stderr).contains("no system named `Z`")
+            && text(&unknown.stderr).contains("A, B"),
+        "{}",
+        text(&unknown.stderr)
+    );
+    let dir = scratch("export");
+    std::fs::write(
+        dir.join("old.json"),
+        "{\"format\": \"dsm-graph\", \"version\": 0}",
+    )
+    .expect("write");
+    let old = dsmc(&["export", "old.json", "--format", "dot"], &dir);
+    assert_eq!(old.status.code(), Some(1));
+    assert!(
+        text(&old.stderr).contains("recompile"),
+        "{}",
+        text(&old.stderr)
+    );
+    std::fs::write(dir.join("g.json"), "[1, 2").expect("write");
+    assert_eq!(
+        dsmc(&["export", "g.json", "--format", "text"], &dir)
+            .status
+            .code(),
+        Some(1)
+    );
+}
+
+#[test]
+fn a_file_imported_under_two_spellings_is_read_once() {
+    let dir = scratch("spellings");
+    std::fs::create_dir_all(dir.join("sub")).expect("dir");
+    std::fs::copy(
+        workspace().join("examples/cells.dsm"),
+        dir.join("cells.dsm"),
+    )
+    .expect("copy");
+    std::fs::write(
+        dir.join("a.dsm"),
+        "import \"cells.dsm\"\nimport \"sub/b.dsm\"\n",
+    )
+    .expect("write");
+    std::fs::write(dir.join("sub/b.dsm"), "import \"../sub/../cells.dsm\"\n").expect("write");
+    let out = dsmc(&["check", "a.dsm"], &dir);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+}
+
+#[test]
+fn meshes_with_impossible_coordinates_are_errors_not_panics() {
+    let dir = scratch("nan");
+    let tri = |v: [[f32; 3]; 3]| -> Vec<u8> {
+        let mut b = vec![0u8; 80];
+        b.extend(1u32.to_le_bytes());
+        b.extend([0f32; 3].iter().flat_map(|f| f.to_le_bytes()));
+        b.extend(v.iter().flatten().flat_map(|f| f.to_le_bytes()));
+        b.extend([0u8; 2]);
+        b
+    };
+    std::fs::write(
+        dir.join("nan.stl"),
+        tri([[0.0, 0.0, 0.0], [1.0, f32::NAN, 0.0], [0.0, 1.0, 0.0]]),
+    )
+    .expect("write");
+    std::fs::write(
+        dir.join("ok.stl"),
+        tri([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]]),
+    )
+    .expect("write");
+    let out = dsmc(&["analyze", "nan.stl", "ok.stl", "--directions", "8"], &dir);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("not a finite number"),
+        "{}",
+        text(&out.stderr)
+    );
+    std::fs::write(dir.join("big.dsm"), "product p { targets: [a] }\ntool g { motion: pull separates: any time: 1 s }\npart a { shape: box(size: [1e300, 1, 1] mm) }\npart b { shape: box(size: [1, 1, 1] mm) }\n").expect("write");
+    let out = dsmc(
+        &["psi", "big.dsm", "a", "--directions", "8", "--no-cache"],
+        &dir,
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    assert!(!text(&out.stderr).contains("panicked"));
+    assert!(
+        text(&out.stderr).contains("invalid-geometry"),
+        "{}",
+        text(&out.stderr)
+    );
+}

@@ -425,3 +425,43 @@ fn example_model(name: &str) -> dsm_compiler::model::Model {
         .model
         .unwrap_or_else(|| panic!("{name} checks: {:?}", checked.errors))
 }
+
+#[test]
+fn shortcuts_agree_on_thin_inside_out_and_open_meshes() {
+    use dsm_compiler::geometry::psi::analyze_unaccelerated;
+    let opts = Options {
+        sampled: 64,
+        tolerance_mm: 0.1,
+    };
+    let thin = solid("foil", Mesh::cuboid([0.0, 0.0, 10.0], [10.0, 10.0, 10.05]));
+    let inside_out = solid(
+        "flipped",
+        Mesh::cuboid([0.0, 0.0, 10.05], [10.0, 10.0, 12.0]).flipped(),
+    );
+    let mut open = Mesh::cuboid([0.0; 3], [10.0, 10.0, 10.0]).flipped();
+    open.triangles.pop();
+    let solids = vec![solid("open", open), thin, inside_out];
+    assert_eq!(
+        run(&solids, opts).psi,
+        analyze_unaccelerated(&solids, opts).expect("analysis").psi
+    );
+    let warned = dsm_compiler::geometry::assemble::thin_parts(&solids, &[None, None, None], 0.1);
+    let names: Vec<String> = warned.iter().map(|w| w.diagnostic().message).collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+    assert!(names[0].contains("`foil`"), "{names:?}");
+}
+
+#[test]
+fn an_open_inside_out_box_is_oriented_before_erosion() {
+    let mut open = Mesh::cuboid([0.0; 3], [10.0, 10.0, 10.0]).flipped();
+    open.triangles.pop();
+    let a = run(
+        &[
+            solid("open", open),
+            solid("top", Mesh::cuboid([0.0, 0.0, 10.0], [10.0, 10.0, 20.0])),
+        ],
+        OPTS,
+    );
+    assert!(a.interferences.is_empty(), "{:?}", a.interferences);
+    assert!(a.pair(1, 0).get(4), "the top box lifts off");
+}

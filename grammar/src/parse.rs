@@ -66,7 +66,7 @@ fn lower_import(pair: Pair<'_, Rule>) -> Result<Import, ParseError> {
     let span = pair.as_span().into();
     let s = children(pair).next().ok_or_else(|| internal(span))?;
     Ok(Import {
-        path: lower_string(s),
+        path: lower_string(s)?,
         span,
     })
 }
@@ -102,31 +102,42 @@ fn lower_ident(pair: Pair<'_, Rule>) -> Ident {
     }
 }
 
-fn lower_string(pair: Pair<'_, Rule>) -> StringLit {
+fn lower_string(pair: Pair<'_, Rule>) -> Result<StringLit, ParseError> {
     let span = pair.as_span().into();
-    let body = children(pair).next().map_or("", |b| b.as_str());
-    StringLit {
-        value: unescape(body),
+    let body = children(pair).next();
+    let start = body.as_ref().map_or(0, |b| b.as_span().start());
+    let text = body.as_ref().map_or("", |b| b.as_str());
+    Ok(StringLit {
+        value: unescape(text, start)?,
         span,
-    }
+    })
 }
 
-fn unescape(body: &str) -> String {
+/// The string's value; `start` is the body's offset, to point at a bad escape.
+fn unescape(body: &str, start: usize) -> Result<String, ParseError> {
     let mut out = String::with_capacity(body.len());
-    let mut chars = body.chars();
-    while let Some(c) = chars.next() {
-        if c == '\\' {
-            match chars.next() {
-                Some('n') => out.push('\n'),
-                Some('t') => out.push('\t'),
-                Some(other) => out.push(other),
-                None => {}
-            }
-        } else {
+    let mut chars = body.char_indices();
+    while let Some((i, c)) = chars.next() {
+        if c != '\\' {
             out.push(c);
+            continue;
+        }
+        match chars.next() {
+            Some((_, 'n')) => out.push('\n'),
+            Some((_, 't')) => out.push('\t'),
+            Some((_, q @ ('"' | '\\'))) => out.push(q),
+            Some((j, other)) => {
+                return Err(ParseError {
+                    span: Span::new(start + i, start + j + other.len_utf8()),
+                    message: format!("unknown escape `\\{other}` in a string"),
+                    expected: vec![],
+                    hint: Some("strings know `\\\"`, `\\\\`, `\\n` and `\\t`".into()),
+                });
+            }
+            None => {}
         }
     }
-    out
+    Ok(out)
 }
 
 fn lower_unit(pair: Option<Pair<'_, Rule>>) -> Option<UnitLit> {
@@ -185,7 +196,7 @@ fn lower_value(pair: Pair<'_, Rule>, depth: usize) -> Result<Value, ParseError> 
         Rule::direction => {
             ValueKind::Direction(AxisDir::from_name(pair.as_str()).ok_or_else(|| internal(span))?)
         }
-        Rule::string => ValueKind::String(lower_string(pair).value),
+        Rule::string => ValueKind::String(lower_string(pair)?.value),
         Rule::ident => ValueKind::Ident(pair.as_str().to_string()),
         _ => return Err(internal(span)),
     };

@@ -73,6 +73,8 @@ impl<'p> MeshCache<'p> {
         if mesh.triangles.is_empty() {
             return Err(bad(MeshError::Empty.to_string()));
         }
+        mesh.in_range()
+            .map_err(|e| bad(format!("{e} once scaled and placed")))?;
         let topo = mesh.topology();
         if !topo.is_closed() {
             warnings.push(CheckError::MeshNotClosed {
@@ -80,6 +82,7 @@ impl<'p> MeshCache<'p> {
                 part: spec.name.clone(),
                 open_edges: topo.open_edges,
                 non_manifold_edges: topo.non_manifold_edges,
+                misoriented_edges: topo.misoriented_edges,
             });
         }
         let axes = cylinder_axes(&mesh);
@@ -122,7 +125,18 @@ pub fn solids(model: &Model, provider: &dyn Provider) -> (Vec<Solid>, Vec<CheckE
                 },
                 &mut problems,
             ),
-            primitive => Ok(primitive_solid(&part.name, primitive, &part.placement)),
+            primitive => primitive_solid(&part.name, primitive, &part.placement)
+                .ok_or(CheckError::InvalidGeometry {
+                at: part.geometry_at,
+                message: format!(
+                    "part `{}` lies beyond {} mm of the origin, or is that large",
+                    part.name,
+                    super::mesh::MAX_COORD_MM
+                ),
+                hint:
+                    "check the sizes and `at:`; dimensions are in mm unless a unit says otherwise"
+                        .into(),
+            }),
         };
         match solid {
             Ok(s) => out.push(s),
@@ -136,19 +150,42 @@ pub fn solids(model: &Model, provider: &dyn Provider) -> (Vec<Solid>, Vec<CheckE
     (out, problems)
 }
 
-fn primitive_solid(name: &str, g: &Geometry, placement: &Placement) -> Solid {
-    let mesh = Mesh::primitive(g, CHORD_MM)
-        .unwrap_or_default()
-        .placed(placement);
+fn primitive_solid(name: &str, g: &Geometry, placement: &Placement) -> Option<Solid> {
+    let mesh = Mesh::primitive(g, CHORD_MM)?.placed(placement);
+    mesh.in_range().ok()?;
     let axes = match g {
         Geometry::Cylinder { .. } | Geometry::Tube { .. } => vec![rotation(placement) * V3::z()],
         _ => vec![],
     };
-    Solid {
+    Some(Solid {
         name: name.to_string(),
         mesh,
         axes,
-    }
+    })
+}
+
+/// Parts that erosion by `tolerance` nearly swallows (closed meshes only: the eroded volume
+/// falls below a fifth of the original).
+pub fn thin_parts(solids: &[Solid], locs: &[Option<Loc>], tolerance: f64) -> Vec<CheckError> {
+    solids
+        .iter()
+        .zip(locs)
+        .filter(|(s, _)| s.mesh.topology().is_closed())
+        .filter(|(s, _)| {
+            let v = s.mesh.volume().abs();
+            let mesh = if s.mesh.volume() < 0.0 {
+                s.mesh.clone().flipped()
+            } else {
+                s.mesh.clone()
+            };
+            mesh.eroded(tolerance).volume() < 0.2 * v
+        })
+        .map(|(s, at)| CheckError::ThinPart {
+            at: *at,
+            part: s.name.clone(),
+            tolerance_mm: tolerance,
+        })
+        .collect()
 }
 
 /// Parts about 1000 times larger or smaller than the median part: a file in m among mm.

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use xxhash_rust::xxh3::Xxh3;
 
 /// Bump when the analysis changes meaning: old entries then miss.
-const FORMAT: u32 = 1;
+const FORMAT: u32 = 2;
 
 /// The key of an analysis: the format, the options, and every solid's name, vertices,
 /// triangles and feature axes, bit for bit.
@@ -19,6 +19,8 @@ pub fn key(solids: &[Solid], opts: &Options) -> u64 {
         h.update(&(s.name.len() as u64).to_le_bytes());
         h.update(s.name.as_bytes());
         h.update(&(s.mesh.vertices.len() as u64).to_le_bytes());
+        h.update(&(s.axes.len() as u64).to_le_bytes());
+        h.update(&(s.mesh.triangles.len() as u64).to_le_bytes());
         for v in s.mesh.vertices.iter().chain(&s.axes) {
             for c in v.iter() {
                 h.update(&c.to_bits().to_le_bytes());

@@ -13,6 +13,19 @@ impl Analysis {
         self.names.is_empty()
     }
 
+    /// Whether an analysis (read from a cache, say) fits these solids: same names, a full
+    /// psi table of the right width, indices in range.
+    pub fn is_consistent(&self, solids: &[super::psi::Solid]) -> bool {
+        let n = solids.len();
+        let words = self.directions.len().div_ceil(64);
+        self.names.iter().eq(solids.iter().map(|s| &s.name))
+            && self.directions.origins.len() == self.directions.len()
+            && self.psi.len() == n * n
+            && self.psi.iter().all(|b| b.0.len() == words)
+            && self.contacts.iter().all(|&(i, j)| i < n && j < n)
+            && self.interferences.iter().all(|x| x.a < n && x.b < n)
+    }
+
     pub fn pair(&self, i: usize, j: usize) -> &Bits {
         &self.psi[i * self.len() + j]
     }

@@ -25,6 +25,8 @@ pub enum MeshError {
         available: Vec<String>,
     },
     Empty,
+    /// A coordinate that is not a number, or too large for the geometry kernel.
+    OutOfRange,
 }
 
 impl fmt::Display for MeshError {
@@ -38,6 +40,10 @@ impl fmt::Display for MeshError {
                 available.join(", ")
             ),
             MeshError::Empty => write!(f, "the mesh has no triangles"),
+            MeshError::OutOfRange => write!(
+                f,
+                "a coordinate is not a finite number or exceeds {MAX_COORD_MM} mm"
+            ),
         }
     }
 }
@@ -50,13 +56,19 @@ pub struct Topology {
     /// Edges used by more than two triangles.
     pub non_manifold_edges: usize,
     pub degenerate_triangles: usize,
+    /// Edges whose two triangles run them the same way: the winding flips there.
+    pub misoriented_edges: usize,
 }
 
 impl Topology {
+    /// Closed, manifold and consistently wound: a solid whose inside is known.
     pub fn is_closed(&self) -> bool {
-        self.open_edges == 0 && self.non_manifold_edges == 0
+        self.open_edges == 0 && self.non_manifold_edges == 0 && self.misoriented_edges == 0
     }
 }
+
+/// Coordinates beyond this (100 km) are an input error: the kernel works in f32.
+pub const MAX_COORD_MM: f64 = 1e8;
 
 impl Mesh {
     /// Reads an ASCII or binary STL file.
@@ -135,7 +147,22 @@ impl Mesh {
         if self.triangles.is_empty() || self.triangles.iter().flatten().any(|&i| i >= n) {
             return Err(MeshError::Empty);
         }
+        self.in_range()?;
         Ok(self)
+    }
+
+    /// Every coordinate finite and within [`MAX_COORD_MM`].
+    pub fn in_range(&self) -> Result<(), MeshError> {
+        let ok = self
+            .vertices
+            .iter()
+            .flat_map(|v| v.iter())
+            .all(|c| c.is_finite() && c.abs() <= MAX_COORD_MM);
+        if ok {
+            Ok(())
+        } else {
+            Err(MeshError::OutOfRange)
+        }
     }
 
     /// A primitive solid, centred on the origin with its axis along +z. `chord_mm` bounds
@@ -184,11 +211,33 @@ impl Mesh {
                 })
             })
             .collect();
-        let triangles = self
+        let triangles: Vec<[u32; 3]> = self
             .triangles
             .iter()
             .map(|t| t.map(|i| remap[i as usize]))
             .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+            .collect();
+        Mesh {
+            vertices,
+            triangles,
+        }
+        .compacted()
+    }
+
+    /// Drops vertices no triangle uses (they would widen bounds and cast stray rays).
+    fn compacted(self) -> Mesh {
+        let mut new_index = vec![u32::MAX; self.vertices.len()];
+        let mut vertices = vec![];
+        for &i in self.triangles.iter().flatten() {
+            if new_index[i as usize] == u32::MAX {
+                new_index[i as usize] = vertices.len() as u32;
+                vertices.push(self.vertices[i as usize]);
+            }
+        }
+        let triangles = self
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| new_index[i as usize]))
             .collect();
         Mesh {
             vertices,
@@ -250,7 +299,8 @@ impl Mesh {
 
     /// Edge use counts: what makes a mesh closed and manifold.
     pub fn topology(&self) -> Topology {
-        let mut edges: BTreeMap<(u32, u32), usize> = BTreeMap::new();
+        // Per undirected edge: uses in the a<b direction and in the b<a direction.
+        let mut edges: BTreeMap<(u32, u32), (usize, usize)> = BTreeMap::new();
         let mut degenerate = 0;
         for t in &self.triangles {
             if self.normal(*t) == V3::zeros() {
@@ -258,13 +308,18 @@ impl Mesh {
             }
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
-                *edges.entry((a.min(b), a.max(b))).or_default() += 1;
+                let e = edges.entry((a.min(b), a.max(b))).or_default();
+                if a < b { e.0 += 1 } else { e.1 += 1 }
             }
         }
         Topology {
-            open_edges: edges.values().filter(|&&c| c == 1).count(),
-            non_manifold_edges: edges.values().filter(|&&c| c > 2).count(),
+            open_edges: edges.values().filter(|e| e.0 + e.1 == 1).count(),
+            non_manifold_edges: edges.values().filter(|e| e.0 + e.1 > 2).count(),
             degenerate_triangles: degenerate,
+            misoriented_edges: edges
+                .values()
+                .filter(|e| e.0 + e.1 == 2 && e.0 != 1)
+                .count(),
         }
     }
 
@@ -536,6 +591,44 @@ mod tests {
         assert!(matches!(
             Mesh::from_obj(obj, Some("c")),
             Err(MeshError::NoSuchObject { .. })
+        ));
+    }
+}
+
+#[cfg(test)]
+mod defects {
+    use super::*;
+
+    #[test]
+    fn welding_drops_vertices_no_triangle_uses() {
+        let mut m = Mesh::cuboid([0.0; 3], [1.0; 3]);
+        // A degenerate facet far away collapses when welded and must leave no vertex behind.
+        let base = m.vertices.len() as u32;
+        m.vertices.extend([
+            V3::new(50.0, 50.0, 5.0),
+            V3::new(50.0, 50.0, 5.0),
+            V3::new(50.0, 50.0, 5.0),
+        ]);
+        m.triangles.push([base, base + 1, base + 2]);
+        let w = m.weld(1e-9);
+        assert_eq!(w.vertices.len(), 8);
+        assert!((w.aabb().1 - V3::new(1.0, 1.0, 1.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_flipped_face_makes_a_mesh_not_closed() {
+        let mut m = Mesh::cuboid([0.0; 3], [1.0; 3]);
+        m.triangles[0].swap(1, 2);
+        let t = m.topology();
+        assert!(t.misoriented_edges > 0 && !t.is_closed(), "{t:?}");
+    }
+
+    #[test]
+    fn non_finite_coordinates_are_refused() {
+        let stl = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1e39 0\nendloop\nendfacet\nendsolid t\n";
+        assert!(matches!(
+            Mesh::from_stl(stl.as_bytes()),
+            Err(MeshError::OutOfRange) | Err(MeshError::Stl(_))
         ));
     }
 }

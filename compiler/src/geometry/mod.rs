@@ -17,21 +17,25 @@ use crate::model::Model;
 use crate::source::Provider;
 use std::path::Path;
 
-/// psi for a checked product: solids from its parts, the analysis (from the cache when
-/// nothing changed), and the geometric warnings. Errors are unreadable meshes.
+/// psi for a checked product: the analysis (from the cache when nothing changed), the
+/// geometric warnings, and the solids it was computed on. Errors are unreadable meshes.
 pub fn analyze_model(
     model: &Model,
     provider: &dyn Provider,
     opts: psi::Options,
     cache_dir: Option<&Path>,
     progress: &(dyn Fn() + Sync),
-) -> Result<(psi::Analysis, Vec<CheckError>), Vec<CheckError>> {
+) -> Result<(psi::Analysis, Vec<CheckError>, Vec<psi::Solid>), Vec<CheckError>> {
     let (solids, mut problems) = assemble::solids(model, provider);
     if problems.iter().any(CheckError::is_error) {
         return Err(problems);
     }
+    let locs: Vec<_> = model.parts.iter().map(|p| Some(p.geometry_at)).collect();
+    problems.extend(assemble::thin_parts(&solids, &locs, opts.tolerance_mm));
     let key = cache::key(&solids, &opts);
-    let cached = cache_dir.and_then(|d| cache::load(d, key));
+    let cached = cache_dir
+        .and_then(|d| cache::load(d, key))
+        .filter(|a| a.is_consistent(&solids));
     let analysis = match cached {
         Some(a) => a,
         None => {
@@ -60,5 +64,5 @@ pub fn analyze_model(
             tolerance_mm: analysis.tolerance_mm,
         });
     }
-    Ok((analysis, problems))
+    Ok((analysis, problems, solids))
 }

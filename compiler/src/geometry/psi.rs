@@ -116,8 +116,14 @@ struct Prepared {
     mesh: Mesh,
     moving: TriMesh,
     fixed: TriMesh,
-    /// Bounding sphere (centre, radius): a sweep that misses it misses the part.
+    /// Bounding spheres (centre, radius) of the fixed and the moving (eroded) shape: a sweep
+    /// that misses them misses the part.
     sphere: (V3, f64),
+    moving_sphere: (V3, f64),
+    /// The moving shape's box; erosion of a part thinner than the tolerance can poke out of
+    /// the original, so the shortcuts bound what is actually cast.
+    moving_lo: V3,
+    moving_hi: V3,
     /// Vertices of the moving and the fixed shape, in an order that spreads over the part.
     moving_points: Vec<Point<f32>>,
     fixed_points: Vec<Point<f32>>,
@@ -153,17 +159,22 @@ fn to_parry(m: &Mesh, oriented: bool) -> Option<TriMesh> {
 
 fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
     let closed = s.mesh.topology().is_closed();
-    let mesh = if closed && s.mesh.volume() < 0.0 {
+    // Inside-out meshes would grow under erosion; the signed volume tells, closed or nearly.
+    let mesh = if s.mesh.volume() < 0.0 {
         s.mesh.clone().flipped()
     } else {
         s.mesh.clone()
     };
     let (lo, hi) = mesh.aabb();
     let eroded = mesh.eroded(tolerance);
+    let (moving_lo, moving_hi) = eroded.aabb();
     Some(Prepared {
         moving: to_parry(&eroded, false)?,
         fixed: to_parry(&mesh, closed)?,
         sphere: bounding_sphere(&mesh),
+        moving_sphere: bounding_sphere(&eroded),
+        moving_lo,
+        moving_hi,
         moving_points: spread(&eroded),
         fixed_points: spread(&mesh),
         mesh,
@@ -368,7 +379,7 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     }
     // Bounding spheres that never meet: the parts cannot either. (Convex hulls would prune
     // more, but parry's convex-convex queries miss containment; spheres are exact.)
-    if !swept_spheres_meet(a.sphere, b.sphere, d) {
+    if !swept_spheres_meet(a.moving_sphere, b.sphere, d) {
         return Some(true);
     }
     // Into a contact after a short step: a static overlap test is far cheaper than a cast.
@@ -416,8 +427,8 @@ fn swept_spheres_meet(a: (V3, f64), b: (V3, f64), d: &V3) -> bool {
 /// Whether a's bounding box, swept along d, meets b's (a cheap test before casting).
 fn swept_boxes_meet(a: &Prepared, b: &Prepared, d: &V3) -> bool {
     // The ray from a's centre against b's box grown by a's half extents.
-    let c = (a.lo + a.hi) / 2.0;
-    let h = (a.hi - a.lo) / 2.0;
+    let c = (a.moving_lo + a.moving_hi) / 2.0;
+    let h = (a.moving_hi - a.moving_lo) / 2.0;
     let (lo, hi) = (b.lo - h, b.hi + h);
     let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
     for k in 0..3 {

@@ -1,4 +1,4 @@
-//! The documented JSON of `dsmc analyze` (docs/analyze.md): stable field names.
+//! The documented JSON of `dsmc analyze` (docs/geometry.md): stable field names.
 
 use super::directions::AXIS_NAMES;
 use super::psi::{Analysis, Bits};

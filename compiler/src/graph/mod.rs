@@ -46,9 +46,8 @@ pub fn compile(
     };
     let mut timings = Timings::default();
     let t = Instant::now();
-    let (analysis, warnings) =
+    let (analysis, warnings, solids) =
         crate::geometry::analyze_model(model, provider, opts.0, cache_dir, &|| {})?;
-    let (solids, _) = crate::geometry::assemble::solids(model, provider);
     timings.geometry = t.elapsed();
     let t = Instant::now();
     let mut graph = build::build(model, system, &analysis, &solids, opts.1).map_err(|e| {

@@ -64,6 +64,7 @@ fn mesh_solids(
     meshes: &[std::path::PathBuf],
     assembly: Option<&Path>,
     scale: f64,
+    tolerance: f64,
 ) -> Result<Vec<Solid>, Vec<CheckError>> {
     let placement = Placement::default();
     let mut cache = MeshCache::new(&FsProvider);
@@ -132,6 +133,11 @@ fn mesh_solids(
         return Err(problems);
     }
     warnings.extend(suspect_units(&out, &vec![None; out.len()]));
+    warnings.extend(dsm_compiler::geometry::assemble::thin_parts(
+        &out,
+        &vec![None; out.len()],
+        tolerance,
+    ));
     if !warnings.is_empty() {
         let diags: Vec<Diagnostic> = warnings.iter().map(CheckError::diagnostic).collect();
         print(&diags, &SourceDb::default());
@@ -158,7 +164,7 @@ pub fn analyze(
     if meshes.is_empty() && assembly.is_none() {
         return usage("name mesh files, or an assembly with --assembly FILE.obj".into());
     }
-    let solids = match mesh_solids(meshes, assembly, scale) {
+    let solids = match mesh_solids(meshes, assembly, scale, opts.tolerance_mm) {
         Ok(s) => s,
         Err(e) => return errors(e),
     };
@@ -288,7 +294,7 @@ pub fn psi(
         &|| bar.inc(1),
     );
     bar.finish_and_clear();
-    let (a, warnings) = match result {
+    let (a, warnings, _) = match result {
         Ok(r) => r,
         Err(e) => {
             let diags: Vec<Diagnostic> = e.iter().map(CheckError::diagnostic).collect();

@@ -40,7 +40,7 @@ enum Command {
         units: String,
         #[command(flatten)]
         geometry: GeometryArgs,
-        /// Print the documented JSON (docs/analyze.md) instead of a table.
+        /// Print the documented JSON (docs/geometry.md) instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -121,11 +121,19 @@ enum Command {
 #[derive(clap::Args)]
 struct GeometryArgs {
     /// Directions sampled on the sphere, on top of the axes and geometry-derived ones.
-    #[arg(long, default_value_t = 2048)]
-    directions: usize,
+    #[arg(long, default_value_t = 2048, value_parser = clap::value_parser!(u32).range(0..=1_000_000))]
+    directions: u32,
     /// Contact tolerance in mm: gaps and interferences below it count as touching.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = positive_mm)]
     tolerance: f64,
+}
+
+/// A tolerance must be a positive, finite length in mm.
+fn positive_mm(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive length in mm (e.g. 0.1)")),
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -150,7 +158,7 @@ enum Format {
 impl GeometryArgs {
     fn options(&self) -> dsm_compiler::geometry::psi::Options {
         dsm_compiler::geometry::psi::Options {
-            sampled: self.directions,
+            sampled: self.directions as usize,
             tolerance_mm: self.tolerance,
         }
     }
@@ -211,7 +219,7 @@ fn main() -> ExitCode {
             stage: BenchStage::Psi,
             specs,
             geometry,
-        } => bench_cmd::psi(&specs, geometry.directions, geometry.tolerance),
+        } => bench_cmd::psi(&specs, geometry.directions as usize, geometry.tolerance),
         Command::Analyze {
             meshes,
             assembly,
@@ -299,7 +307,7 @@ fn fmt(files: &[PathBuf], check_only: bool) -> ExitCode {
                 let mut db = dsm_compiler::source::SourceDb::default();
                 let text = std::fs::read_to_string(file).unwrap_or_default();
                 let id = db.add(file.clone(), text);
-                let d = d.with_file(id);
+                let d = d.with_file(id, file);
                 eprint!(
                     "{}",
                     diagnostic::render(&[d], &db, std::io::stderr().is_terminal())
@@ -335,9 +343,12 @@ enum FmtError {
 }
 
 impl FmtError {
-    fn with_file(self, file: dsm_compiler::source::FileId) -> Diagnostic {
+    fn with_file(self, file: dsm_compiler::source::FileId, path: &Path) -> Diagnostic {
         match self {
-            FmtError::Io(e) => Diagnostic::error("unreadable-file", format!("cannot format: {e}")),
+            FmtError::Io(e) => Diagnostic::error(
+                "unreadable-file",
+                format!("cannot format `{}`: {e}", path.display()),
+            ),
             FmtError::Syntax(e) => {
                 let d = Diagnostic::error("syntax", e.message)
                     .at(dsm_compiler::source::Loc { file, span: e.span }, "here");
