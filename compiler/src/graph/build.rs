@@ -78,6 +78,8 @@ struct Builder<'a> {
     goal: usize,
     failure: usize,
     targets: Vec<usize>,
+    /// Freedom tables by (part, parts present): states differing only in the tool share them.
+    free_memo: BTreeMap<(usize, Vec<bool>), (super::eol::FreeTable, Option<usize>)>,
 }
 
 pub fn build(
@@ -116,6 +118,7 @@ pub fn build(
         goal: 0,
         failure: 1,
         targets: targets.clone(),
+        free_memo: BTreeMap::new(),
     };
     let start = b.state(Key {
         removed: vec![false; n],
@@ -331,23 +334,33 @@ impl Builder<'_> {
         i: usize,
         tool_index: usize,
     ) -> Result<(), BuildError> {
-        let tool = &self.model.tools[tool_index];
-        let free =
-            self.eol
-                .free_table(i, present)
-                .map_err(|count| BuildError::TooManyVariables {
-                    part: self.model.parts[i].name.clone(),
-                    count,
+        let memo_key = (i, present.to_vec());
+        let (free, pull) = match self.free_memo.get(&memo_key) {
+            Some(f) => f.clone(),
+            None => {
+                let f = self.eol.free_table(i, present).map_err(|count| {
+                    BuildError::TooManyVariables {
+                        part: self.model.parts[i].name.clone(),
+                        count,
+                    }
                 })?;
+                let pull = if f.never() {
+                    None
+                } else {
+                    self.eol.pull_direction(i, present, &f)
+                };
+                self.free_memo.insert(memo_key, (f.clone(), pull));
+                (f, pull)
+            }
+        };
+        let tool = &self.model.tools[tool_index];
         let missing = self.eol.missing_var(i);
         // preq with delta = 0: an action that can never change the state is left out.
         if (free.never() || tool.p_success == 0.0) && missing.is_none() {
             return Ok(());
         }
-        let Some(pull) = self.eol.pull_direction(i, present, &free) else {
-            if missing.is_none() {
-                return Ok(());
-            }
+        // No direction to pull along under any assignment: nothing to attempt.
+        let Some(pull) = pull else {
             return Ok(());
         };
         let d = self.eol.analysis.directions.get(pull);
