@@ -68,3 +68,181 @@ fn bad_files_get_a_line_number() {
     let e = parse("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nT: 0\n0.5 0.5\n0.2 0.2\nO: 0 uniform\n").expect_err("row sum");
     assert!(e.message.contains("does not sum to 1"), "{}", e.message);
 }
+
+/// A graph small enough to flatten by hand: one target `cap` that may be stuck.
+fn cap_graph() -> dsm_runtime::graph::Graph {
+    use dsm_runtime::graph::*;
+    let case = |table: &str| Case {
+        vars: vec![0],
+        table: table.into(),
+        p: 1.0,
+    };
+    let always = || Case {
+        vars: vec![],
+        table: "1".into(),
+        p: 1.0,
+    };
+    let state = |id, tool, terminal, actions| State {
+        id,
+        removed: vec![],
+        destroyed: vec![],
+        tool,
+        terminal,
+        actions,
+    };
+    let remove = |id, state, moved_r, failed_r| Action {
+        id,
+        state,
+        kind: ActionKind::Remove,
+        part: Some(0),
+        tool: Some(0),
+        time_s: 2.0,
+        motion: None,
+        outcomes: vec![
+            Outcome {
+                result: ActionResult::Moved,
+                next: 0,
+                reward: moved_r,
+                cases: vec![case("10")],
+            },
+            Outcome {
+                result: ActionResult::NotMoved,
+                next: 3,
+                reward: failed_r,
+                cases: vec![case("01")],
+            },
+        ],
+    };
+    let give_up = |id, state| Action {
+        id,
+        state,
+        kind: ActionKind::GiveUp,
+        part: None,
+        tool: None,
+        time_s: 0.0,
+        motion: None,
+        outcomes: vec![Outcome {
+            result: ActionResult::GaveUp,
+            next: 1,
+            reward: -100.0,
+            cases: vec![always()],
+        }],
+    };
+    Graph {
+        format: FORMAT.into(),
+        version: VERSION,
+        product: "cap".into(),
+        system: "A".into(),
+        sources: vec![],
+        parts: vec![PartInfo {
+            name: "cap".into(),
+            value_s: 100.0,
+            target: true,
+            keep: false,
+        }],
+        tools: vec!["gripper".into()],
+        hidden: vec![Hidden {
+            name: "cap_stuck".into(),
+            kind: "stuck".into(),
+            part: 0,
+            with: None,
+            prior: 0.25,
+        }],
+        scenarios: vec![],
+        observers: Observers {
+            feedback: Some(Feedback {
+                observer: "pose".into(),
+                p_tp: 1.0,
+                p_fp: 0.0,
+            }),
+            direct: vec![],
+        },
+        failure_penalty: 100.0,
+        start: 2,
+        goal: 0,
+        failure: 1,
+        states: vec![
+            state(0, None, Some(Terminal::Goal), vec![]),
+            state(1, None, Some(Terminal::Failure), vec![]),
+            state(2, None, None, vec![0, 1]),
+            state(3, Some(0), None, vec![2, 3]),
+        ],
+        actions: vec![
+            remove(0, 2, -12.0, -5.0),
+            give_up(1, 2),
+            remove(2, 3, -7.0, -2.0),
+            give_up(3, 3),
+        ],
+    }
+}
+
+/// The flat model of `cap_graph`, written by hand: states s<node>h<stuck>; start with
+/// P(stuck) = 0.25; goal (s0) and failure (s1) absorb; observations from the end state.
+const CAP_BY_HAND: &str = "
+discount: 0.9
+values: reward
+states: s0h0 s0h1 s1h0 s1h1 s2h0 s2h1 s3h0 s3h1
+actions: remove-cap-gripper give-up
+observations: moved not-moved absent none
+start: 0 0 0 0 0.75 0.25 0 0
+T: * : s0h0 : s0h0 1
+T: * : s0h1 : s0h1 1
+T: * : s1h0 : s1h0 1
+T: * : s1h1 : s1h1 1
+T: remove-cap-gripper : s2h0 : s0h0 1
+T: remove-cap-gripper : s2h1 : s3h1 1
+T: remove-cap-gripper : s3h0 : s0h0 1
+T: remove-cap-gripper : s3h1 : s3h1 1
+T: give-up : s2h0 : s1h0 1
+T: give-up : s2h1 : s1h1 1
+T: give-up : s3h0 : s1h0 1
+T: give-up : s3h1 : s1h1 1
+O: remove-cap-gripper : s0h0 1 0 0 0
+O: remove-cap-gripper : s0h1 1 0 0 0
+O: remove-cap-gripper : s1h0 1 0 0 0
+O: remove-cap-gripper : s1h1 1 0 0 0
+O: remove-cap-gripper : s2h0 0 1 0 0
+O: remove-cap-gripper : s2h1 0 1 0 0
+O: remove-cap-gripper : s3h0 0 1 0 0
+O: remove-cap-gripper : s3h1 0 1 0 0
+O: give-up : * 0 0 0 1
+R: remove-cap-gripper : s2h0 : s0h0 : * -12
+R: remove-cap-gripper : s2h1 : s3h1 : * -5
+R: remove-cap-gripper : s3h0 : s0h0 : * -7
+R: remove-cap-gripper : s3h1 : s3h1 : * -2
+R: give-up : s2h0 : s1h0 : * -100
+R: give-up : s2h1 : s1h1 : * -100
+R: give-up : s3h0 : s1h0 : * -100
+R: give-up : s3h1 : s1h1 : * -100
+";
+
+#[test]
+fn the_writer_matches_a_model_written_by_hand() {
+    let g = cap_graph();
+    g.validate().expect("a consistent graph");
+    let flat = dsm_runtime::pomdp::flatten(&g, None, 0.9).expect("flattens");
+    let by_hand = parse(CAP_BY_HAND).expect("the hand-written model parses");
+    // Same transitions, observations, start and expected rewards.
+    assert_eq!(flat.states, by_hand.states);
+    assert_eq!(flat.actions, by_hand.actions);
+    assert_eq!(flat.start, by_hand.start);
+    assert_eq!(flat.t, by_hand.t);
+    assert_eq!(flat.o, by_hand.o);
+    for a in 0..2 {
+        for s in 0..8 {
+            assert_eq!(flat.reward(a, s), by_hand.reward(a, s), "R({a}, {s})");
+        }
+    }
+    // And the written text reads back to the same model.
+    assert_eq!(parse(&flat.to_text()).expect("parses"), flat);
+}
+
+#[test]
+fn flattening_refuses_what_solvers_cannot_take() {
+    let g = cap_graph();
+    assert!(
+        dsm_runtime::pomdp::flatten(&g, None, 1.0).is_err(),
+        "discount must be below 1"
+    );
+    assert!(dsm_runtime::pomdp::flatten(&g, Some("nope"), 0.9).is_err());
+}
