@@ -382,12 +382,6 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     if !swept_spheres_meet(a.moving_sphere, b.sphere, d) {
         return Some(true);
     }
-    // Into a contact after a short step: a static overlap test is far cheaper than a cast.
-    let step = (3.0 * tol) as f32;
-    let moved = Isometry::translation(vel.x * step, vel.y * step, vel.z * step);
-    if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.fixed).unwrap_or(true) {
-        return Some(false);
-    }
     // A vertex of one part running into the other's surface; rays are cheap and usually
     // find it within the first few (spread) vertices.
     let ray_hits = |from: &[Point<f32>], dir: Vector<f32>, target: &TriMesh| {
@@ -395,6 +389,12 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
             .any(|o| target.intersects_ray(&id, &parry3d::query::Ray::new(*o, dir), reach as f32))
     };
     if ray_hits(&a.moving_points, *vel, &b.fixed) || ray_hits(&b.fixed_points, -*vel, &a.moving) {
+        return Some(false);
+    }
+    // Into a contact after a short step: a static overlap test is far cheaper than a cast.
+    let step = (3.0 * tol) as f32;
+    let moved = Isometry::translation(vel.x * step, vel.y * step, vel.z * step);
+    if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.fixed).unwrap_or(true) {
         return Some(false);
     }
     None
