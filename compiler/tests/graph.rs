@@ -1,61 +1,11 @@
 //! The compiled POMDP graphs of the paper's products, checked against what the paper says
 //! and snapshotted whole (as text) for review.
 
-use dsm_compiler::geometry::psi::Options;
+mod common;
+
+use common::{compile, compile_with};
 use dsm_compiler::graph::build::GraphOptions;
-use dsm_compiler::source::FsProvider;
 use dsm_runtime::graph::{ActionKind, ActionResult, Graph};
-use std::path::Path;
-
-const GEOMETRY: Options = Options {
-    sampled: 512,
-    tolerance_mm: 0.1,
-};
-
-fn compile(product: &str, system: &str) -> Graph {
-    compile_with(product, system, GraphOptions::default()).expect("compiles")
-}
-
-fn compile_with(product: &str, system: &str, opts: GraphOptions) -> Result<Graph, String> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../examples/{product}.dsm"));
-    // Paths relative to the workspace, so hashes and names do not depend on the clone.
-    let rel = Path::new("examples").join(format!("{product}.dsm"));
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let provider = Rooted(root);
-    let checked = dsm_compiler::check(&rel, &provider);
-    let model = checked
-        .model
-        .unwrap_or_else(|| panic!("{} checks", path.display()));
-    dsm_compiler::graph::compile(
-        &model,
-        &checked.db,
-        &provider,
-        Some(system),
-        (GEOMETRY, opts),
-        None,
-    )
-    .map(|(g, _, _)| g)
-    .map_err(|e| {
-        e.iter()
-            .map(|e| e.diagnostic().message)
-            .collect::<Vec<_>>()
-            .join("; ")
-    })
-}
-
-struct Rooted(std::path::PathBuf);
-
-impl dsm_compiler::source::Provider for Rooted {
-    fn read(&self, path: &Path) -> std::io::Result<String> {
-        FsProvider.read(&self.0.join(path))
-    }
-    fn exists(&self, path: &Path) -> bool {
-        self.0.join(path).is_file()
-    }
-    fn read_bytes(&self, path: &Path) -> std::io::Result<Vec<u8>> {
-        FsProvider.read_bytes(&self.0.join(path))
-    }
-}
 
 fn state_with(g: &Graph, removed: &[&str]) -> usize {
     let mut want: Vec<usize> = removed

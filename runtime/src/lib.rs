@@ -7,3 +7,4 @@
 pub mod export;
 pub mod graph;
 pub mod pomdp;
+pub mod solve;

@@ -1,5 +1,8 @@
 //! The .pomdp reader on the classic benchmark models of ../shared/pomdp-bench.
 
+mod common;
+
+use common::cap_graph;
 use dsm_runtime::pomdp::parse;
 
 fn bench(name: &str) -> String {
@@ -67,113 +70,6 @@ fn bad_files_get_a_line_number() {
     assert!(e.message.contains("unknown state `5`"), "{}", e.message);
     let e = parse("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nT: 0\n0.5 0.5\n0.2 0.2\nO: 0 uniform\n").expect_err("row sum");
     assert!(e.message.contains("does not sum to 1"), "{}", e.message);
-}
-
-/// A graph small enough to flatten by hand: one target `cap` that may be stuck.
-fn cap_graph() -> dsm_runtime::graph::Graph {
-    use dsm_runtime::graph::*;
-    let case = |table: &str| Case {
-        vars: vec![0],
-        table: table.into(),
-        p: 1.0,
-    };
-    let always = || Case {
-        vars: vec![],
-        table: "1".into(),
-        p: 1.0,
-    };
-    let state = |id, tool, terminal, actions| State {
-        id,
-        removed: vec![],
-        destroyed: vec![],
-        tool,
-        terminal,
-        actions,
-    };
-    let remove = |id, state, moved_r, failed_r| Action {
-        id,
-        state,
-        kind: ActionKind::Remove,
-        part: Some(0),
-        tool: Some(0),
-        time_s: 2.0,
-        motion: None,
-        outcomes: vec![
-            Outcome {
-                result: ActionResult::Moved,
-                next: 0,
-                reward: moved_r,
-                cases: vec![case("10")],
-            },
-            Outcome {
-                result: ActionResult::NotMoved,
-                next: 3,
-                reward: failed_r,
-                cases: vec![case("01")],
-            },
-        ],
-    };
-    let give_up = |id, state| Action {
-        id,
-        state,
-        kind: ActionKind::GiveUp,
-        part: None,
-        tool: None,
-        time_s: 0.0,
-        motion: None,
-        outcomes: vec![Outcome {
-            result: ActionResult::GaveUp,
-            next: 1,
-            reward: -100.0,
-            cases: vec![always()],
-        }],
-    };
-    Graph {
-        format: FORMAT.into(),
-        version: VERSION,
-        product: "cap".into(),
-        system: "A".into(),
-        sources: vec![],
-        parts: vec![PartInfo {
-            name: "cap".into(),
-            value_s: 100.0,
-            target: true,
-            keep: false,
-        }],
-        tools: vec!["gripper".into()],
-        hidden: vec![Hidden {
-            name: "cap_stuck".into(),
-            kind: "stuck".into(),
-            part: 0,
-            with: None,
-            prior: 0.25,
-        }],
-        scenarios: vec![],
-        observers: Observers {
-            feedback: Some(Feedback {
-                observer: "pose".into(),
-                p_tp: 1.0,
-                p_fp: 0.0,
-            }),
-            direct: vec![],
-        },
-        failure_penalty: 100.0,
-        start: 2,
-        goal: 0,
-        failure: 1,
-        states: vec![
-            state(0, None, Some(Terminal::Goal), vec![]),
-            state(1, None, Some(Terminal::Failure), vec![]),
-            state(2, None, None, vec![0, 1]),
-            state(3, Some(0), None, vec![2, 3]),
-        ],
-        actions: vec![
-            remove(0, 2, -12.0, -5.0),
-            give_up(1, 2),
-            remove(2, 3, -7.0, -2.0),
-            give_up(3, 3),
-        ],
-    }
 }
 
 /// The flat model of `cap_graph`, written by hand: states s<node>h<stuck>; start with

@@ -167,3 +167,135 @@ pub fn export(
     }
     ExitCode::SUCCESS
 }
+
+pub struct SolveArgs<'a> {
+    pub input: &'a Path,
+    pub system: Option<&'a str>,
+    pub scenario: Option<&'a str>,
+    pub planner: &'a str,
+    pub output: Option<&'a Path>,
+    pub json: bool,
+    pub geometry: Options,
+}
+
+/// A graph from a compiled file, or compiled now from a `.dsm` spec (psi cached).
+fn graph_of(input: &Path, system: Option<&str>, geometry: Options) -> Result<Graph, ExitCode> {
+    if input.extension().is_some_and(|e| e == "json") {
+        return load_graph(input).map_err(|e| {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        });
+    }
+    let checked = dsm_compiler::check(input, &FsProvider);
+    let diags = checked.diagnostics();
+    let Some(model) = checked.model else {
+        show(&diags, &checked.db);
+        return Err(ExitCode::from(1));
+    };
+    let cache_dir = input.parent().map(|d| d.join(".dsm-cache"));
+    match dsm_compiler::graph::compile(
+        &model,
+        &checked.db,
+        &FsProvider,
+        system,
+        (geometry, GraphOptions::default()),
+        cache_dir.as_deref(),
+    ) {
+        Ok((g, _, _)) => Ok(g),
+        Err(errors) => {
+            let all: Vec<Diagnostic> = diags
+                .into_iter()
+                .chain(errors.iter().map(CheckError::diagnostic))
+                .collect();
+            show(&all, &checked.db);
+            Err(ExitCode::from(1))
+        }
+    }
+}
+
+pub fn solve(args: SolveArgs<'_>) -> ExitCode {
+    let g = match graph_of(args.input, args.system, args.geometry) {
+        Ok(g) => g,
+        Err(code) => return code,
+    };
+    let Some(priors) = g.priors(args.scenario) else {
+        let names: Vec<&str> = g.scenarios.iter().map(|s| s.name.as_str()).collect();
+        eprintln!(
+            "error: no scenario `{}` (scenarios: {})",
+            args.scenario.unwrap_or(""),
+            names.join(", ")
+        );
+        return ExitCode::from(2);
+    };
+    let t = Instant::now();
+    let (evaluation, policy) = match args.planner {
+        "deterministic" => match dsm_runtime::solve::deterministic::solve(&g, &priors) {
+            Ok(p) => (
+                p.evaluation,
+                serde_json::json!({ "first_action": p.first_action.map(|a| g.action_label(&g.actions[a])) }),
+            ),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(1);
+            }
+        },
+        _ => match dsm_runtime::solve::exact::solve(&g, &priors) {
+            Ok(p) => {
+                let first: Vec<_> = p
+                    .first_actions
+                    .iter()
+                    .map(|(pr, a)| serde_json::json!({ "probability": pr, "action": a.map(|a| g.action_label(&g.actions[a])) }))
+                    .collect();
+                (
+                    p.evaluation,
+                    serde_json::json!({ "first_actions": first, "decisions": p.decisions, "beliefs_solved": p.beliefs }),
+                )
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(1);
+            }
+        },
+    };
+    let solve_ms = t.elapsed().as_secs_f64() * 1e3;
+    let summary = serde_json::json!({
+        "planner": args.planner,
+        "product": g.product,
+        "system": g.system,
+        "scenario": args.scenario,
+        "value": evaluation.value,
+        "expected_time": evaluation.expected_time,
+        "std_time": evaluation.std_time,
+        "success_probability": evaluation.success_probability,
+        "solve_ms": solve_ms,
+    });
+    if let Some(out) = args.output {
+        let mut doc = summary.clone();
+        doc["policy"] = policy;
+        doc["graph_sources"] = serde_json::to_value(&g.sources).unwrap_or_default();
+        let text = serde_json::to_string_pretty(&doc).unwrap_or_default() + "\n";
+        if let Err(e) = crate::write_atomic(out, &text) {
+            eprintln!("error: cannot write {}: {e}", out.display());
+            return ExitCode::from(1);
+        }
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&summary).unwrap_or_default()
+        );
+    } else {
+        println!(
+            "{} on {} / {}, scenario {}: expected time {:.1} s (std {:.1} s), success {:.1} %, value {:.1}",
+            args.planner,
+            g.product,
+            g.system,
+            args.scenario.unwrap_or("(declared priors)"),
+            evaluation.expected_time,
+            evaluation.std_time,
+            100.0 * evaluation.success_probability,
+            evaluation.value
+        );
+    }
+    ExitCode::SUCCESS
+}

@@ -83,6 +83,25 @@ enum Command {
         #[arg(long)]
         no_cache: bool,
     },
+    /// Solve a product (or a compiled graph) under a scenario's priors (docs/planners.md).
+    Solve {
+        /// A `.dsm` spec (compiled on the fly, psi cached) or a `.graph.json`.
+        input: PathBuf,
+        #[arg(long)]
+        system: Option<String>,
+        /// Whose priors; default: the conditions' declared priors.
+        #[arg(long)]
+        scenario: Option<String>,
+        #[arg(long, value_enum, default_value_t = PlannerKind::Exact)]
+        planner: PlannerKind,
+        /// Write the policy (with its evaluation) as JSON.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        geometry: GeometryArgs,
+    },
     /// Export a compiled graph: Graphviz DOT, or a flat Cassandra .pomdp for other solvers.
     Export {
         graph: PathBuf,
@@ -134,6 +153,14 @@ fn positive_mm(s: &str) -> Result<f64, String> {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(format!("`{s}` is not a positive length in mm (e.g. 0.1)")),
     }
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum PlannerKind {
+    /// The paper's baseline: plan on the nominal model, replan on contradictions.
+    Deterministic,
+    /// Optimal over the belief space, for deterministic outcomes and observations.
+    Exact,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -200,6 +227,27 @@ fn main() -> ExitCode {
             },
             json,
             cache: !no_cache,
+        }),
+        Command::Solve {
+            input,
+            system,
+            scenario,
+            planner,
+            output,
+            json,
+            geometry,
+        } => graph_cmd::solve(graph_cmd::SolveArgs {
+            input: &input,
+            system: system.as_deref(),
+            scenario: scenario.as_deref(),
+            planner: if planner == PlannerKind::Deterministic {
+                "deterministic"
+            } else {
+                "exact"
+            },
+            output: output.as_deref(),
+            json,
+            geometry: geometry.options(),
         }),
         Command::Export {
             graph,

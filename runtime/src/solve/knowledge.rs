@@ -1,0 +1,123 @@
+//! What the robot knows about the hidden variables: the assignments still possible, over
+//! the variables it has learnt something about, weighted by independent priors.
+
+use crate::graph::{Action, Outcome};
+
+/// The feasible assignments of the variables touched so far (ascending), as a table:
+/// entry k has `vars[b]` true exactly for the set bits b of k. Untouched variables keep
+/// their priors.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Knowledge {
+    pub vars: Vec<usize>,
+    pub feasible: Vec<bool>,
+}
+
+/// Touching more variables than this at once is refused rather than tabulated.
+pub const MAX_TOUCHED: usize = 20;
+
+impl Default for Knowledge {
+    fn default() -> Self {
+        Knowledge {
+            vars: vec![],
+            feasible: vec![true],
+        }
+    }
+}
+
+impl Knowledge {
+    /// The same knowledge over `vars` plus `extra` (nothing learnt about the new ones).
+    pub fn extended(&self, extra: &[usize]) -> Option<Knowledge> {
+        let mut vars = self.vars.clone();
+        vars.extend(extra.iter().copied().filter(|v| !self.vars.contains(v)));
+        vars.sort_unstable();
+        vars.dedup();
+        if vars.len() > MAX_TOUCHED {
+            return None;
+        }
+        let old: Vec<usize> = self
+            .vars
+            .iter()
+            .map(|v| vars.iter().position(|w| w == v).unwrap_or(0))
+            .collect();
+        let feasible = (0..1usize << vars.len())
+            .map(|k| {
+                let j = old
+                    .iter()
+                    .enumerate()
+                    .fold(0usize, |j, (b, &pos)| j | ((k >> pos & 1) << b));
+                self.feasible[j]
+            })
+            .collect();
+        Some(Knowledge { vars, feasible })
+    }
+
+    /// The full assignment (all variables, untouched false) of table entry k.
+    pub fn assignment(&self, k: usize, n: usize) -> Vec<bool> {
+        let mut h = vec![false; n];
+        for (b, &v) in self.vars.iter().enumerate() {
+            h[v] = k >> b & 1 == 1;
+        }
+        h
+    }
+
+    /// The prior weight of table entry k.
+    pub fn weight(&self, k: usize, priors: &[f64]) -> f64 {
+        self.vars
+            .iter()
+            .enumerate()
+            .map(|(b, &v)| {
+                if k >> b & 1 == 1 {
+                    priors[v]
+                } else {
+                    1.0 - priors[v]
+                }
+            })
+            .product()
+    }
+
+    /// The variables an action's outcomes depend on.
+    pub fn action_vars(a: &Action) -> Vec<usize> {
+        let mut v: Vec<usize> = a
+            .outcomes
+            .iter()
+            .flat_map(|o| o.cases.iter().flat_map(|c| c.vars.iter().copied()))
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// P(outcome | knowledge) and the knowledge after seeing it (outcomes must be certain
+    /// given the assignment: probabilities 0 or 1). `self` must already cover the action's
+    /// variables.
+    pub fn observe(&self, o: &Outcome, priors: &[f64], n: usize) -> (f64, Knowledge) {
+        let (mut total, mut hit) = (0.0, 0.0);
+        let mut feasible = self.feasible.clone();
+        for (k, f) in feasible.iter_mut().enumerate() {
+            if !*f {
+                continue;
+            }
+            let w = self.weight(k, priors);
+            total += w;
+            let p = o.probability(&self.assignment(k, n));
+            hit += w * p;
+            *f = p > 0.0;
+        }
+        let p = if total > 0.0 { hit / total } else { 0.0 };
+        (
+            p,
+            Knowledge {
+                vars: self.vars.clone(),
+                feasible,
+            },
+        )
+    }
+
+    /// The feasible assignment closest to the nominal model: fewest conditions true.
+    pub fn most_nominal(&self, n: usize) -> Option<Vec<bool>> {
+        (0..self.feasible.len())
+            .filter(|&k| self.feasible[k])
+            .min_by_key(|&k| (k.count_ones(), k))
+            .map(|k| self.assignment(k, n))
+    }
+}

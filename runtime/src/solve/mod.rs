@@ -1,0 +1,135 @@
+//! Planners: a compiled graph plus a scenario's priors into a policy, and what the policy
+//! is worth (expected time, its spread, success probability). See docs/planners.md.
+
+pub mod deterministic;
+pub mod exact;
+pub mod knowledge;
+
+use crate::graph::{ActionKind, ActionResult, Graph};
+use serde::Serialize;
+use std::fmt;
+
+/// What a policy is worth at the start belief.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// Expected total reward (undiscounted): minus time, destroyed value and failure penalty.
+    pub value: f64,
+    /// Expected time spent (actions, tool changes, placing), seconds.
+    pub expected_time: f64,
+    pub std_time: f64,
+    pub success_probability: f64,
+}
+
+/// Running sums over the outcomes of a policy.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Stats {
+    pub value: f64,
+    pub time: f64,
+    pub time_sq: f64,
+    pub success: f64,
+}
+
+impl Stats {
+    pub const GOAL: Stats = Stats {
+        value: 0.0,
+        time: 0.0,
+        time_sq: 0.0,
+        success: 1.0,
+    };
+    pub const FAILURE: Stats = Stats {
+        value: 0.0,
+        time: 0.0,
+        time_sq: 0.0,
+        success: 0.0,
+    };
+
+    /// This step (reward r, time t) followed by `next`, with probability p.
+    pub fn add(&mut self, p: f64, r: f64, t: f64, next: &Stats) {
+        self.value += p * (r + next.value);
+        self.time += p * (t + next.time);
+        self.time_sq += p * (t * t + 2.0 * t * next.time + next.time_sq);
+        self.success += p * next.success;
+    }
+
+    pub fn evaluation(&self) -> Evaluation {
+        Evaluation {
+            value: self.value,
+            expected_time: self.time,
+            std_time: (self.time_sq - self.time * self.time).max(0.0).sqrt(),
+            success_probability: self.success,
+        }
+    }
+}
+
+#[derive(Debug, PartialEq)]
+pub enum SolveError {
+    UnknownScenario(String),
+    /// The exact solver needs outcomes that the hidden state decides.
+    NotDeterministic(String),
+    TooManyVariables(usize),
+}
+
+impl fmt::Display for SolveError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SolveError::UnknownScenario(s) => write!(f, "no scenario `{s}` in the graph"),
+            SolveError::NotDeterministic(why) => write!(
+                f,
+                "the exact planner needs deterministic outcomes and observations, but {why}; a point-based or online planner handles this case"
+            ),
+            SolveError::TooManyVariables(n) => {
+                write!(f, "{n} hidden variables are too many to enumerate")
+            }
+        }
+    }
+}
+
+/// The time an outcome takes: its reward without the destroyed value or failure penalty.
+pub(crate) fn outcome_time(
+    g: &Graph,
+    kind: ActionKind,
+    part: Option<usize>,
+    result: ActionResult,
+    reward: f64,
+) -> f64 {
+    match (kind, result) {
+        (ActionKind::GiveUp, _) => 0.0,
+        (ActionKind::Destroy, _) => -reward - part.map_or(0.0, |p| g.parts[p].value_s),
+        _ => -reward,
+    }
+}
+
+/// The readings of the direct-state observers at the start, as branches: for every
+/// combination of readings, its probability and the priors updated by Bayes' rule.
+pub(crate) fn reading_branches(
+    g: &Graph,
+    priors: &[f64],
+) -> Result<Vec<(f64, Vec<f64>)>, SolveError> {
+    let readings = &g.observers.direct;
+    if readings.len() > 16 {
+        return Err(SolveError::TooManyVariables(readings.len()));
+    }
+    let mut out = vec![];
+    for k in 0..1usize << readings.len() {
+        let mut p = 1.0;
+        let mut post = priors.to_vec();
+        for (b, r) in readings.iter().enumerate() {
+            let said = k >> b & 1 == 1;
+            let q = post[r.variable];
+            let (like_true, like_false) = if said {
+                (r.p_tp, r.p_fp)
+            } else {
+                (1.0 - r.p_tp, 1.0 - r.p_fp)
+            };
+            let evidence = q * like_true + (1.0 - q) * like_false;
+            p *= evidence;
+            if evidence > 0.0 {
+                post[r.variable] = q * like_true / evidence;
+            }
+        }
+        if p > 0.0 {
+            out.push((p, post));
+        }
+    }
+    Ok(out)
+}
