@@ -112,3 +112,36 @@ fn without_milling_the_grinder_s_success_falls_with_the_stuck_prior() {
     assert_eq!(success[0], 1.0);
     assert!(success.windows(2).all(|w| w[1] < w[0]), "{success:?}");
 }
+
+#[test]
+fn q_learning_is_seeded_and_never_beats_the_exact_planner() {
+    use dsm_runtime::solve::qlearning::{Config, solve};
+    let cfg = Config {
+        episodes: 1500,
+        ..Config::default()
+    };
+    for (product, system) in [("motor_one_lid", "B"), ("motor_two_lids", "A")] {
+        let g = compile(product, system);
+        for s in ["I", "III", "V"] {
+            let p = priors(&g, s);
+            let q = solve(&g, &p, cfg).expect("learns").evaluation;
+            let e = exact::solve(&g, &p).expect("exact").evaluation;
+            assert!(
+                e.value >= q.value - 1e-9,
+                "{product} {s}: Q-learning {q:?} above the optimum {e:?}"
+            );
+            if s == "I" {
+                assert!(
+                    (q.value - e.value).abs() < 1e-9,
+                    "{product}: with nothing uncertain Q-learning finds the optimum"
+                );
+            }
+        }
+        let p = priors(&g, "III");
+        assert_eq!(
+            solve(&g, &p, cfg).expect("learns").evaluation,
+            solve(&g, &p, cfg).expect("learns").evaluation,
+            "same seed, same policy"
+        );
+    }
+}

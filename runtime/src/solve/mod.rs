@@ -4,6 +4,7 @@
 pub mod deterministic;
 pub mod exact;
 pub mod knowledge;
+pub mod qlearning;
 
 use crate::graph::{ActionKind, ActionResult, Graph};
 use serde::Serialize;

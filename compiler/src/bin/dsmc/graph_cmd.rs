@@ -173,6 +173,7 @@ pub struct SolveArgs<'a> {
     pub system: Option<&'a str>,
     pub scenario: Option<&'a str>,
     pub planner: &'a str,
+    pub q: dsm_runtime::solve::qlearning::Config,
     pub output: Option<&'a Path>,
     pub json: bool,
     pub geometry: Options,
@@ -233,6 +234,21 @@ pub fn solve(args: SolveArgs<'_>) -> ExitCode {
             Ok(p) => (
                 p.evaluation,
                 serde_json::json!({ "first_action": p.first_action.map(|a| g.action_label(&g.actions[a])) }),
+            ),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(1);
+            }
+        },
+        "qlearning" => match dsm_runtime::solve::qlearning::solve(&g, &priors, args.q) {
+            Ok(p) => (
+                p.evaluation,
+                serde_json::json!({
+                    "first_action": p.first_action.map(|a| g.action_label(&g.actions[a])),
+                    "episodes": args.q.episodes,
+                    "seed": args.q.seed,
+                    "q_table_entries": p.q.len(),
+                }),
             ),
             Err(e) => {
                 eprintln!("error: {e}");

@@ -94,6 +94,12 @@ enum Command {
         scenario: Option<String>,
         #[arg(long, value_enum, default_value_t = PlannerKind::Exact)]
         planner: PlannerKind,
+        /// Q-learning: training episodes.
+        #[arg(long, default_value_t = 5000)]
+        episodes: usize,
+        /// Q-learning: the random seed (same seed, same policy).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
         /// Write the policy (with its evaluation) as JSON.
         #[arg(short, long)]
         output: Option<PathBuf>,
@@ -161,6 +167,8 @@ enum PlannerKind {
     Deterministic,
     /// Optimal over the belief space, for deterministic outcomes and observations.
     Exact,
+    /// The paper's method: tabular Q-learning on the expectation-MDP.
+    Qlearning,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -233,6 +241,8 @@ fn main() -> ExitCode {
             system,
             scenario,
             planner,
+            episodes,
+            seed,
             output,
             json,
             geometry,
@@ -240,10 +250,15 @@ fn main() -> ExitCode {
             input: &input,
             system: system.as_deref(),
             scenario: scenario.as_deref(),
-            planner: if planner == PlannerKind::Deterministic {
-                "deterministic"
-            } else {
-                "exact"
+            planner: match planner {
+                PlannerKind::Deterministic => "deterministic",
+                PlannerKind::Exact => "exact",
+                PlannerKind::Qlearning => "qlearning",
+            },
+            q: dsm_runtime::solve::qlearning::Config {
+                episodes,
+                seed,
+                ..Default::default()
             },
             output: output.as_deref(),
             json,
