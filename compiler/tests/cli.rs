@@ -453,3 +453,73 @@ fn meshes_with_impossible_coordinates_are_errors_not_panics() {
         text(&out.stderr)
     );
 }
+
+#[test]
+fn solve_reports_the_documented_fields() {
+    let out = dsmc(
+        &[
+            "solve",
+            "../shared/pomdp-bench/tiger.95.POMDP",
+            "--planner",
+            "pbvi",
+            "--json",
+        ],
+        &workspace(),
+    );
+    if out.status.code() == Some(1) && text(&out.stderr).contains("cannot read") {
+        panic!(
+            "test data missing: ../shared/pomdp-bench (the shared/ folder beside the repository)"
+        );
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let (lower, upper) = (
+        v["lower"].as_f64().expect("lower"),
+        v["upper"].as_f64().expect("upper"),
+    );
+    assert!(
+        lower <= 19.3714 + 1e-3 && upper >= 19.3714 - 1e-3 && 19.3714 - lower < 0.05,
+        "{v}"
+    );
+    let run = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--system",
+            "A",
+            "--scenario",
+            "IV",
+            "--planner",
+            "exact",
+            "--directions",
+            "256",
+            "--json",
+        ],
+        &workspace(),
+    );
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON");
+    for key in [
+        "planner",
+        "expected_time",
+        "std_time",
+        "success_probability",
+        "value",
+    ] {
+        assert!(v.get(key).is_some(), "missing `{key}`");
+    }
+    let bad = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--system",
+            "A",
+            "--scenario",
+            "VII",
+            "--directions",
+            "256",
+        ],
+        &workspace(),
+    );
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(text(&bad.stderr).contains("no scenario `VII`"));
+}

@@ -4,6 +4,7 @@
 pub mod deterministic;
 pub mod exact;
 pub mod knowledge;
+pub mod pbvi;
 pub mod qlearning;
 
 use crate::graph::{ActionKind, ActionResult, Graph};

@@ -174,6 +174,7 @@ pub struct SolveArgs<'a> {
     pub scenario: Option<&'a str>,
     pub planner: &'a str,
     pub q: dsm_runtime::solve::qlearning::Config,
+    pub gamma: f64,
     pub output: Option<&'a Path>,
     pub json: bool,
     pub geometry: Options,
@@ -214,7 +215,93 @@ fn graph_of(input: &Path, system: Option<&str>, geometry: Options) -> Result<Gra
     }
 }
 
+/// `dsmc solve MODEL.pomdp --planner pbvi`: a Cassandra file solved at its start belief.
+fn solve_pomdp_file(args: &SolveArgs<'_>) -> ExitCode {
+    let text = match std::fs::read_to_string(args.input) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: cannot read {}: {e}", args.input.display());
+            return ExitCode::from(1);
+        }
+    };
+    let model = match dsm_runtime::pomdp::parse(&text) {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("error: {}: {e}", args.input.display());
+            return ExitCode::from(1);
+        }
+    };
+    if args.planner != "pbvi" {
+        eprintln!("error: a .pomdp file is solved with `--planner pbvi`");
+        return ExitCode::from(2);
+    }
+    pbvi_report(args, &model, None)
+}
+
+fn pbvi_report(
+    args: &SolveArgs<'_>,
+    model: &dsm_runtime::pomdp::Pomdp,
+    g: Option<&Graph>,
+) -> ExitCode {
+    let t = Instant::now();
+    let p = match dsm_runtime::solve::pbvi::solve(model, Default::default()) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let summary = serde_json::json!({
+        "planner": "pbvi",
+        "product": g.map(|g| g.product.clone()),
+        "scenario": args.scenario,
+        "discount": model.discount,
+        "value": p.lower,
+        "lower": p.lower,
+        "upper": p.upper,
+        "beliefs": p.beliefs,
+        "alpha_vectors": p.alphas.len(),
+        "first_action": p.action(&model.start).map(|a| model.actions[a].clone()),
+        "solve_ms": t.elapsed().as_secs_f64() * 1e3,
+    });
+    if let Some(out) = args.output {
+        let mut doc = summary.clone();
+        doc["alphas"] = serde_json::json!(
+            p.alphas
+                .iter()
+                .map(|(a, v)| serde_json::json!({"action": model.actions[*a], "vector": v}))
+                .collect::<Vec<_>>()
+        );
+        if let Err(e) = crate::write_atomic(
+            out,
+            &(serde_json::to_string_pretty(&doc).unwrap_or_default() + "\n"),
+        ) {
+            eprintln!("error: cannot write {}: {e}", out.display());
+            return ExitCode::from(1);
+        }
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&summary).unwrap_or_default()
+        );
+    } else {
+        println!(
+            "pbvi: value at the start belief in [{:.4}, {:.4}] (discount {}), {} beliefs",
+            p.lower, p.upper, model.discount, p.beliefs
+        );
+    }
+    ExitCode::SUCCESS
+}
+
 pub fn solve(args: SolveArgs<'_>) -> ExitCode {
+    if args
+        .input
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("pomdp"))
+    {
+        return solve_pomdp_file(&args);
+    }
     let g = match graph_of(args.input, args.system, args.geometry) {
         Ok(g) => g,
         Err(code) => return code,
@@ -228,6 +315,15 @@ pub fn solve(args: SolveArgs<'_>) -> ExitCode {
         );
         return ExitCode::from(2);
     };
+    if args.planner == "pbvi" {
+        return match dsm_runtime::pomdp::flatten(&g, args.scenario, args.gamma) {
+            Ok(m) => pbvi_report(&args, &m, Some(&g)),
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
+            }
+        };
+    }
     let t = Instant::now();
     let (evaluation, policy) = match args.planner {
         "deterministic" => match dsm_runtime::solve::deterministic::solve(&g, &priors) {

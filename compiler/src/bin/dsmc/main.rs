@@ -100,6 +100,9 @@ enum Command {
         /// Q-learning: the random seed (same seed, same policy).
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// pbvi on a product: the discount of the flat model (a .pomdp file brings its own).
+        #[arg(long, default_value_t = 0.99)]
+        gamma: f64,
         /// Write the policy (with its evaluation) as JSON.
         #[arg(short, long)]
         output: Option<PathBuf>,
@@ -169,6 +172,8 @@ enum PlannerKind {
     Exact,
     /// The paper's method: tabular Q-learning on the expectation-MDP.
     Qlearning,
+    /// Point-based value iteration on the flat POMDP, with lower and upper bounds.
+    Pbvi,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -243,6 +248,7 @@ fn main() -> ExitCode {
             planner,
             episodes,
             seed,
+            gamma,
             output,
             json,
             geometry,
@@ -254,7 +260,9 @@ fn main() -> ExitCode {
                 PlannerKind::Deterministic => "deterministic",
                 PlannerKind::Exact => "exact",
                 PlannerKind::Qlearning => "qlearning",
+                PlannerKind::Pbvi => "pbvi",
             },
+            gamma,
             q: dsm_runtime::solve::qlearning::Config {
                 episodes,
                 seed,

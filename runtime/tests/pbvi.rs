@@ -1,0 +1,71 @@
+//! The point-based planner against the reference values of ../shared/pomdp-bench/VALUES.md
+//! (SARSOP bounds and pomdp-solve's exact values at the start belief).
+
+use dsm_runtime::pomdp::parse;
+use dsm_runtime::solve::pbvi::{Config, solve};
+
+fn bench(name: &str) -> String {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/pomdp-bench")
+        .join(name);
+    std::fs::read_to_string(&p).unwrap_or_else(|_| {
+        panic!(
+            "test data missing: {} (the shared/ folder beside the repository)",
+            p.display()
+        )
+    })
+}
+
+#[test]
+fn bounds_bracket_the_published_values() {
+    for (file, exact) in [
+        ("tiger.95.POMDP", 19.371368),
+        ("tiger.aaai.POMDP", 1.933439),
+        ("1d.POMDP", 1.260344),
+        ("parr95.95.POMDP", 7.201040),
+        ("cheese.95.POMDP", 3.486207),
+    ] {
+        let m = parse(&bench(file)).expect("parses");
+        let p = solve(&m, Config::default()).expect("solves");
+        assert!(
+            p.lower <= exact + 1e-3,
+            "{file}: lower bound {} above the exact value {exact}",
+            p.lower
+        );
+        assert!(
+            p.upper >= exact - 1e-3,
+            "{file}: upper bound {} below the exact value {exact}",
+            p.upper
+        );
+        assert!(
+            exact - p.lower < 0.02 * exact.abs().max(1.0),
+            "{file}: lower bound {} far from {exact}",
+            p.lower
+        );
+    }
+}
+
+#[test]
+#[ignore = "prints the bounds for the notes"]
+fn print_bounds() {
+    for file in [
+        "tiger.95.POMDP",
+        "tiger.aaai.POMDP",
+        "1d.POMDP",
+        "parr95.95.POMDP",
+        "cheese.95.POMDP",
+        "shuttle.95.POMDP",
+        "4x3.95.POMDP",
+    ] {
+        let m = parse(&bench(file)).expect("parses");
+        let t = std::time::Instant::now();
+        let p = solve(&m, Config::default()).expect("solves");
+        println!(
+            "| {file} | {:.4} | {:.4} | {} | {:.0} ms |",
+            p.lower,
+            p.upper,
+            p.beliefs,
+            t.elapsed().as_secs_f64() * 1e3
+        );
+    }
+}
