@@ -1,20 +1,11 @@
 //! The point-based planner against the reference values of ../shared/pomdp-bench/VALUES.md
 //! (SARSOP bounds and pomdp-solve's exact values at the start belief).
 
+mod common;
+
+use common::bench;
 use dsm_runtime::pomdp::parse;
 use dsm_runtime::solve::pbvi::{Config, solve};
-
-fn bench(name: &str) -> String {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/pomdp-bench")
-        .join(name);
-    std::fs::read_to_string(&p).unwrap_or_else(|_| {
-        panic!(
-            "test data missing: {} (the shared/ folder beside the repository)",
-            p.display()
-        )
-    })
-}
 
 #[test]
 fn bounds_bracket_the_published_values() {

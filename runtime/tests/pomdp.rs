@@ -2,20 +2,8 @@
 
 mod common;
 
-use common::cap_graph;
+use common::{bench, cap_graph};
 use dsm_runtime::pomdp::parse;
-
-fn bench(name: &str) -> String {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/pomdp-bench")
-        .join(name);
-    std::fs::read_to_string(&p).unwrap_or_else(|_| {
-        panic!(
-            "test data missing: {} (the shared/ folder beside the repository)",
-            p.display()
-        )
-    })
-}
 
 #[test]
 fn classic_models_parse_with_their_sizes() {

@@ -136,14 +136,7 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<DeterministicPolicy, SolveErro
         .map(|r| r.variable)
         .collect();
     let mut total = Stats::default();
-    for h in 0..1usize << n {
-        let truth: Vec<bool> = (0..n).map(|v| h >> v & 1 == 1).collect();
-        let p: f64 = (0..n)
-            .map(|v| if truth[v] { priors[v] } else { 1.0 - priors[v] })
-            .product();
-        if p <= 0.0 {
-            continue;
-        }
+    for (p, truth) in super::assignments(priors) {
         // Ideal start readings are facts; the rest of the nominal model is assumed.
         let mut k = Knowledge::default()
             .extended(&ideal_readings)

@@ -86,6 +86,21 @@ impl fmt::Display for SolveError {
     }
 }
 
+/// Every full assignment of the hidden variables with positive prior probability, with that
+/// probability (variables independent): what exact evaluation of a policy sums over.
+pub(crate) fn assignments(priors: &[f64]) -> impl Iterator<Item = (f64, Vec<bool>)> + '_ {
+    let n = priors.len();
+    (0..1usize << n).filter_map(move |h| {
+        let truth: Vec<bool> = (0..n).map(|v| h >> v & 1 == 1).collect();
+        let p: f64 = truth
+            .iter()
+            .zip(priors)
+            .map(|(&t, &q)| if t { q } else { 1.0 - q })
+            .product();
+        (p > 0.0).then_some((p, truth))
+    })
+}
+
 /// The time an outcome takes: its reward without the destroyed value or failure penalty.
 pub(crate) fn outcome_time(
     g: &Graph,

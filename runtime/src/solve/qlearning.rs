@@ -219,17 +219,10 @@ impl QPolicy {
 
     /// Exact evaluation: every hidden assignment played out with its prior probability.
     pub fn evaluate(&self, g: &Graph, priors: &[f64]) -> Result<Evaluation, SolveError> {
-        let n = g.hidden.len();
         let mut total = Stats::default();
-        for h in 0..1usize << n {
-            let truth: Vec<bool> = (0..n).map(|v| h >> v & 1 == 1).collect();
-            let p: f64 = (0..n)
-                .map(|v| if truth[v] { priors[v] } else { 1.0 - priors[v] })
-                .product();
-            if p > 0.0 {
-                let stats = self.play(g, g.start, &Knowledge::default(), &truth, 0);
-                total.add(p, 0.0, 0.0, &stats);
-            }
+        for (p, truth) in super::assignments(priors) {
+            let stats = self.play(g, g.start, &Knowledge::default(), &truth, 0);
+            total.add(p, 0.0, 0.0, &stats);
         }
         Ok(total.evaluation())
     }

@@ -1,4 +1,18 @@
-//! Graphs small enough to reason about by hand.
+//! Graphs small enough to reason about by hand, and the shared benchmark models.
+#![allow(dead_code)]
+
+/// A model of ../shared/pomdp-bench, failing clearly when the folder is absent.
+pub fn bench(name: &str) -> String {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/pomdp-bench")
+        .join(name);
+    std::fs::read_to_string(&p).unwrap_or_else(|_| {
+        panic!(
+            "test data missing: {} (the shared/ folder beside the repository)",
+            p.display()
+        )
+    })
+}
 
 /// A graph small enough to flatten by hand: one target `cap` that may be stuck.
 pub fn cap_graph() -> dsm_runtime::graph::Graph {
