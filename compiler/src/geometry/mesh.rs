@@ -216,6 +216,11 @@ impl Mesh {
             .iter()
             .map(|t| t.map(|i| remap[i as usize]))
             .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+            // Slivers of no area add no surface, only spurious ray and contact hits.
+            .filter(|t| {
+                let [a, b, c] = t.map(|i| vertices[i as usize]);
+                (b - a).cross(&(c - a)).norm() > eps * eps
+            })
             .collect();
         Mesh {
             vertices,

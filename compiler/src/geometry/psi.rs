@@ -384,9 +384,14 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     }
     // A vertex of one part running into the other's surface; rays are cheap and usually
     // find it within the first few (spread) vertices.
+    // Surface hits only (`solid: false`), and not at the origin: a ray starting on or
+    // "inside" an open mesh proves nothing; the exact cast decides those.
     let ray_hits = |from: &[Point<f32>], dir: Vector<f32>, target: &TriMesh| {
-        from.iter()
-            .any(|o| target.intersects_ray(&id, &parry3d::query::Ray::new(*o, dir), reach as f32))
+        from.iter().any(|o| {
+            target
+                .cast_ray(&id, &parry3d::query::Ray::new(*o, dir), reach as f32, false)
+                .is_some_and(|t| t > 1e-4)
+        })
     };
     if ray_hits(&a.moving_points, *vel, &b.fixed) || ray_hits(&b.fixed_points, -*vel, &a.moving) {
         return Some(false);
@@ -523,7 +528,11 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
             if n == V3::zeros() {
                 continue;
             }
-            if let Some(s) = face_sample(&prep[b], &((x + y + z) / 3.0), &n, tol) {
+            // Face samples trust both meshes' normals to point outwards: closed meshes only.
+            let oriented = prep[a].closed && prep[b].closed;
+            if let Some(s) =
+                face_sample(&prep[b], &((x + y + z) / 3.0), &n, tol).filter(|_| oriented)
+            {
                 add_sample(&mut samples[side], s);
             }
             match groups.iter_mut().find(|(g, _)| g.dot(&n) > GROUP_COS) {
