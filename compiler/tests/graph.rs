@@ -20,6 +20,19 @@ fn state_with(g: &Graph, removed: &[&str]) -> usize {
         .id
 }
 
+/// The action with this label available in `state`.
+fn action_at<'g>(
+    g: &'g Graph,
+    state: usize,
+    label: &str,
+) -> Option<&'g dsm_runtime::graph::Action> {
+    g.states[state]
+        .actions
+        .iter()
+        .map(|&a| &g.actions[a])
+        .find(|a| g.action_label(a) == label)
+}
+
 fn actions_at(g: &Graph, state: usize) -> Vec<String> {
     g.states[state]
         .actions
@@ -66,11 +79,7 @@ fn the_two_lid_motor_has_both_lids_screw_sequences() {
         vec!["screw3", "screw4", "screw5", "small_lid"],
     ] {
         let s = state_with(&g, &lid);
-        let rotor = g.states[s]
-            .actions
-            .iter()
-            .map(|&a| &g.actions[a])
-            .find(|a| g.action_label(a) == "remove rotor (gripper)");
+        let rotor = action_at(&g, s, "remove rotor (gripper)");
         assert_eq!(
             rotor.map(|a| a.outcomes[0].next),
             Some(g.goal),
@@ -117,11 +126,7 @@ fn system_a_has_no_milling_and_system_b_mills_the_lid() {
 #[test]
 fn rewards_count_tool_changes_and_placing() {
     let g = compile("motor_two_lids", "A");
-    let first = g
-        .actions
-        .iter()
-        .find(|a| a.state == g.start && g.action_label(a) == "remove screw1 (screwdriver)")
-        .expect("first");
+    let first = action_at(&g, g.start, "remove screw1 (screwdriver)").expect("first");
     let moved = first
         .outcomes
         .iter()
@@ -134,11 +139,7 @@ fn rewards_count_tool_changes_and_placing() {
         .expect("fails when stuck");
     // 25 s unscrewing + 15 s mounting the screwdriver + 8 s placing; a failure places nothing.
     assert_eq!((moved.reward, failed.reward), (-48.0, -40.0));
-    let next = g
-        .actions
-        .iter()
-        .find(|a| a.state == moved.next && g.action_label(a) == "remove screw2 (screwdriver)")
-        .expect("second");
+    let next = action_at(&g, moved.next, "remove screw2 (screwdriver)").expect("second");
     assert_eq!(
         next.outcomes[0].reward, -33.0,
         "no change when the tool is mounted"
@@ -168,12 +169,7 @@ fn a_missing_screw_need_not_be_removed_and_is_found_absent() {
         .position(|h| h.name == "screw4_missing")
         .expect("variable");
     let s = state_with(&g, &["screw1", "screw2", "screw3"]);
-    let cover = g.states[s]
-        .actions
-        .iter()
-        .map(|&a| &g.actions[a])
-        .find(|a| g.action_label(a) == "remove cover (gripper)")
-        .expect("cover is tried");
+    let cover = action_at(&g, s, "remove cover (gripper)").expect("cover is tried");
     let mut h = vec![false; g.hidden.len()];
     assert_eq!(
         cover
@@ -194,12 +190,7 @@ fn a_missing_screw_need_not_be_removed_and_is_found_absent() {
         Some(1.0),
         "unless it is missing"
     );
-    let unscrew = g.states[s]
-        .actions
-        .iter()
-        .map(|&a| &g.actions[a])
-        .find(|a| g.action_label(a) == "remove screw4 (screwdriver)")
-        .expect("screw4");
+    let unscrew = action_at(&g, s, "remove screw4 (screwdriver)").expect("screw4");
     let absent = unscrew
         .outcomes
         .iter()
@@ -211,11 +202,7 @@ fn a_missing_screw_need_not_be_removed_and_is_found_absent() {
 #[test]
 fn preq_filters_by_success_probability() {
     let g = compile("motor_two_lids", "A");
-    let a = g
-        .actions
-        .iter()
-        .find(|a| a.state == g.start && g.action_label(a) == "remove screw1 (screwdriver)")
-        .expect("action");
+    let a = action_at(&g, g.start, "remove screw1 (screwdriver)").expect("action");
     let v = g
         .hidden
         .iter()

@@ -168,6 +168,15 @@ pub fn export(
     ExitCode::SUCCESS
 }
 
+/// Writes a JSON document atomically; on failure, says so and gives the exit code.
+fn write_json(out: &Path, doc: &serde_json::Value) -> Result<(), ExitCode> {
+    let text = serde_json::to_string_pretty(doc).unwrap_or_default() + "\n";
+    crate::write_atomic(out, &text).map_err(|e| {
+        eprintln!("error: cannot write {}: {e}", out.display());
+        ExitCode::from(1)
+    })
+}
+
 pub struct SolveArgs<'a> {
     pub input: &'a Path,
     pub system: Option<&'a str>,
@@ -272,12 +281,8 @@ fn pbvi_report(
                 .map(|(a, v)| serde_json::json!({"action": model.actions[*a], "vector": v}))
                 .collect::<Vec<_>>()
         );
-        if let Err(e) = crate::write_atomic(
-            out,
-            &(serde_json::to_string_pretty(&doc).unwrap_or_default() + "\n"),
-        ) {
-            eprintln!("error: cannot write {}: {e}", out.display());
-            return ExitCode::from(1);
+        if let Err(code) = write_json(out, &doc) {
+            return code;
         }
     }
     if args.json {
@@ -385,10 +390,8 @@ pub fn solve(args: SolveArgs<'_>) -> ExitCode {
         let mut doc = summary.clone();
         doc["policy"] = policy;
         doc["graph_sources"] = serde_json::to_value(&g.sources).unwrap_or_default();
-        let text = serde_json::to_string_pretty(&doc).unwrap_or_default() + "\n";
-        if let Err(e) = crate::write_atomic(out, &text) {
-            eprintln!("error: cannot write {}: {e}", out.display());
-            return ExitCode::from(1);
+        if let Err(code) = write_json(out, &doc) {
+            return code;
         }
     }
     if args.json {
