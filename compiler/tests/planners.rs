@@ -31,7 +31,8 @@ fn without_eol_conditions_every_planner_takes_the_same_time() {
             .expect("deterministic")
             .evaluation;
         assert!(
-            (e.value - d.value).abs() < 1e-9 && (e.expected_time - d.expected_time).abs() < 1e-9,
+            (e.total_reward - d.total_reward).abs() < 1e-9
+                && (e.expected_time - d.expected_time).abs() < 1e-9,
             "{product}: {e:?} vs {d:?}"
         );
         assert_eq!((e.std_time, e.success_probability), (0.0, 1.0), "{product}");
@@ -53,7 +54,7 @@ fn the_exact_planner_is_never_worse_than_the_deterministic_one() {
                 .expect("deterministic")
                 .evaluation;
             assert!(
-                e.value >= d.value - 1e-9,
+                e.total_reward >= d.total_reward - 1e-9,
                 "{product} {s}: exact {e:?} below deterministic {d:?}"
             );
         }
@@ -127,12 +128,12 @@ fn q_learning_is_seeded_and_never_beats_the_exact_planner() {
             let q = solve(&g, &p, cfg).expect("learns").evaluation;
             let e = exact::solve(&g, &p).expect("exact").evaluation;
             assert!(
-                e.value >= q.value - 1e-9,
+                e.total_reward >= q.total_reward - 1e-9,
                 "{product} {s}: Q-learning {q:?} above the optimum {e:?}"
             );
             if s == "I" {
                 assert!(
-                    (q.value - e.value).abs() < 1e-9,
+                    (q.total_reward - e.total_reward).abs() < 1e-9,
                     "{product}: with nothing uncertain Q-learning finds the optimum"
                 );
             }

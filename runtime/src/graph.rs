@@ -125,7 +125,7 @@ pub struct Action {
     pub outcomes: Vec<Outcome>,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ActionKind {
     /// A non-destructive tool separates the part (a_k(i)).
@@ -337,13 +337,7 @@ impl Graph {
 
     /// Human-readable name of an action: `unscrew screw1 (screwdriver)`.
     pub fn action_label(&self, a: &Action) -> String {
-        let part = a.part.map_or("", |p| self.parts[p].name.as_str());
-        let tool = a.tool.map_or("", |t| self.tools[t].as_str());
-        match a.kind {
-            ActionKind::Remove => format!("remove {part} ({tool})"),
-            ActionKind::Destroy => format!("destroy {part} ({tool})"),
-            ActionKind::GiveUp => "give up".to_string(),
-        }
+        crate::belief::ActionKey::of(a).label(self)
     }
 
     /// The removed parts of a state, by name: how states are labelled.

@@ -4,7 +4,13 @@
 //! Cassandra `.pomdp` reader and writer ([`pomdp`]); planners, the belief filter and the
 //! execution engine follow (issues 5-6). Its one rule: it never depends on the compiler.
 
+pub mod belief;
 pub mod export;
 pub mod graph;
+pub mod interactive;
+pub mod policy;
 pub mod pomdp;
+pub mod protocol;
+pub mod session;
+pub mod simulate;
 pub mod solve;

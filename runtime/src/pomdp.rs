@@ -159,6 +159,17 @@ impl std::fmt::Display for ExportError {
 
 pub const MAX_FLAT: usize = 500_000;
 
+/// The flat model's name of an action, the same in every state: `remove-screw1-gripper`.
+pub fn flat_label(g: &Graph, a: &crate::graph::Action) -> String {
+    let part = a.part.map_or("", |p| g.parts[p].name.as_str());
+    let tool = a.tool.map_or("", |t| g.tools[t].as_str());
+    match a.kind {
+        ActionKind::Remove => format!("remove-{part}-{tool}"),
+        ActionKind::Destroy => format!("destroy-{part}-{tool}"),
+        ActionKind::GiveUp => "give-up".to_string(),
+    }
+}
+
 /// Flattens `g` under a scenario's priors: one flat state per (graph state, assignment of
 /// every hidden variable). Goal and failure absorb with reward 0; an action not available
 /// in a state loops with `invalid_reward` (well below any real plan). The initial
@@ -190,19 +201,7 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
         .collect();
     // Distinct action labels across states, in first-seen order.
     let mut labels: Vec<String> = vec![];
-    let label = |a: &crate::graph::Action| match a.kind {
-        ActionKind::Remove => format!(
-            "remove-{}-{}",
-            g.parts[a.part.unwrap_or(0)].name,
-            g.tools[a.tool.unwrap_or(0)]
-        ),
-        ActionKind::Destroy => format!(
-            "destroy-{}-{}",
-            g.parts[a.part.unwrap_or(0)].name,
-            g.tools[a.tool.unwrap_or(0)]
-        ),
-        ActionKind::GiveUp => "give-up".to_string(),
-    };
+    let label = |a: &crate::graph::Action| flat_label(g, a);
     for a in &g.actions {
         let l = label(a);
         if !labels.contains(&l) {

@@ -12,7 +12,7 @@ fn the_exact_planner_finds_the_hand_computed_optimum() {
     let g = cap_graph();
     let p = exact::solve(&g, &[0.25]).expect("solves");
     assert!(
-        (p.evaluation.value + 35.25).abs() < 1e-12,
+        (p.evaluation.total_reward + 35.25).abs() < 1e-12,
         "{:?}",
         p.evaluation
     );
@@ -24,7 +24,7 @@ fn the_exact_planner_finds_the_hand_computed_optimum() {
     // Certainly stuck: attempting costs 5 s and the cap is lost anyway; give up at once.
     let sure = exact::solve(&g, &[1.0]).expect("solves");
     assert_eq!(
-        (sure.evaluation.value, sure.first_actions[0].1),
+        (sure.evaluation.total_reward, sure.first_actions[0].1),
         (-100.0, Some(1))
     );
 }
@@ -35,7 +35,7 @@ fn the_deterministic_baseline_tries_then_replans() {
     let d = deterministic::solve(&g, &[0.25]).expect("solves");
     // It tries the cap (nominally free); when stuck it learns so, finds no plan, gives up.
     assert!(
-        (d.evaluation.value + 35.25).abs() < 1e-12,
+        (d.evaluation.total_reward + 35.25).abs() < 1e-12,
         "{:?}",
         d.evaluation
     );

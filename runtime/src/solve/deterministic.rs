@@ -89,7 +89,7 @@ fn play(g: &Graph, state: usize, k: &Knowledge, truth: &[bool], depth: usize) ->
         .iter()
         .copied()
         .find(|&a| g.actions[a].kind == crate::graph::ActionKind::GiveUp);
-    let chosen = if depth > 4 * g.parts.len() + 8 {
+    let chosen = if depth >= crate::policy::step_limit(g) {
         give_up
     } else {
         plan(g, state, &assumed).or(give_up)

@@ -13,6 +13,8 @@ pub struct ExactPolicy {
     pub evaluation: Evaluation,
     /// Per branch of the initial readings: its probability and the chosen first action.
     pub first_actions: Vec<(f64, Option<usize>)>,
+    /// Per branch: the readings (one per direct observer) that select it.
+    pub branch_readings: Vec<Vec<bool>>,
     /// Every belief the policy can reach (per reading branch), with the action it takes.
     pub decisions: Vec<Decision>,
     /// Beliefs solved (memo entries), a measure of the work done.
@@ -20,7 +22,7 @@ pub struct ExactPolicy {
 }
 
 /// In graph state `state`, knowing `knowledge`, take `action` (`None`: terminal).
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Decision {
     pub branch: usize,
     pub state: usize,
@@ -76,7 +78,9 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<ExactPolicy, SolveError> {
     let mut first_actions = vec![];
     let mut beliefs = 0;
     let mut decisions = vec![];
-    for (branch, (p, post)) in reading_branches(g, priors)?.into_iter().enumerate() {
+    let mut branch_readings = vec![];
+    for (branch, (p, post, readings)) in reading_branches(g, priors)?.into_iter().enumerate() {
+        branch_readings.push(readings);
         let mut s = Solver {
             g,
             priors: post,
@@ -93,6 +97,7 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<ExactPolicy, SolveError> {
     Ok(ExactPolicy {
         evaluation: total.evaluation(),
         first_actions,
+        branch_readings,
         decisions,
         beliefs,
     })

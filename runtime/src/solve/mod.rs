@@ -5,16 +5,21 @@ pub mod deterministic;
 pub mod exact;
 pub mod knowledge;
 pub mod pbvi;
+pub mod planner;
 pub mod qlearning;
 
 use crate::graph::{ActionKind, ActionResult, Graph};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// What a policy is worth at the start belief.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
-    /// Expected total reward (undiscounted): minus time, destroyed value and failure penalty.
+    /// Expected total reward (undiscounted): minus time, destroyed value and failure
+    /// penalty. What the planners maximise.
+    pub total_reward: f64,
+    /// Expected discounted reward (per step, discount [`DISCOUNT`]): comparable with what
+    /// POMDP solvers report for the flat export at the same discount.
     pub value: f64,
     /// Expected time spent (actions, tool changes, placing), seconds.
     pub expected_time: f64,
@@ -22,10 +27,14 @@ pub struct Evaluation {
     pub success_probability: f64,
 }
 
+/// The discount of [`Evaluation::value`], the flat export's default.
+pub const DISCOUNT: f64 = 0.99;
+
 /// Running sums over the outcomes of a policy.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct Stats {
     pub value: f64,
+    pub discounted: f64,
     pub time: f64,
     pub time_sq: f64,
     pub success: f64,
@@ -34,12 +43,14 @@ pub(crate) struct Stats {
 impl Stats {
     pub const GOAL: Stats = Stats {
         value: 0.0,
+        discounted: 0.0,
         time: 0.0,
         time_sq: 0.0,
         success: 1.0,
     };
     pub const FAILURE: Stats = Stats {
         value: 0.0,
+        discounted: 0.0,
         time: 0.0,
         time_sq: 0.0,
         success: 0.0,
@@ -48,6 +59,7 @@ impl Stats {
     /// This step (reward r, time t) followed by `next`, with probability p.
     pub fn add(&mut self, p: f64, r: f64, t: f64, next: &Stats) {
         self.value += p * (r + next.value);
+        self.discounted += p * (r + DISCOUNT * next.discounted);
         self.time += p * (t + next.time);
         self.time_sq += p * (t * t + 2.0 * t * next.time + next.time_sq);
         self.success += p * next.success;
@@ -55,7 +67,8 @@ impl Stats {
 
     pub fn evaluation(&self) -> Evaluation {
         Evaluation {
-            value: self.value,
+            total_reward: self.value,
+            value: self.discounted,
             expected_time: self.time,
             std_time: (self.time_sq - self.time * self.time).max(0.0).sqrt(),
             success_probability: self.success,
@@ -69,6 +82,8 @@ pub enum SolveError {
     /// The exact solver needs outcomes that the hidden state decides.
     NotDeterministic(String),
     TooManyVariables(usize),
+    /// The flat model could not be built or solved.
+    Flat(String),
 }
 
 impl fmt::Display for SolveError {
@@ -82,6 +97,7 @@ impl fmt::Display for SolveError {
             SolveError::TooManyVariables(n) => {
                 write!(f, "{n} hidden variables are too many to enumerate")
             }
+            SolveError::Flat(e) => write!(f, "{e}"),
         }
     }
 }
@@ -116,12 +132,16 @@ pub(crate) fn outcome_time(
     }
 }
 
+/// One combination of start readings: its probability, the updated priors, the readings.
+pub(crate) type ReadingBranch = (f64, Vec<f64>, Vec<bool>);
+
 /// The readings of the direct-state observers at the start, as branches: for every
-/// combination of readings, its probability and the priors updated by Bayes' rule.
+/// combination of readings, its probability, the priors updated by Bayes' rule, and the
+/// readings (one per direct observer, in graph order).
 pub(crate) fn reading_branches(
     g: &Graph,
     priors: &[f64],
-) -> Result<Vec<(f64, Vec<f64>)>, SolveError> {
+) -> Result<Vec<ReadingBranch>, SolveError> {
     let readings = &g.observers.direct;
     if readings.len() > 16 {
         return Err(SolveError::TooManyVariables(readings.len()));
@@ -145,7 +165,11 @@ pub(crate) fn reading_branches(
             }
         }
         if p > 0.0 {
-            out.push((p, post));
+            out.push((
+                p,
+                post,
+                (0..readings.len()).map(|b| k >> b & 1 == 1).collect(),
+            ));
         }
     }
     Ok(out)

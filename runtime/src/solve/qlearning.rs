@@ -238,7 +238,7 @@ impl QPolicy {
             .iter()
             .copied()
             .find(|&a| g.actions[a].kind == ActionKind::GiveUp);
-        let chosen = if depth > 4 * g.parts.len() + 16 {
+        let chosen = if depth >= crate::policy::step_limit(g) {
             give_up
         } else {
             self.act(g, s, k)

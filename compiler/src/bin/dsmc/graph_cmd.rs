@@ -6,6 +6,8 @@ use dsm_compiler::geometry::psi::Options;
 use dsm_compiler::graph::build::GraphOptions;
 use dsm_compiler::source::FsProvider;
 use dsm_runtime::graph::Graph;
+use dsm_runtime::policy::{PolicyFile, Progress, Rule};
+use dsm_runtime::solve::planner;
 use std::io::IsTerminal;
 use std::path::Path;
 use std::process::ExitCode;
@@ -311,7 +313,7 @@ pub fn solve(args: SolveArgs<'_>) -> ExitCode {
         Ok(g) => g,
         Err(code) => return code,
     };
-    let Some(priors) = g.priors(args.scenario) else {
+    if g.priors(args.scenario).is_none() {
         let names: Vec<&str> = g.scenarios.iter().map(|s| s.name.as_str()).collect();
         eprintln!(
             "error: no scenario `{}` (scenarios: {})",
@@ -319,98 +321,97 @@ pub fn solve(args: SolveArgs<'_>) -> ExitCode {
             names.join(", ")
         );
         return ExitCode::from(2);
-    };
-    if args.planner == "pbvi" {
-        return match dsm_runtime::pomdp::flatten(&g, args.scenario, args.gamma) {
-            Ok(m) => pbvi_report(&args, &m, Some(&g)),
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(1)
-            }
-        };
     }
-    let t = Instant::now();
-    let (evaluation, policy) = match args.planner {
-        "deterministic" => match dsm_runtime::solve::deterministic::solve(&g, &priors) {
-            Ok(p) => (
-                p.evaluation,
-                serde_json::json!({ "first_action": p.first_action.map(|a| g.action_label(&g.actions[a])) }),
-            ),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(1);
-            }
-        },
-        "qlearning" => match dsm_runtime::solve::qlearning::solve(&g, &priors, args.q) {
-            Ok(p) => (
-                p.evaluation,
-                serde_json::json!({
-                    "first_action": p.first_action.map(|a| g.action_label(&g.actions[a])),
-                    "episodes": args.q.episodes,
-                    "seed": args.q.seed,
-                    "q_table_entries": p.q.len(),
-                }),
-            ),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(1);
-            }
-        },
-        _ => match dsm_runtime::solve::exact::solve(&g, &priors) {
-            Ok(p) => {
-                let first: Vec<_> = p
-                    .first_actions
-                    .iter()
-                    .map(|(pr, a)| serde_json::json!({ "probability": pr, "action": a.map(|a| g.action_label(&g.actions[a])) }))
-                    .collect();
-                (
-                    p.evaluation,
-                    serde_json::json!({ "first_actions": first, "decisions": p.decisions, "beliefs_solved": p.beliefs }),
-                )
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(1);
-            }
-        },
+    let Some(planner) = planner::by_name(args.planner, args.q, args.gamma) else {
+        eprintln!(
+            "error: no planner `{}` (planners: {})",
+            args.planner,
+            planner::NAMES.join(", ")
+        );
+        return ExitCode::from(2);
     };
-    let solve_ms = t.elapsed().as_secs_f64() * 1e3;
-    let summary = serde_json::json!({
-        "planner": args.planner,
-        "product": g.product,
-        "system": g.system,
-        "scenario": args.scenario,
-        "value": evaluation.value,
-        "expected_time": evaluation.expected_time,
-        "std_time": evaluation.std_time,
-        "success_probability": evaluation.success_probability,
-        "solve_ms": solve_ms,
-    });
+    let file = match planner::solve(planner.as_ref(), &g, args.scenario) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
     if let Some(out) = args.output {
-        let mut doc = summary.clone();
-        doc["policy"] = policy;
-        doc["graph_sources"] = serde_json::to_value(&g.sources).unwrap_or_default();
-        if let Err(code) = write_json(out, &doc) {
-            return code;
+        if let Err(e) = crate::write_atomic(out, &file.to_json()) {
+            eprintln!("error: cannot write {}: {e}", out.display());
+            return ExitCode::from(1);
         }
     }
+    let summary = policy_summary(&file);
     if args.json {
         println!(
             "{}",
             serde_json::to_string_pretty(&summary).unwrap_or_default()
         );
     } else {
+        let e = file.evaluation;
+        let bounds = match (file.lower, file.upper) {
+            (Some(l), Some(u)) => format!(", discounted value in [{l:.1}, {u:.1}]"),
+            _ => String::new(),
+        };
         println!(
-            "{} on {} / {}, scenario {}: expected time {:.1} s (std {:.1} s), success {:.1} %, value {:.1}",
-            args.planner,
+            "{} on {} / {}, scenario {}: expected time {:.1} s (std {:.1} s), success {:.1} %, value {:.1}{bounds} ({})",
+            file.planner,
             g.product,
             g.system,
             args.scenario.unwrap_or("(declared priors)"),
-            evaluation.expected_time,
-            evaluation.std_time,
-            100.0 * evaluation.success_probability,
-            evaluation.value
+            e.expected_time,
+            e.std_time,
+            100.0 * e.success_probability,
+            e.value,
+            file.evaluation_method,
         );
     }
     ExitCode::SUCCESS
+}
+
+/// The documented summary of a policy (docs/planners.md): what `solve --json` prints.
+pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
+    let g = &file.graph;
+    let exec = file.executor();
+    let first = exec.act(&Progress::new(file)).map(|k| k.label(g));
+    let mut v = serde_json::json!({
+        "planner": file.planner,
+        "product": g.product,
+        "system": g.system,
+        "scenario": file.scenario,
+        "value": file.evaluation.value,
+        "total_reward": file.evaluation.total_reward,
+        "expected_time": file.evaluation.expected_time,
+        "std_time": file.evaluation.std_time,
+        "success_probability": file.evaluation.success_probability,
+        "lower": file.lower,
+        "upper": file.upper,
+        "evaluation_method": file.evaluation_method,
+        "first_action": first,
+        "solve_ms": file.solve_ms,
+    });
+    if let Rule::Exact {
+        branches,
+        decisions,
+    } = &file.rule
+    {
+        v["first_actions"] = serde_json::json!(
+            branches
+                .iter()
+                .enumerate()
+                .map(|(b, br)| {
+                    let a = decisions
+                        .iter()
+                        .find(|d| d.branch == b && d.state == g.start && d.known_vars.is_empty())
+                        .and_then(|d| d.action)
+                        .map(|a| g.action_label(&g.actions[a]));
+                    serde_json::json!({"readings": br.readings, "probability": br.probability, "action": a})
+                })
+                .collect::<Vec<_>>()
+        );
+        v["decisions"] = serde_json::json!(decisions.len());
+    }
+    v
 }

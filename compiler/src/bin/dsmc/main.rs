@@ -111,6 +111,43 @@ enum Command {
         #[command(flatten)]
         geometry: GeometryArgs,
     },
+    /// Run a policy (from `solve -o`) against simulated products: time distribution, success.
+    Simulate {
+        policy: PathBuf,
+        #[arg(long, default_value_t = 1000)]
+        episodes: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Fix the hidden conditions instead of drawing them: the ones that hold, by name
+        /// (comma-separated), or `none`.
+        #[arg(long)]
+        truth: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Execute a policy with a person at the terminal or a robot cell (docs/protocol.md).
+    Run {
+        /// The policy file; with --resume, default: the one the journal names.
+        policy: Option<PathBuf>,
+        /// Ask a person at this terminal for every observation.
+        #[arg(long, conflicts_with_all = ["stdio", "listen"])]
+        interactive: bool,
+        /// Speak the protocol on standard input and output.
+        #[arg(long, conflicts_with = "listen")]
+        stdio: bool,
+        /// Speak the protocol to one controller at a time on this TCP address.
+        #[arg(long, value_name = "ADDR")]
+        listen: Option<String>,
+        /// Allow --listen on an address other than loopback.
+        #[arg(long)]
+        allow_remote: bool,
+        /// Append every step to this journal (created; must not exist).
+        #[arg(long, conflicts_with = "resume")]
+        journal: Option<PathBuf>,
+        /// Continue the session a journal recorded, appending to it.
+        #[arg(long, value_name = "JOURNAL")]
+        resume: Option<PathBuf>,
+    },
     /// Export a compiled graph: Graphviz DOT, or a flat Cassandra .pomdp for other solvers.
     Export {
         graph: PathBuf,
@@ -207,6 +244,7 @@ impl GeometryArgs {
 mod bench_cmd;
 mod geometry_cmd;
 mod graph_cmd;
+mod run_cmd;
 
 fn main() -> ExitCode {
     // Die quietly when a reader such as `head` closes the pipe, like other command-line
@@ -272,6 +310,40 @@ fn main() -> ExitCode {
             json,
             geometry: geometry.options(),
         }),
+        Command::Simulate {
+            policy,
+            episodes,
+            seed,
+            truth,
+            json,
+        } => run_cmd::simulate(run_cmd::SimulateArgs {
+            policy: &policy,
+            episodes,
+            seed,
+            truth: truth.as_deref(),
+            json,
+        }),
+        Command::Run {
+            policy,
+            interactive,
+            stdio,
+            listen,
+            allow_remote,
+            journal,
+            resume,
+        } => {
+            let mode = match (interactive, stdio, listen.as_deref()) {
+                (_, true, _) => run_cmd::Mode::Stdio,
+                (_, _, Some(addr)) => run_cmd::Mode::Listen { addr, allow_remote },
+                _ => run_cmd::Mode::Interactive,
+            };
+            run_cmd::run(run_cmd::RunArgs {
+                policy: policy.as_deref(),
+                mode,
+                journal: journal.as_deref(),
+                resume: resume.as_deref(),
+            })
+        }
         Command::Export {
             graph,
             format,

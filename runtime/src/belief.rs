@@ -1,0 +1,482 @@
+//! The Bayesian filter: what the robot believes about the product after the observations so
+//! far. Exact for every observation model of the graph (ideal or noisy action feedback,
+//! start readings), and factored: variables no action has touched keep independent
+//! marginals; only the touched ones are tabulated jointly, per graph state the product may
+//! be in (one state unless the feedback is noisy).
+
+use crate::graph::{Action, ActionKind, ActionResult, Graph, Outcome, Terminal};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt;
+
+/// What the cell reports after an action.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Observation {
+    Moved,
+    NotMoved,
+    /// The part is not there (seen by the feedback, whatever its noise).
+    Absent,
+    /// A destructive tool went through.
+    Destroyed,
+    /// The cell cannot tell (a system without an action-feedback observer).
+    None,
+}
+
+impl Observation {
+    pub const ALL: [Observation; 5] = [
+        Observation::Moved,
+        Observation::NotMoved,
+        Observation::Absent,
+        Observation::Destroyed,
+        Observation::None,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Observation::Moved => "moved",
+            Observation::NotMoved => "not_moved",
+            Observation::Absent => "absent",
+            Observation::Destroyed => "destroyed",
+            Observation::None => "none",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Observation> {
+        Observation::ALL.into_iter().find(|o| o.name() == s)
+    }
+
+    /// P(this report | the action's true result) under the graph's feedback observer.
+    pub fn likelihood(self, g: &Graph, kind: ActionKind, result: ActionResult) -> f64 {
+        use Observation as Z;
+        match (kind, result) {
+            (ActionKind::GiveUp, _) => f64::from(self == Z::None),
+            (_, ActionResult::Destroyed) => f64::from(self == Z::Destroyed),
+            _ => match (&g.observers.feedback, result) {
+                (None, _) => f64::from(self == Z::None),
+                (Some(_), ActionResult::Absent) => f64::from(self == Z::Absent),
+                (Some(f), ActionResult::Moved) => match self {
+                    Z::Moved => 1.0 - f.p_fp,
+                    Z::NotMoved => f.p_fp,
+                    _ => 0.0,
+                },
+                (Some(f), _) => match self {
+                    Z::NotMoved => f.p_tp,
+                    Z::Moved => 1.0 - f.p_tp,
+                    _ => 0.0,
+                },
+            },
+        }
+    }
+
+    /// The report an ideal observer gives for a result.
+    pub fn of(g: &Graph, result: ActionResult) -> Observation {
+        match (result, &g.observers.feedback) {
+            (ActionResult::Destroyed, _) => Observation::Destroyed,
+            (ActionResult::GaveUp, _) | (_, None) => Observation::None,
+            (ActionResult::Moved, _) => Observation::Moved,
+            (ActionResult::NotMoved, _) => Observation::NotMoved,
+            (ActionResult::Absent, _) => Observation::Absent,
+        }
+    }
+}
+
+/// An action independent of the state it is taken in: what the cell is asked to do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct ActionKey {
+    pub kind: ActionKind,
+    pub part: Option<usize>,
+    pub tool: Option<usize>,
+}
+
+impl ActionKey {
+    pub fn of(a: &Action) -> ActionKey {
+        ActionKey {
+            kind: a.kind,
+            part: a.part,
+            tool: a.tool,
+        }
+    }
+
+    /// `remove screw1 (screwdriver)`: how actions are named to people.
+    pub fn label(self, g: &Graph) -> String {
+        let part = self.part.map_or("", |p| g.parts[p].name.as_str());
+        let tool = self.tool.map_or("", |t| g.tools[t].as_str());
+        match self.kind {
+            ActionKind::Remove => format!("remove {part} ({tool})"),
+            ActionKind::Destroy => format!("destroy {part} ({tool})"),
+            ActionKind::GiveUp => "give up".into(),
+        }
+    }
+
+    /// This action among those of graph state `s`.
+    pub fn find(self, g: &Graph, s: usize) -> Option<&Action> {
+        g.states[s]
+            .actions
+            .iter()
+            .map(|&a| &g.actions[a])
+            .find(|a| ActionKey::of(a) == self)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum BeliefError {
+    /// No state the product may be in explains the observation.
+    Contradiction { action: String, observation: String },
+    /// A hidden variable or observer index outside the graph.
+    Unknown(String),
+    /// More touched variables than a joint table can hold.
+    TooManyVariables(usize),
+}
+
+impl fmt::Display for BeliefError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            BeliefError::Contradiction {
+                action,
+                observation,
+            } => write!(
+                f,
+                "observation contradicts the model: `{observation}` after `{action}` is impossible in every state the product may be in (check the report, or the spec's conditions and observer rates)"
+            ),
+            BeliefError::Unknown(what) => write!(f, "{what}"),
+            BeliefError::TooManyVariables(n) => write!(
+                f,
+                "{n} hidden variables touched at once; the filter tabulates at most {MAX_JOINT}"
+            ),
+        }
+    }
+}
+
+/// The filter tabulates at most this many touched variables jointly.
+pub const MAX_JOINT: usize = 20;
+
+/// The robot's belief. Weights are probabilities: over every graph state with positive
+/// mass, the weights of the joint assignments of `vars` sum to 1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Belief {
+    /// Marginals of the variables not in `vars` (independent; the start readings update them).
+    pub base: Vec<f64>,
+    /// Variables some action's outcome depended on, ascending.
+    pub vars: Vec<usize>,
+    /// Graph state -> weights over the assignments of `vars` (bit b of the index: `vars[b]`).
+    pub mass: BTreeMap<usize, Vec<f64>>,
+}
+
+impl Belief {
+    /// The belief before anything was seen: the start state, the scenario's priors.
+    pub fn new(g: &Graph, priors: &[f64]) -> Belief {
+        Belief {
+            base: priors.to_vec(),
+            vars: vec![],
+            mass: BTreeMap::from([(g.start, vec![1.0])]),
+        }
+    }
+
+    /// Bayes' rule on one start reading of direct-state observer `r`: `said` is whether it
+    /// reported the variable true.
+    pub fn read(&mut self, g: &Graph, r: usize, said: bool) -> Result<(), BeliefError> {
+        let d = g
+            .observers
+            .direct
+            .get(r)
+            .ok_or_else(|| BeliefError::Unknown(format!("no direct-state reading #{r}")))?;
+        let like = |t: bool| match (t, said) {
+            (true, true) => d.p_tp,
+            (true, false) => 1.0 - d.p_tp,
+            (false, true) => d.p_fp,
+            (false, false) => 1.0 - d.p_fp,
+        };
+        let v = d.variable;
+        if let Some(b) = self.vars.iter().position(|&x| x == v) {
+            for w in self.mass.values_mut() {
+                for (k, x) in w.iter_mut().enumerate() {
+                    *x *= like(k >> b & 1 == 1);
+                }
+            }
+            return self.normalize(|| reading_label(g, r, said));
+        }
+        let q = self.base[v];
+        let evidence = q * like(true) + (1.0 - q) * like(false);
+        if evidence <= 0.0 {
+            return Err(BeliefError::Contradiction {
+                action: "the start inspection".into(),
+                observation: reading_label(g, r, said),
+            });
+        }
+        self.base[v] = q * like(true) / evidence;
+        Ok(())
+    }
+
+    /// Bayes' rule after the cell did `action` and reported `z`. Where the product may be
+    /// in a state that lacks the action, the attempt finds the part gone (`absent`) or
+    /// blocked (`not_moved`) and the state stays.
+    pub fn update(
+        &mut self,
+        g: &Graph,
+        action: ActionKey,
+        z: Observation,
+    ) -> Result<(), BeliefError> {
+        let touched: Vec<usize> = self
+            .mass
+            .keys()
+            .filter_map(|&s| action.find(g, s))
+            .flat_map(crate::solve::knowledge::Knowledge::action_vars)
+            .collect();
+        self.extend(&touched)?;
+        let n = g.hidden.len();
+        let mut next: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+        let size = 1usize << self.vars.len();
+        for (&s, w) in &self.mass {
+            let Some(a) = action.find(g, s) else {
+                let gone = action
+                    .part
+                    .is_some_and(|p| g.states[s].removed.contains(&p));
+                let result = if gone {
+                    ActionResult::Absent
+                } else {
+                    ActionResult::NotMoved
+                };
+                let l = z.likelihood(g, action.kind, result);
+                add(&mut next, s, size, w.iter().map(|x| x * l));
+                continue;
+            };
+            for o in &a.outcomes {
+                let l = z.likelihood(g, a.kind, o.result);
+                if l == 0.0 {
+                    continue;
+                }
+                let row: Vec<f64> = w
+                    .iter()
+                    .enumerate()
+                    .map(|(k, x)| {
+                        if *x == 0.0 {
+                            0.0
+                        } else {
+                            x * l * o.probability(&self.assignment(k, n))
+                        }
+                    })
+                    .collect();
+                add(&mut next, o.next, size, row.into_iter());
+            }
+        }
+        next.retain(|_, w| w.iter().any(|&x| x > 0.0));
+        self.mass = next;
+        self.normalize(|| z.name().to_string())
+            .map_err(|_| BeliefError::Contradiction {
+                action: action.label(g),
+                observation: z.name().into(),
+            })
+    }
+
+    /// P(the cell reports z | belief, action): the filter's predictive distribution.
+    pub fn predict(&self, g: &Graph, action: ActionKey, z: Observation) -> f64 {
+        self.evidence(g, action, z)
+    }
+
+    /// P(z | belief, action), summed directly.
+    fn evidence(&self, g: &Graph, action: ActionKey, z: Observation) -> f64 {
+        let n = g.hidden.len();
+        let mut total = 0.0;
+        for (&s, w) in &self.mass {
+            let Some(a) = action.find(g, s) else {
+                let gone = action
+                    .part
+                    .is_some_and(|p| g.states[s].removed.contains(&p));
+                let result = if gone {
+                    ActionResult::Absent
+                } else {
+                    ActionResult::NotMoved
+                };
+                total += w.iter().sum::<f64>() * z.likelihood(g, action.kind, result);
+                continue;
+            };
+            for o in &a.outcomes {
+                let l = z.likelihood(g, a.kind, o.result);
+                if l == 0.0 {
+                    continue;
+                }
+                total += l * self.outcome_probability(w, o, n);
+            }
+        }
+        total
+    }
+
+    /// P(outcome o | in state s with weights w), marginalising the variables outside `vars`.
+    fn outcome_probability(&self, w: &[f64], o: &Outcome, n: usize) -> f64 {
+        let extra: Vec<usize> = o
+            .cases
+            .iter()
+            .flat_map(|c| c.vars.iter().copied())
+            .filter(|v| !self.vars.contains(v))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        let mut total = 0.0;
+        for (k, &x) in w.iter().enumerate() {
+            if x == 0.0 {
+                continue;
+            }
+            let mut h = self.assignment(k, n);
+            for e in 0..1usize << extra.len() {
+                let mut p = x;
+                for (b, &v) in extra.iter().enumerate() {
+                    let t = e >> b & 1 == 1;
+                    h[v] = t;
+                    p *= if t { self.base[v] } else { 1.0 - self.base[v] };
+                }
+                total += p * o.probability(&h);
+            }
+        }
+        total
+    }
+
+    /// P(hidden variable v is true).
+    pub fn marginal(&self, v: usize) -> f64 {
+        let Some(b) = self.vars.iter().position(|&x| x == v) else {
+            return self.base.get(v).copied().unwrap_or(0.0);
+        };
+        self.mass
+            .values()
+            .flat_map(|w| w.iter().enumerate())
+            .filter(|(k, _)| k >> b & 1 == 1)
+            .map(|(_, x)| x)
+            .sum()
+    }
+
+    /// P(the product is in graph state s).
+    pub fn state_probability(&self, s: usize) -> f64 {
+        self.mass.get(&s).map_or(0.0, |w| w.iter().sum())
+    }
+
+    /// The likeliest graph state (ties: the lowest id): what the paper's executor acts on.
+    pub fn likeliest_state(&self) -> Option<usize> {
+        self.mass
+            .iter()
+            .map(|(&s, w)| (s, w.iter().sum::<f64>()))
+            .fold(None, |best: Option<(usize, f64)>, (s, p)| match best {
+                Some((_, bp)) if bp >= p => best,
+                _ => Some((s, p)),
+            })
+            .map(|(s, _)| s)
+    }
+
+    /// Mass on goal and failure: the episode is over when it is 1.
+    pub fn terminal_probability(&self, g: &Graph) -> (f64, f64) {
+        let mut out = (0.0, 0.0);
+        for (&s, w) in &self.mass {
+            let p: f64 = w.iter().sum();
+            match g.states[s].terminal {
+                Some(Terminal::Goal) => out.0 += p,
+                Some(Terminal::Failure) => out.1 += p,
+                None => {}
+            }
+        }
+        out
+    }
+
+    /// The probability of every full assignment in state s, indexed by the assignment's
+    /// bits (variable v is bit v): what a flat-model policy reads. `None` beyond 20 variables.
+    pub fn flat(&self, s: usize, n: usize) -> Option<Vec<f64>> {
+        if n > MAX_JOINT {
+            return None;
+        }
+        let w = self.mass.get(&s)?;
+        let mut out = vec![0.0; 1 << n];
+        for (h, x) in out.iter_mut().enumerate() {
+            let mut k = 0usize;
+            let mut p = 1.0;
+            for v in 0..n {
+                let t = h >> v & 1 == 1;
+                match self.vars.iter().position(|&u| u == v) {
+                    Some(b) => k |= usize::from(t) << b,
+                    None => p *= if t { self.base[v] } else { 1.0 - self.base[v] },
+                }
+            }
+            *x = p * w[k];
+        }
+        Some(out)
+    }
+
+    fn assignment(&self, k: usize, n: usize) -> Vec<bool> {
+        let mut h = vec![false; n];
+        for (b, &v) in self.vars.iter().enumerate() {
+            h[v] = k >> b & 1 == 1;
+        }
+        h
+    }
+
+    /// Tabulates `extra` jointly too (their marginals move into the table).
+    fn extend(&mut self, extra: &[usize]) -> Result<(), BeliefError> {
+        let mut vars = self.vars.clone();
+        vars.extend(extra.iter().copied());
+        vars.sort_unstable();
+        vars.dedup();
+        if vars == self.vars {
+            return Ok(());
+        }
+        if vars.len() > MAX_JOINT {
+            return Err(BeliefError::TooManyVariables(vars.len()));
+        }
+        let old: Vec<Option<usize>> = vars
+            .iter()
+            .map(|v| self.vars.iter().position(|w| w == v))
+            .collect();
+        for w in self.mass.values_mut() {
+            *w = (0..1usize << vars.len())
+                .map(|k| {
+                    let mut j = 0usize;
+                    let mut p = 1.0;
+                    for (b, (&v, pos)) in vars.iter().zip(&old).enumerate() {
+                        let t = k >> b & 1 == 1;
+                        match pos {
+                            Some(pos) => j |= usize::from(t) << pos,
+                            None => p *= if t { self.base[v] } else { 1.0 - self.base[v] },
+                        }
+                    }
+                    p * w[j]
+                })
+                .collect();
+        }
+        self.vars = vars;
+        Ok(())
+    }
+
+    fn normalize(&mut self, what: impl Fn() -> String) -> Result<(), BeliefError> {
+        let total: f64 = self.mass.values().flat_map(|w| w.iter()).sum();
+        if total.is_nan() || total <= 0.0 || !total.is_finite() {
+            return Err(BeliefError::Contradiction {
+                action: "the start inspection".into(),
+                observation: what(),
+            });
+        }
+        for w in self.mass.values_mut() {
+            for x in w.iter_mut() {
+                *x /= total;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn add(
+    next: &mut BTreeMap<usize, Vec<f64>>,
+    s: usize,
+    size: usize,
+    row: impl Iterator<Item = f64>,
+) {
+    let w = next.entry(s).or_insert_with(|| vec![0.0; size]);
+    for (x, y) in w.iter_mut().zip(row) {
+        *x += y;
+    }
+}
+
+fn reading_label(g: &Graph, r: usize, said: bool) -> String {
+    let d = &g.observers.direct[r];
+    format!(
+        "{} reads {} {}",
+        d.observer,
+        g.hidden[d.variable].name,
+        if said { "true" } else { "false" }
+    )
+}

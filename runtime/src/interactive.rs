@@ -1,0 +1,116 @@
+//! A person at a terminal plays the robot cell: each action is shown with its part, tool
+//! and pull direction; the person types what happened; the belief and the time used are
+//! shown after each step.
+
+use crate::belief::Observation;
+use crate::session::{Request, Session};
+use std::io::{self, BufRead, Write};
+
+const HELP: &str = "answers: m = moved, n = not moved, a = absent, d = destroyed, x = cannot tell; \
+for an inspection y / n; b = belief, q = abort";
+
+fn observation(answer: &str) -> Option<Observation> {
+    Some(match answer {
+        "m" | "moved" => Observation::Moved,
+        "n" | "not_moved" | "not moved" => Observation::NotMoved,
+        "a" | "absent" => Observation::Absent,
+        "d" | "destroyed" => Observation::Destroyed,
+        "x" | "none" => Observation::None,
+        _ => return None,
+    })
+}
+
+fn show_belief(s: &Session<'_>, out: &mut impl Write) -> io::Result<()> {
+    let g = s.graph();
+    for (v, h) in g.hidden.iter().enumerate() {
+        writeln!(
+            out,
+            "    P({}) = {:.3}",
+            h.name,
+            s.progress.belief.marginal(v)
+        )?;
+    }
+    writeln!(out, "    time used: {:.1} s", s.time_used())
+}
+
+/// Runs the session at a terminal until it ends, the person aborts, or input ends.
+pub fn run(s: &mut Session<'_>, input: &mut impl BufRead, out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "{HELP}")?;
+    loop {
+        let g = s.graph();
+        let (step, prompt) = match s.next() {
+            Request::Done => break,
+            Request::Reading { step, reading } => {
+                let d = &g.observers.direct[reading];
+                (
+                    step,
+                    format!(
+                        "step {step}: inspect with {}: is {} true? [y/n]",
+                        d.observer, g.hidden[d.variable].name
+                    ),
+                )
+            }
+            Request::Action { step, action } => {
+                let motion = s
+                    .progress
+                    .state()
+                    .and_then(|st| action.find(g, st))
+                    .and_then(|a| a.motion.clone())
+                    .map_or(String::new(), |m| {
+                        format!(
+                            ", pull ({:.3}, {:.3}, {:.3}) for {:.1} mm",
+                            m.pull[0], m.pull[1], m.pull[2], m.distance_mm
+                        )
+                    });
+                (step, format!("step {step}: {}{motion}", action.label(g)))
+            }
+        };
+        writeln!(out, "{prompt}")?;
+        write!(out, "> ")?;
+        out.flush()?;
+        let mut line = String::new();
+        if input.read_line(&mut line)? == 0 {
+            writeln!(out, "\n(input ended; the journal, if any, can be resumed)")?;
+            return Ok(());
+        }
+        let answer = line.trim();
+        let result = match (s.next(), answer) {
+            (_, "b") => {
+                show_belief(s, out)?;
+                continue;
+            }
+            (_, "q") => s.abort(),
+            (Request::Reading { .. }, "y" | "n") => s.report_reading(step, answer == "y"),
+            (Request::Action { .. }, a) => match observation(a) {
+                Some(z) => s.report_observation(step, z),
+                None => {
+                    writeln!(out, "? {HELP}")?;
+                    continue;
+                }
+            },
+            _ => {
+                writeln!(out, "? {HELP}")?;
+                continue;
+            }
+        };
+        match result {
+            Ok(()) => show_belief(s, out)?,
+            Err(e) => writeln!(out, "error: {e}")?,
+        }
+    }
+    let r = s.report();
+    writeln!(
+        out,
+        "{}: {:.1} s, recovered [{}], destroyed [{}]",
+        if r.success {
+            "done"
+        } else if r.aborted {
+            "aborted"
+        } else {
+            "failed"
+        },
+        r.time_s,
+        r.recovered.join(", "),
+        r.destroyed.join(", ")
+    )
+}

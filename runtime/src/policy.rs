@@ -1,0 +1,425 @@
+//! Policy files: what `dsmc solve -o` writes and the runtime executes. Self-contained (the
+//! graph travels inside, so a robot cell needs one file), versioned, and executable step by
+//! step: every planner's rule answers "what next?" from the execution's progress.
+
+use crate::belief::{ActionKey, Belief, Observation};
+use crate::graph::{ActionKind, Graph, GraphError};
+use crate::solve::Evaluation;
+use crate::solve::exact::Decision;
+use crate::solve::knowledge::Knowledge;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+pub const FORMAT: &str = "dsm-policy";
+pub const VERSION: u32 = 1;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicyFile {
+    pub format: String,
+    pub version: u32,
+    pub planner: String,
+    pub scenario: Option<String>,
+    /// The priors the policy was solved for (one per hidden variable).
+    pub priors: Vec<f64>,
+    pub evaluation: Evaluation,
+    /// `exact` (every hidden assignment played out) or `simulated N episodes, seed S`.
+    pub evaluation_method: String,
+    /// Bounds on the discounted value at the start belief, where the planner has them.
+    pub lower: Option<f64>,
+    pub upper: Option<f64>,
+    pub solve_ms: f64,
+    pub rule: Rule,
+    pub graph: Graph,
+}
+
+/// How a planner's policy chooses, as stored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Rule {
+    /// Replans on the nominal model after every contradiction; nothing to store.
+    Deterministic,
+    /// A decision per reachable belief of the optimal policy.
+    Exact {
+        branches: Vec<Branch>,
+        decisions: Vec<Decision>,
+    },
+    /// The learnt Q-table over (graph state, knowledge).
+    Qlearning {
+        episodes: usize,
+        seed: u64,
+        rows: Vec<QRow>,
+    },
+    /// Alpha vectors over the flat model (graph state x hidden assignment, bit v = variable
+    /// v): act as the vector that maximises alpha . belief says.
+    Pbvi {
+        discount: f64,
+        actions: Vec<String>,
+        alphas: Vec<Alpha>,
+    },
+}
+
+/// One combination of start readings and the probability of seeing it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Branch {
+    pub readings: Vec<bool>,
+    pub probability: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct QRow {
+    pub state: usize,
+    pub known_vars: Vec<usize>,
+    pub feasible: String,
+    /// (action, Q value, visits).
+    pub actions: Vec<(usize, f64, u32)>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Alpha {
+    pub action: usize,
+    pub vector: Vec<f64>,
+}
+
+#[derive(Debug, PartialEq)]
+pub enum PolicyError {
+    Json(String),
+    NotAPolicy,
+    Version { found: u32 },
+    Graph(GraphError),
+    Invalid(String),
+}
+
+impl std::fmt::Display for PolicyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PolicyError::Json(e) => write!(f, "not a dsm policy file ({e})"),
+            PolicyError::NotAPolicy => write!(
+                f,
+                "not a dsm policy file (no \"format\": \"{FORMAT}\"); write one with `dsmc solve ... -o POLICY.json`"
+            ),
+            PolicyError::Version { found } => write!(
+                f,
+                "policy format version {found}, but this dsmc reads version {VERSION}: solve the product again with `dsmc solve`"
+            ),
+            PolicyError::Graph(e) => write!(f, "the policy's graph: {e}"),
+            PolicyError::Invalid(e) => write!(f, "inconsistent policy: {e}"),
+        }
+    }
+}
+
+/// Knowledge from its stored form (`0`/`1` per table entry).
+pub fn knowledge_of(vars: &[usize], feasible: &str) -> Knowledge {
+    Knowledge {
+        vars: vars.to_vec(),
+        feasible: feasible.bytes().map(|b| b == b'1').collect(),
+    }
+}
+
+pub fn feasible_string(k: &Knowledge) -> String {
+    k.feasible
+        .iter()
+        .map(|&f| if f { '1' } else { '0' })
+        .collect()
+}
+
+impl PolicyFile {
+    pub fn from_json(text: &str) -> Result<PolicyFile, PolicyError> {
+        let v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| PolicyError::Json(e.to_string()))?;
+        if v.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
+            return Err(PolicyError::NotAPolicy);
+        }
+        let version = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
+        if version != VERSION {
+            return Err(PolicyError::Version { found: version });
+        }
+        let p: PolicyFile =
+            serde_json::from_value(v).map_err(|e| PolicyError::Json(e.to_string()))?;
+        p.graph
+            .validate()
+            .map_err(|e| PolicyError::Graph(GraphError::Invalid(e)))?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    pub fn to_json(&self) -> String {
+        let mut s = serde_json::to_string_pretty(self).unwrap_or_default();
+        s.push('\n');
+        s
+    }
+
+    fn validate(&self) -> Result<(), PolicyError> {
+        let g = &self.graph;
+        let bad = |what: &str| Err(PolicyError::Invalid(what.to_string()));
+        if self.priors.len() != g.hidden.len()
+            || self.priors.iter().any(|p| !(0.0..=1.0).contains(p))
+        {
+            return bad("priors do not match the graph's hidden variables");
+        }
+        let action_ok = |a: usize| a < g.actions.len();
+        match &self.rule {
+            Rule::Deterministic => {}
+            Rule::Exact {
+                decisions,
+                branches,
+            } => {
+                if decisions.iter().any(|d| {
+                    d.state >= g.states.len()
+                        || d.branch >= branches.len()
+                        || d.action.is_some_and(|a| !action_ok(a))
+                }) {
+                    return bad("a decision points outside the graph");
+                }
+            }
+            Rule::Qlearning { rows, .. } => {
+                if rows
+                    .iter()
+                    .any(|r| r.state >= g.states.len() || r.actions.iter().any(|x| !action_ok(x.0)))
+                {
+                    return bad("a Q-table row points outside the graph");
+                }
+            }
+            Rule::Pbvi {
+                actions, alphas, ..
+            } => {
+                let flat = g.states.len() << g.hidden.len();
+                if alphas
+                    .iter()
+                    .any(|a| a.action >= actions.len() || a.vector.len() != flat)
+                {
+                    return bad("an alpha vector does not match the flat model");
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Prepares the stored rule for fast lookups.
+    pub fn executor(&self) -> Executor<'_> {
+        let g = &self.graph;
+        let mut exact = BTreeMap::new();
+        let mut q = BTreeMap::new();
+        let mut flat_keys = BTreeMap::new();
+        match &self.rule {
+            Rule::Exact { decisions, .. } => {
+                for d in decisions {
+                    exact.insert(
+                        (d.branch, d.state, knowledge_of(&d.known_vars, &d.feasible)),
+                        d.action,
+                    );
+                }
+            }
+            Rule::Qlearning { rows, .. } => {
+                for r in rows {
+                    q.insert(
+                        (r.state, knowledge_of(&r.known_vars, &r.feasible)),
+                        r.actions.clone(),
+                    );
+                }
+            }
+            Rule::Pbvi { .. } => {
+                for a in &g.actions {
+                    flat_keys
+                        .entry(crate::pomdp::flat_label(g, a))
+                        .or_insert(ActionKey::of(a));
+                }
+            }
+            Rule::Deterministic => {}
+        }
+        Executor {
+            file: self,
+            exact,
+            q: crate::solve::qlearning::QPolicy {
+                q,
+                evaluation: Evaluation::default(),
+                first_action: None,
+            },
+            flat_keys,
+        }
+    }
+}
+
+/// What has happened so far in one disassembly, as the policies need it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Progress {
+    /// The exact Bayesian belief.
+    pub belief: Belief,
+    /// The assignments consistent with every outcome seen (ignoring priors): the key
+    /// under which the exact and learnt policies stored their choices.
+    pub knowledge: Knowledge,
+    /// The start readings, one per direct-state observer, once taken.
+    pub readings: Vec<Option<bool>>,
+    pub steps: usize,
+}
+
+impl Progress {
+    pub fn new(p: &PolicyFile) -> Progress {
+        Progress {
+            belief: Belief::new(&p.graph, &p.priors),
+            knowledge: Knowledge::default(),
+            readings: vec![None; p.graph.observers.direct.len()],
+            steps: 0,
+        }
+    }
+
+    /// The graph state the policies act on: the only one with ideal feedback, the
+    /// likeliest one with noisy feedback.
+    pub fn state(&self) -> Option<usize> {
+        self.belief.likeliest_state()
+    }
+}
+
+/// A policy file ready to answer "what next?".
+pub struct Executor<'p> {
+    pub file: &'p PolicyFile,
+    exact: BTreeMap<(usize, usize, Knowledge), Option<usize>>,
+    q: crate::solve::qlearning::QPolicy,
+    flat_keys: BTreeMap<String, ActionKey>,
+}
+
+/// Plans that run longer than this many steps give up (a policy that loops would
+/// otherwise never end).
+pub fn step_limit(g: &Graph) -> usize {
+    4 * g.parts.len() + 16
+}
+
+impl Executor<'_> {
+    fn graph(&self) -> &Graph {
+        &self.file.graph
+    }
+
+    /// The next action, `None` when the episode is over (a terminal state).
+    pub fn act(&self, progress: &Progress) -> Option<ActionKey> {
+        let g = self.graph();
+        let s = progress.state()?;
+        if g.states[s].terminal.is_some() {
+            return None;
+        }
+        let give_up = g.states[s]
+            .actions
+            .iter()
+            .map(|&a| &g.actions[a])
+            .find(|a| a.kind == ActionKind::GiveUp)
+            .map(ActionKey::of);
+        if progress.steps >= step_limit(g) {
+            return give_up;
+        }
+        let chosen = match &self.file.rule {
+            Rule::Deterministic => self.replan(s, progress),
+            Rule::Exact { branches, .. } => {
+                let readings: Vec<bool> = progress
+                    .readings
+                    .iter()
+                    .map(|r| r.unwrap_or(false))
+                    .collect();
+                let branch = branches.iter().position(|b| b.readings == readings);
+                match branch.and_then(|b| self.exact.get(&(b, s, progress.knowledge.clone()))) {
+                    Some(a) => *a,
+                    // Outside the solved beliefs (a report the model deemed impossible):
+                    // fall back on the baseline rather than stop.
+                    None => self.replan(s, progress),
+                }
+            }
+            Rule::Qlearning { .. } => self.q.act(g, s, &progress.knowledge),
+            Rule::Pbvi {
+                alphas, actions, ..
+            } => {
+                let b = self.flat_belief(progress);
+                alphas
+                    .iter()
+                    .max_by(|x, y| dot(&x.vector, &b).total_cmp(&dot(&y.vector, &b)))
+                    .and_then(|a| self.flat_keys.get(&actions[a.action]))
+                    .and_then(|k| k.find(g, s))
+                    .map(|a| a.id)
+            }
+        };
+        chosen.map(|a| ActionKey::of(&g.actions[a])).or(give_up)
+    }
+
+    /// The deterministic baseline's choice: the cheapest plan under the most nominal
+    /// assignment consistent with what was seen, ideal readings taken as facts.
+    fn replan(&self, s: usize, progress: &Progress) -> Option<usize> {
+        let g = self.graph();
+        let n = g.hidden.len();
+        let facts: Vec<(usize, bool)> = g
+            .observers
+            .direct
+            .iter()
+            .zip(&progress.readings)
+            .filter(|(r, _)| r.p_tp == 1.0 && r.p_fp == 0.0)
+            .filter_map(|(r, said)| said.map(|x| (r.variable, x)))
+            .collect();
+        let vars: Vec<usize> = facts.iter().map(|f| f.0).collect();
+        let mut k = progress
+            .knowledge
+            .extended(&vars)
+            .unwrap_or_else(|| progress.knowledge.clone());
+        for j in 0..k.feasible.len() {
+            let h = k.assignment(j, n);
+            k.feasible[j] = k.feasible[j] && facts.iter().all(|&(v, x)| h[v] == x);
+        }
+        let assumed = k.most_nominal(n).unwrap_or_else(|| vec![false; n]);
+        crate::solve::deterministic::plan(g, s, &assumed)
+    }
+
+    fn flat_belief(&self, progress: &Progress) -> Vec<f64> {
+        let g = self.graph();
+        let n = g.hidden.len();
+        let mut out = vec![0.0; g.states.len() << n];
+        for &s in progress.belief.mass.keys() {
+            if let Some(w) = progress.belief.flat(s, n) {
+                out[s << n..(s + 1) << n].copy_from_slice(&w);
+            }
+        }
+        out
+    }
+
+    /// Records that `action` was done and `z` reported: the belief by Bayes' rule, the
+    /// knowledge by consistency with the outcome (in the likeliest state).
+    pub fn advance(
+        &self,
+        progress: &mut Progress,
+        action: ActionKey,
+        z: Observation,
+    ) -> Result<(), crate::belief::BeliefError> {
+        let g = self.graph();
+        let s = progress.state();
+        progress.belief.update(g, action, z)?;
+        if let Some(a) = s.and_then(|s| action.find(g, s)) {
+            if let Some(kk) = progress.knowledge.extended(&Knowledge::action_vars(a)) {
+                let n = g.hidden.len();
+                let seen: Vec<&crate::graph::Outcome> = a
+                    .outcomes
+                    .iter()
+                    .filter(|o| z.likelihood(g, a.kind, o.result) > 0.0)
+                    .collect();
+                let mut learnt = kk.clone();
+                for (j, f) in learnt.feasible.iter_mut().enumerate() {
+                    let h = kk.assignment(j, n);
+                    *f = *f && seen.iter().any(|o| o.probability(&h) > 0.0);
+                }
+                progress.knowledge = learnt;
+            }
+        }
+        progress.steps += 1;
+        Ok(())
+    }
+
+    /// Takes the start reading of direct-state observer r.
+    pub fn read(
+        &self,
+        progress: &mut Progress,
+        r: usize,
+        said: bool,
+    ) -> Result<(), crate::belief::BeliefError> {
+        progress.belief.read(self.graph(), r, said)?;
+        if let Some(x) = progress.readings.get_mut(r) {
+            *x = Some(said);
+        }
+        Ok(())
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}

@@ -1,0 +1,479 @@
+//! One disassembly in progress, driven from outside (a person, a robot cell): it asks for
+//! the start readings, then for one action at a time, and takes the reports back. Every
+//! accepted report is appended to a journal and flushed to disk before the session moves on,
+//! so a crash loses no acknowledged step and `resume` rebuilds the exact belief.
+
+use crate::belief::{ActionKey, BeliefError, Observation};
+use crate::graph::{ActionKind, Graph, Terminal};
+use crate::policy::{Executor, PolicyFile, Progress};
+use serde::{Deserialize, Serialize};
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+
+pub const JOURNAL: &str = "dsm-journal";
+pub const JOURNAL_VERSION: u32 = 1;
+
+/// What the session needs next.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Request {
+    /// The start reading of direct-state observer `reading`.
+    Reading {
+        step: usize,
+        reading: usize,
+    },
+    Action {
+        step: usize,
+        action: ActionKey,
+    },
+    Done,
+}
+
+/// One line of the journal after its header.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    Reading {
+        step: usize,
+        reading: usize,
+        said: bool,
+    },
+    Action {
+        step: usize,
+        action: ActionKey,
+        observation: Observation,
+    },
+    Abort {
+        step: usize,
+    },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Header {
+    journal: String,
+    version: u32,
+    policy: PathBuf,
+    /// FNV-1a of the policy file's text: a journal resumes only with its own policy.
+    policy_hash: String,
+}
+
+#[derive(Debug)]
+pub enum SessionError {
+    /// A report for something the session did not ask.
+    Unexpected(String),
+    Belief(BeliefError),
+    Journal(String),
+}
+
+impl std::fmt::Display for SessionError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SessionError::Unexpected(e) => write!(f, "{e}"),
+            SessionError::Belief(e) => write!(f, "{e}"),
+            SessionError::Journal(e) => write!(f, "journal: {e}"),
+        }
+    }
+}
+
+/// What happened, for the final report.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Report {
+    pub finished: bool,
+    pub aborted: bool,
+    pub success: bool,
+    pub time_s: f64,
+    pub recovered: Vec<String>,
+    pub destroyed: Vec<String>,
+    pub steps: Vec<StepReport>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StepReport {
+    pub step: usize,
+    pub what: String,
+    pub observation: String,
+    pub time_s: f64,
+}
+
+pub struct Session<'p> {
+    exec: Executor<'p>,
+    pub progress: Progress,
+    pub events: Vec<Event>,
+    journal: Option<File>,
+    time_s: f64,
+    step_times: Vec<f64>,
+    aborted: bool,
+}
+
+/// FNV-1a, 64 bits: a stable fingerprint of a policy file's text.
+pub fn fingerprint(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+fn journal_err(path: &Path, e: impl std::fmt::Display) -> SessionError {
+    SessionError::Journal(format!("{}: {e}", path.display()))
+}
+
+impl<'p> Session<'p> {
+    /// A fresh session; with a journal path, the journal is created (an existing file is
+    /// refused: resume it instead).
+    pub fn new(
+        file: &'p PolicyFile,
+        policy_path: &Path,
+        policy_text: &str,
+        journal: Option<&Path>,
+    ) -> Result<Session<'p>, SessionError> {
+        let journal = match journal {
+            None => None,
+            Some(path) => {
+                let mut f = OpenOptions::new()
+                    .write(true)
+                    .create_new(true)
+                    .open(path)
+                    .map_err(|e| {
+                        journal_err(
+                            path,
+                            format!("{e} (to continue an existing journal, use --resume)"),
+                        )
+                    })?;
+                let header = Header {
+                    journal: JOURNAL.into(),
+                    version: JOURNAL_VERSION,
+                    policy: policy_path.to_path_buf(),
+                    policy_hash: fingerprint(policy_text),
+                };
+                let line = serde_json::to_string(&header).unwrap_or_default() + "\n";
+                f.write_all(line.as_bytes())
+                    .and_then(|()| f.sync_data())
+                    .map_err(|e| journal_err(path, e))?;
+                Some(f)
+            }
+        };
+        let mut s = Session {
+            exec: file.executor(),
+            progress: Progress::new(file),
+            events: vec![],
+            journal,
+            time_s: 0.0,
+            step_times: vec![],
+            aborted: false,
+        };
+        s.settle()?;
+        Ok(s)
+    }
+
+    /// The policy a journal was written for (its path as recorded).
+    pub fn journal_policy(journal: &Path) -> Result<PathBuf, SessionError> {
+        let f = File::open(journal).map_err(|e| journal_err(journal, e))?;
+        let mut first = String::new();
+        BufReader::new(f)
+            .read_line(&mut first)
+            .map_err(|e| journal_err(journal, e))?;
+        let h: Header = serde_json::from_str(&first)
+            .map_err(|e| journal_err(journal, format!("not a dsm journal ({e})")))?;
+        Ok(h.policy)
+    }
+
+    /// Continues the session a journal recorded: every complete event is replayed (a line
+    /// cut short by a crash was never acknowledged and is dropped), then new events append.
+    pub fn resume(
+        file: &'p PolicyFile,
+        policy_text: &str,
+        journal: &Path,
+    ) -> Result<Session<'p>, SessionError> {
+        let text = std::fs::read_to_string(journal).map_err(|e| journal_err(journal, e))?;
+        let mut lines = text.split_inclusive('\n');
+        let header: Header = lines
+            .next()
+            .and_then(|l| serde_json::from_str(l).ok())
+            .filter(|h: &Header| h.journal == JOURNAL)
+            .ok_or_else(|| journal_err(journal, "not a dsm journal (no header line)"))?;
+        if header.version != JOURNAL_VERSION {
+            return Err(journal_err(
+                journal,
+                format!(
+                    "journal version {}, this dsmc writes {JOURNAL_VERSION}",
+                    header.version
+                ),
+            ));
+        }
+        if header.policy_hash != fingerprint(policy_text) {
+            return Err(journal_err(
+                journal,
+                format!(
+                    "written for another policy than {} (the file changed since)",
+                    header.policy.display()
+                ),
+            ));
+        }
+        let mut s = Session {
+            exec: file.executor(),
+            progress: Progress::new(file),
+            events: vec![],
+            journal: None,
+            time_s: 0.0,
+            step_times: vec![],
+            aborted: false,
+        };
+        let mut complete = header_len(&text);
+        for (n, line) in lines.enumerate() {
+            if !line.ends_with('\n') {
+                break;
+            }
+            let event: Event = serde_json::from_str(line)
+                .map_err(|e| journal_err(journal, format!("line {}: {e}", n + 2)))?;
+            s.apply(&event)
+                .map_err(|e| journal_err(journal, format!("line {}: {e}", n + 2)))?;
+            complete += line.len();
+        }
+        let f = OpenOptions::new()
+            .write(true)
+            .open(journal)
+            .map_err(|e| journal_err(journal, e))?;
+        // Drop a torn last line so that new events start on a line of their own.
+        f.set_len(complete as u64)
+            .map_err(|e| journal_err(journal, e))?;
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(journal)
+            .map_err(|e| journal_err(journal, e))?;
+        f.flush().map_err(|e| journal_err(journal, e))?;
+        s.journal = Some(f);
+        s.settle()?;
+        Ok(s)
+    }
+
+    pub fn graph(&self) -> &Graph {
+        &self.exec.file.graph
+    }
+
+    pub fn file(&self) -> &PolicyFile {
+        self.exec.file
+    }
+
+    fn step(&self) -> usize {
+        self.events.len()
+    }
+
+    /// What the session needs now.
+    pub fn next(&self) -> Request {
+        if self.aborted {
+            return Request::Done;
+        }
+        let step = self.step();
+        if let Some(r) = self.progress.readings.iter().position(Option::is_none) {
+            return Request::Reading { step, reading: r };
+        }
+        match self.exec.act(&self.progress) {
+            Some(action) => Request::Action { step, action },
+            None => Request::Done,
+        }
+    }
+
+    /// Takes the report for the request of `step`.
+    pub fn report_reading(&mut self, step: usize, said: bool) -> Result<(), SessionError> {
+        match self.next() {
+            Request::Reading { step: s, reading } if s == step => self.record(Event::Reading {
+                step,
+                reading,
+                said,
+            }),
+            other => Err(self.unexpected(step, "a reading", &other)),
+        }
+    }
+
+    pub fn report_observation(&mut self, step: usize, z: Observation) -> Result<(), SessionError> {
+        match self.next() {
+            Request::Action { step: s, action } if s == step => self.record(Event::Action {
+                step,
+                action,
+                observation: z,
+            }),
+            other => Err(self.unexpected(step, "an observation", &other)),
+        }
+    }
+
+    pub fn abort(&mut self) -> Result<(), SessionError> {
+        let step = self.step();
+        self.record(Event::Abort { step })
+    }
+
+    fn unexpected(&self, step: usize, what: &str, pending: &Request) -> SessionError {
+        let asked = match pending {
+            Request::Reading { step, .. } => format!("a reading for step {step}"),
+            Request::Action { step, .. } => format!("an observation for step {step}"),
+            Request::Done => "nothing (the session is over)".into(),
+        };
+        SessionError::Unexpected(format!(
+            "{what} for step {step}, but the session waits for {asked}"
+        ))
+    }
+
+    /// Applies an event to a copy, journals it, then commits: a failed write changes nothing.
+    fn record(&mut self, event: Event) -> Result<(), SessionError> {
+        let (progress, time) = self.applied(&event)?;
+        if let Some(f) = &mut self.journal {
+            let line = serde_json::to_string(&event).unwrap_or_default() + "\n";
+            f.write_all(line.as_bytes())
+                .and_then(|()| f.sync_data())
+                .map_err(|e| SessionError::Journal(e.to_string()))?;
+        }
+        self.commit(event, progress, time);
+        self.settle()
+    }
+
+    /// Giving up needs no report from the cell: it is recorded as soon as it is chosen.
+    fn settle(&mut self) -> Result<(), SessionError> {
+        if let Request::Action { step, action } = self.next() {
+            if action.kind == ActionKind::GiveUp {
+                return self.record(Event::Action {
+                    step,
+                    action,
+                    observation: Observation::None,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn apply(&mut self, event: &Event) -> Result<(), SessionError> {
+        let (progress, time) = self.applied(event)?;
+        self.commit(event.clone(), progress, time);
+        Ok(())
+    }
+
+    fn commit(&mut self, event: Event, progress: Progress, time: f64) {
+        if matches!(event, Event::Abort { .. }) {
+            self.aborted = true;
+        }
+        self.progress = progress;
+        self.time_s += time;
+        self.step_times.push(time);
+        self.events.push(event);
+    }
+
+    /// The progress after an event, and the time it took.
+    fn applied(&self, event: &Event) -> Result<(Progress, f64), SessionError> {
+        let mut p = self.progress.clone();
+        match *event {
+            Event::Reading { reading, said, .. } => {
+                self.exec
+                    .read(&mut p, reading, said)
+                    .map_err(SessionError::Belief)?;
+                Ok((p, 0.0))
+            }
+            Event::Action {
+                action,
+                observation,
+                ..
+            } => {
+                let time = self.outcome_time(action, observation);
+                self.exec
+                    .advance(&mut p, action, observation)
+                    .map_err(SessionError::Belief)?;
+                Ok((p, time))
+            }
+            Event::Abort { .. } => Ok((p, 0.0)),
+        }
+    }
+
+    /// The time an action took by the graph: that of its likeliest outcome consistent with
+    /// the report, in the state the product is believed in.
+    fn outcome_time(&self, action: ActionKey, z: Observation) -> f64 {
+        let g = self.graph();
+        let Some(a) = self.progress.state().and_then(|s| action.find(g, s)) else {
+            return 0.0;
+        };
+        a.outcomes
+            .iter()
+            .filter(|o| z.likelihood(g, a.kind, o.result) > 0.0)
+            .map(|o| crate::solve::outcome_time(g, a.kind, a.part, o.result, o.reward))
+            .next()
+            .unwrap_or(0.0)
+    }
+
+    /// Expected remaining time under the solved policy's evaluation is not stored per
+    /// belief; this is the time used so far.
+    pub fn time_used(&self) -> f64 {
+        self.time_s
+    }
+
+    pub fn report(&self) -> Report {
+        let g = self.graph();
+        let state = self.progress.state().map(|s| &g.states[s]);
+        let finished = self.next() == Request::Done;
+        let success = state.is_some_and(|s| s.terminal == Some(Terminal::Goal));
+        let (mut recovered, mut destroyed) = (vec![], vec![]);
+        // Goal and failure states keep no part list: rebuild it from the events.
+        for e in &self.events {
+            if let Event::Action {
+                action,
+                observation,
+                ..
+            } = e
+            {
+                let Some(p) = action.part else { continue };
+                let name = g.parts[p].name.clone();
+                match (action.kind, observation) {
+                    (ActionKind::Destroy, Observation::Destroyed) => destroyed.push(name),
+                    (ActionKind::Remove, Observation::Moved) => recovered.push(name),
+                    _ => {}
+                }
+            }
+        }
+        let steps = self
+            .events
+            .iter()
+            .zip(&self.step_times)
+            .map(|(e, &t)| match e {
+                Event::Reading {
+                    step,
+                    reading,
+                    said,
+                } => {
+                    let d = &g.observers.direct[*reading];
+                    StepReport {
+                        step: *step,
+                        what: format!("inspect {} ({})", g.hidden[d.variable].name, d.observer),
+                        observation: said.to_string(),
+                        time_s: t,
+                    }
+                }
+                Event::Action {
+                    step,
+                    action,
+                    observation,
+                } => StepReport {
+                    step: *step,
+                    what: action.label(g),
+                    observation: observation.name().into(),
+                    time_s: t,
+                },
+                Event::Abort { step } => StepReport {
+                    step: *step,
+                    what: "abort".into(),
+                    observation: String::new(),
+                    time_s: 0.0,
+                },
+            })
+            .collect();
+        Report {
+            finished,
+            aborted: self.aborted,
+            success: success && !self.aborted,
+            time_s: self.time_s,
+            recovered,
+            destroyed,
+            steps,
+        }
+    }
+}
+
+fn header_len(text: &str) -> usize {
+    text.find('\n').map_or(text.len(), |i| i + 1)
+}

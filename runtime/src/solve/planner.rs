@@ -1,0 +1,185 @@
+//! One interface over every planner: a graph and a scenario in, a policy file out (the rule
+//! the runtime executes, and what it is worth).
+
+use super::{SolveError, deterministic, exact, pbvi, qlearning};
+use crate::graph::Graph;
+use crate::policy::{Alpha, Branch, FORMAT, PolicyFile, QRow, Rule, VERSION, feasible_string};
+use std::time::Instant;
+
+pub trait Planner {
+    fn name(&self) -> &'static str;
+    /// The rule, its evaluation at the start belief, and bounds where the planner has them.
+    fn rule(&self, g: &Graph, priors: &[f64], scenario: Option<&str>)
+    -> Result<Solved, SolveError>;
+}
+
+/// What a planner produced, before it is wrapped into a policy file.
+pub struct Solved {
+    pub rule: Rule,
+    /// `None`: evaluate by simulation (the planner has no exact evaluation).
+    pub evaluation: Option<super::Evaluation>,
+    pub lower: Option<f64>,
+    pub upper: Option<f64>,
+}
+
+/// Solves and wraps: the file `dsmc solve -o` writes.
+pub fn solve(
+    planner: &dyn Planner,
+    g: &Graph,
+    scenario: Option<&str>,
+) -> Result<PolicyFile, SolveError> {
+    let priors = g
+        .priors(scenario)
+        .ok_or_else(|| SolveError::UnknownScenario(scenario.unwrap_or("").into()))?;
+    let t = Instant::now();
+    let solved = planner.rule(g, &priors, scenario)?;
+    let solve_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mut file = PolicyFile {
+        format: FORMAT.into(),
+        version: VERSION,
+        planner: planner.name().into(),
+        scenario: scenario.map(String::from),
+        priors,
+        evaluation: solved.evaluation.unwrap_or_default(),
+        evaluation_method: "exact".into(),
+        lower: solved.lower,
+        upper: solved.upper,
+        solve_ms,
+        rule: solved.rule,
+        graph: g.clone(),
+    };
+    if solved.evaluation.is_none() {
+        let cfg = crate::simulate::Config {
+            episodes: SIMULATED_EVALUATION,
+            seed: 1,
+            truth: None,
+        };
+        let summary = crate::simulate::run(&file.executor(), &cfg);
+        file.evaluation = summary.evaluation();
+        file.evaluation_method = format!("simulated {} episodes, seed 1", cfg.episodes);
+    }
+    Ok(file)
+}
+
+/// Episodes that estimate a policy no exact evaluation exists for.
+pub const SIMULATED_EVALUATION: usize = 2000;
+
+pub struct Deterministic;
+pub struct Exact;
+pub struct QLearning(pub qlearning::Config);
+pub struct Pbvi {
+    pub gamma: f64,
+    pub config: pbvi::Config,
+}
+
+/// The planner a command line names; `None` for an unknown name.
+pub fn by_name(name: &str, q: qlearning::Config, gamma: f64) -> Option<Box<dyn Planner>> {
+    match name {
+        "deterministic" => Some(Box::new(Deterministic)),
+        "exact" => Some(Box::new(Exact)),
+        "qlearning" => Some(Box::new(QLearning(q))),
+        "pbvi" => Some(Box::new(Pbvi {
+            gamma,
+            config: pbvi::Config::default(),
+        })),
+        _ => None,
+    }
+}
+
+pub const NAMES: [&str; 4] = ["deterministic", "exact", "qlearning", "pbvi"];
+
+impl Planner for Deterministic {
+    fn name(&self) -> &'static str {
+        "deterministic"
+    }
+    fn rule(&self, g: &Graph, priors: &[f64], _: Option<&str>) -> Result<Solved, SolveError> {
+        let p = deterministic::solve(g, priors)?;
+        Ok(Solved {
+            rule: Rule::Deterministic,
+            evaluation: Some(p.evaluation),
+            lower: None,
+            upper: None,
+        })
+    }
+}
+
+impl Planner for Exact {
+    fn name(&self) -> &'static str {
+        "exact"
+    }
+    fn rule(&self, g: &Graph, priors: &[f64], _: Option<&str>) -> Result<Solved, SolveError> {
+        let p = exact::solve(g, priors)?;
+        let branches = p
+            .first_actions
+            .iter()
+            .zip(&p.branch_readings)
+            .map(|((probability, _), readings)| Branch {
+                readings: readings.clone(),
+                probability: *probability,
+            })
+            .collect();
+        Ok(Solved {
+            rule: Rule::Exact {
+                branches,
+                decisions: p.decisions,
+            },
+            evaluation: Some(p.evaluation),
+            lower: None,
+            upper: None,
+        })
+    }
+}
+
+impl Planner for QLearning {
+    fn name(&self) -> &'static str {
+        "qlearning"
+    }
+    fn rule(&self, g: &Graph, priors: &[f64], _: Option<&str>) -> Result<Solved, SolveError> {
+        let p = qlearning::solve(g, priors, self.0)?;
+        let rows =
+            p.q.iter()
+                .filter(|(_, row)| row.iter().any(|x| x.2 > 0))
+                .map(|((state, k), row)| QRow {
+                    state: *state,
+                    known_vars: k.vars.clone(),
+                    feasible: feasible_string(k),
+                    actions: row.clone(),
+                })
+                .collect();
+        Ok(Solved {
+            rule: Rule::Qlearning {
+                episodes: self.0.episodes,
+                seed: self.0.seed,
+                rows,
+            },
+            evaluation: Some(p.evaluation),
+            lower: None,
+            upper: None,
+        })
+    }
+}
+
+impl Planner for Pbvi {
+    fn name(&self) -> &'static str {
+        "pbvi"
+    }
+    fn rule(&self, g: &Graph, _: &[f64], scenario: Option<&str>) -> Result<Solved, SolveError> {
+        let m = crate::pomdp::flatten(g, scenario, self.gamma)
+            .map_err(|e| SolveError::Flat(e.to_string()))?;
+        let p = pbvi::solve(&m, self.config).map_err(SolveError::Flat)?;
+        Ok(Solved {
+            rule: Rule::Pbvi {
+                discount: m.discount,
+                actions: m.actions.clone(),
+                alphas: p
+                    .alphas
+                    .into_iter()
+                    .map(|(action, vector)| Alpha { action, vector })
+                    .collect(),
+            },
+            evaluation: None,
+            lower: Some(p.lower),
+            upper: Some(p.upper),
+        })
+    }
+}
