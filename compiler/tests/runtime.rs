@@ -335,3 +335,101 @@ fn listen_refuses_a_network_address_unless_allowed() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--allow-remote"));
 }
+
+#[test]
+fn the_tcp_listener_answers_bad_messages_and_serves_a_reconnecting_controller() {
+    use std::net::TcpStream;
+    let policy = policy_file("tcp2.policy.json", "motor_one_lid", "B", "II");
+    let mut server = dsmc()
+        .args(["run", "--listen", "127.0.0.1:0"])
+        .arg(&policy)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    let mut err = BufReader::new(server.stderr.take().expect("stderr"));
+    let mut line = String::new();
+    err.read_line(&mut line).expect("reads");
+    let addr = line.trim().trim_start_matches("listening on ").to_string();
+    let connect = || {
+        let s = TcpStream::connect(&addr).expect("connects");
+        (BufReader::new(s.try_clone().expect("clone")), s)
+    };
+    // First controller: bad lines, one good answer, then it drops the connection.
+    let (mut r, mut w) = connect();
+    let first = until(&mut r, "action");
+    for bad in [
+        "{oops",
+        "{\"type\":\"fly\"}",
+        "{\"type\":\"observation\",\"step\":0,\"result\":\"up\"}",
+    ] {
+        writeln!(w, "{bad}").expect("writes");
+        let e = until(&mut r, "error");
+        assert!(e["message"].as_str().is_some_and(|m| !m.is_empty()), "{e}");
+    }
+    answer(&mut w, &first["step"], "not_moved");
+    let second = until(&mut r, "action");
+    drop((r, w));
+    // The next controller gets the pending request again and finishes the run.
+    let (mut r, mut w) = connect();
+    let again = until(&mut r, "action");
+    assert_eq!(again["step"], second["step"]);
+    let mut msg = again;
+    loop {
+        let result = if msg["kind"] == "destroy" {
+            "destroyed"
+        } else {
+            "moved"
+        };
+        answer(&mut w, &msg["step"], result);
+        let mut l = String::new();
+        r.read_line(&mut l).expect("reads");
+        let v: serde_json::Value = serde_json::from_str(&l).expect("JSON");
+        if v["type"] == "done" {
+            assert_eq!(v["success"], true);
+            break;
+        }
+        msg = v;
+    }
+    assert!(server.wait().expect("exits").success());
+}
+
+#[test]
+fn a_person_at_the_terminal_sees_each_action_and_the_belief() {
+    let policy = policy_file("tty.policy.json", "motor_one_lid", "B", "II");
+    let svg = scratch("tty.svg");
+    let mut child = dsmc()
+        .args(["run", "--interactive", "--timeline"])
+        .arg(&svg)
+        .arg(&policy)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(b"huh\nn\nd\nm\n")
+        .expect("answers");
+    let out = child.wait_with_output().expect("ends");
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("step 0: remove screw1 (screwdriver), pull (0.000, 0.000, 1.000)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("? answers:"),
+        "an unknown answer is explained: {text}"
+    );
+    assert!(text.contains("P(screw1_stuck) = 1.000"), "{text}");
+    assert!(text.contains("step 1: destroy lid (mill)"), "{text}");
+    assert!(text.contains("expected remaining"), "{text}");
+    assert!(text.trim_end().ends_with("destroyed [lid]"), "{text}");
+    let drawing = std::fs::read_to_string(&svg).expect("timeline written");
+    assert!(
+        drawing.starts_with("<svg") && drawing.matches("<rect").count() == 3,
+        "{drawing}"
+    );
+}

@@ -331,6 +331,32 @@ impl Belief {
         total
     }
 
+    /// Draws a graph state and a full hidden assignment from the belief.
+    pub fn sample(&self, rng: &mut fastrand::Rng, n: usize) -> (usize, Vec<bool>) {
+        let mut x = rng.f64();
+        let mut pick = None;
+        'outer: for (&s, w) in &self.mass {
+            for (k, &p) in w.iter().enumerate() {
+                if p <= 0.0 {
+                    continue;
+                }
+                pick = Some((s, k));
+                if x < p {
+                    break 'outer;
+                }
+                x -= p;
+            }
+        }
+        let (s, k) = pick.unwrap_or((0, 0));
+        let mut h = self.assignment(k, n);
+        for (v, x) in h.iter_mut().enumerate() {
+            if !self.vars.contains(&v) {
+                *x = rng.f64() < self.base[v];
+            }
+        }
+        (s, h)
+    }
+
     /// P(hidden variable v is true).
     pub fn marginal(&self, v: usize) -> f64 {
         let Some(b) = self.vars.iter().position(|&x| x == v) else {

@@ -30,7 +30,13 @@ fn show_belief(s: &Session<'_>, out: &mut impl Write) -> io::Result<()> {
             s.progress.belief.marginal(v)
         )?;
     }
-    writeln!(out, "    time used: {:.1} s", s.time_used())
+    let (rest, success) = s.expected_remaining();
+    writeln!(
+        out,
+        "    time used: {:.1} s; expected remaining: {rest:.1} s (success {:.0} %)",
+        s.time_used(),
+        100.0 * success
+    )
 }
 
 /// Runs the session at a terminal until it ends, the person aborts, or input ends.

@@ -14,3 +14,4 @@ pub mod protocol;
 pub mod session;
 pub mod simulate;
 pub mod solve;
+pub mod timeline;

@@ -131,6 +131,7 @@ pub fn status_message(s: &Session<'_>) -> Value {
         "product": s.graph().product,
         "system": s.graph().system,
         "time_used_s": r.time_s,
+        "expected_remaining_s": s.expected_remaining().0,
         "finished": r.finished,
         "recovered": r.recovered,
         "destroyed": r.destroyed,

@@ -397,10 +397,23 @@ impl<'p> Session<'p> {
             .unwrap_or(0.0)
     }
 
-    /// Expected remaining time under the solved policy's evaluation is not stored per
-    /// belief; this is the time used so far.
+    /// The time used so far, by the graph's action times.
     pub fn time_used(&self) -> f64 {
         self.time_s
+    }
+
+    /// Expected remaining time and success probability of the policy from here: the
+    /// policy's own evaluation before the first step, else 256 seeded continuations from the
+    /// current belief.
+    pub fn expected_remaining(&self) -> (f64, f64) {
+        if self.events.is_empty() {
+            let e = self.file().evaluation;
+            return (e.expected_time, e.success_probability);
+        }
+        if self.next() == Request::Done {
+            return (0.0, f64::from(u8::from(self.report().success)));
+        }
+        crate::simulate::remaining(&self.exec, &self.progress, 256, 1)
     }
 
     pub fn report(&self) -> Report {

@@ -103,6 +103,50 @@ pub fn episode(exec: &Executor<'_>, seed: u64, i: u64, truth: Option<&[bool]>) -
         None => exec.file.priors.iter().map(|&q| rng.f64() < q).collect(),
     };
     let mut progress = Progress::new(exec.file);
+    for (r, d) in g.observers.direct.iter().enumerate() {
+        let p = if truth[d.variable] { d.p_tp } else { d.p_fp };
+        let said = rng.f64() < p;
+        if exec.read(&mut progress, r, said).is_err() {
+            return continue_from(exec, progress, g.start, &truth, &mut rng, 0);
+        }
+    }
+    continue_from(exec, progress, g.start, &truth, &mut rng, step_limit(g) + 2)
+}
+
+/// The expected remaining time (and success probability) of the policy from a belief,
+/// by `samples` seeded continuations: the truth and the current state drawn from the
+/// belief, the rest played out.
+pub fn remaining(
+    exec: &Executor<'_>,
+    progress: &Progress,
+    samples: usize,
+    seed: u64,
+) -> (f64, f64) {
+    let g = &exec.file.graph;
+    let mut rng = fastrand::Rng::with_seed(mix(seed, progress.steps as u64));
+    let (mut time, mut success) = (0.0, 0.0);
+    let limit = step_limit(g).saturating_sub(progress.steps) + 2;
+    for _ in 0..samples.max(1) {
+        let (state, truth) = progress.belief.sample(&mut rng, g.hidden.len());
+        let ep = continue_from(exec, progress.clone(), state, &truth, &mut rng, limit);
+        time += ep.time_s;
+        success += f64::from(u8::from(ep.success));
+    }
+    let n = samples.max(1) as f64;
+    (time / n, success / n)
+}
+
+/// Plays the policy from `progress` with the product truly in `state` under `truth`, for at
+/// most `limit` actions.
+fn continue_from(
+    exec: &Executor<'_>,
+    mut progress: Progress,
+    mut state: usize,
+    truth: &[bool],
+    rng: &mut fastrand::Rng,
+    limit: usize,
+) -> Episode {
+    let g = &exec.file.graph;
     let mut ep = Episode {
         time_s: 0.0,
         reward: 0.0,
@@ -111,16 +155,10 @@ pub fn episode(exec: &Executor<'_>, seed: u64, i: u64, truth: Option<&[bool]>) -
         destroyed_value: 0.0,
         steps: vec![],
     };
-    for (r, d) in g.observers.direct.iter().enumerate() {
-        let p = if truth[d.variable] { d.p_tp } else { d.p_fp };
-        let said = rng.f64() < p;
-        if exec.read(&mut progress, r, said).is_err() {
-            return ep;
-        }
-    }
-    let mut state = g.start;
+    let rng = &mut *rng;
+    let truth = truth.to_vec();
     let mut discount = 1.0;
-    for _ in 0..step_limit(g) + 2 {
+    for _ in 0..limit {
         if g.states[state].terminal.is_some() {
             break;
         }
@@ -129,7 +167,7 @@ pub fn episode(exec: &Executor<'_>, seed: u64, i: u64, truth: Option<&[bool]>) -
         };
         let (result, reward, time) = match key.find(g, state) {
             Some(a) => {
-                let o = draw(&mut rng, a, &truth);
+                let o = draw(rng, a, &truth);
                 let t = crate::solve::outcome_time(g, a.kind, a.part, o.result, o.reward);
                 state = o.next;
                 (o.result, o.reward, t)
@@ -159,7 +197,7 @@ pub fn episode(exec: &Executor<'_>, seed: u64, i: u64, truth: Option<&[bool]>) -
         ep.reward += reward;
         ep.discounted += discount * reward;
         discount *= crate::solve::DISCOUNT;
-        let z = report(&mut rng, g, key.kind, result);
+        let z = report(rng, g, key.kind, result);
         ep.steps.push((key, z));
         if exec.advance(&mut progress, key, z).is_err() {
             break;

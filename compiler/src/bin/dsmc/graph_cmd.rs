@@ -192,7 +192,11 @@ pub struct SolveArgs<'a> {
 }
 
 /// A graph from a compiled file, or compiled now from a `.dsm` spec (psi cached).
-fn graph_of(input: &Path, system: Option<&str>, geometry: Options) -> Result<Graph, ExitCode> {
+pub(crate) fn graph_of(
+    input: &Path,
+    system: Option<&str>,
+    geometry: Options,
+) -> Result<Graph, ExitCode> {
     if input.extension().is_some_and(|e| e == "json") {
         return load_graph(input).map_err(|e| {
             eprintln!("error: {e}");

@@ -147,6 +147,9 @@ enum Command {
         /// Continue the session a journal recorded, appending to it.
         #[arg(long, value_name = "JOURNAL")]
         resume: Option<PathBuf>,
+        /// At the end, draw the run as an SVG timeline (actions and observations).
+        #[arg(long, value_name = "SVG")]
+        timeline: Option<PathBuf>,
     },
     /// Export a compiled graph: Graphviz DOT, or a flat Cassandra .pomdp for other solvers.
     Export {
@@ -162,7 +165,7 @@ enum Command {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
-    /// Measure the psi stage: raw parry queries, each product, scaling with parts and directions.
+    /// Measure a stage (psi, planners, runtime) on this machine: the README's figures.
     Bench {
         /// What to measure (`psi`).
         #[arg(value_enum)]
@@ -223,7 +226,12 @@ enum ExportFormat {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum BenchStage {
+    /// psi: raw parry queries, each product, scaling with parts and directions.
     Psi,
+    /// Planners: solve time, memory and value per product, scenario and planner.
+    Planners,
+    /// Runtime: per-step decision + belief update latency, simulated episodes per second.
+    Runtime,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -242,6 +250,11 @@ impl GeometryArgs {
 }
 
 mod bench_cmd;
+mod bench_plan;
+
+/// Counts heap bytes so that `dsmc bench planners` can report a solve's peak memory.
+#[global_allocator]
+static ALLOCATOR: bench_plan::Counting = bench_plan::Counting;
 mod geometry_cmd;
 mod graph_cmd;
 mod run_cmd;
@@ -331,6 +344,7 @@ fn main() -> ExitCode {
             allow_remote,
             journal,
             resume,
+            timeline,
         } => {
             let mode = match (interactive, stdio, listen.as_deref()) {
                 (_, true, _) => run_cmd::Mode::Stdio,
@@ -342,6 +356,7 @@ fn main() -> ExitCode {
                 mode,
                 journal: journal.as_deref(),
                 resume: resume.as_deref(),
+                timeline: timeline.as_deref(),
             })
         }
         Command::Export {
@@ -359,10 +374,16 @@ fn main() -> ExitCode {
             graph_cmd::export(&graph, f, scenario.as_deref(), gamma, output.as_deref())
         }
         Command::Bench {
-            stage: BenchStage::Psi,
+            stage,
             specs,
             geometry,
-        } => bench_cmd::psi(&specs, geometry.directions as usize, geometry.tolerance),
+        } => match stage {
+            BenchStage::Psi => {
+                bench_cmd::psi(&specs, geometry.directions as usize, geometry.tolerance)
+            }
+            BenchStage::Planners => bench_plan::planners(&specs),
+            BenchStage::Runtime => bench_plan::runtime(&specs),
+        },
         Command::Analyze {
             meshes,
             assembly,

@@ -142,6 +142,7 @@ pub struct RunArgs<'a> {
     pub mode: Mode<'a>,
     pub journal: Option<&'a Path>,
     pub resume: Option<&'a Path>,
+    pub timeline: Option<&'a Path>,
 }
 
 pub fn run(args: RunArgs<'_>) -> ExitCode {
@@ -199,6 +200,13 @@ pub fn run(args: RunArgs<'_>) -> ExitCode {
         return fail(e);
     }
     let report = session.report();
+    if let Some(svg) = args.timeline {
+        let title = format!("{} on {}", file.graph.product, file.graph.system);
+        let text = dsm_runtime::timeline::svg(&title, &report);
+        if let Err(e) = crate::write_atomic(svg, &text) {
+            return fail(format!("cannot write {}: {e}", svg.display()));
+        }
+    }
     let line = serde_json::to_string(&report).unwrap_or_default();
     if matches!(args.mode, Mode::Stdio) {
         eprintln!("{line}");

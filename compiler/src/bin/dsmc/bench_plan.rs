@@ -1,0 +1,188 @@
+//! `dsmc bench runtime` and `dsmc bench planners`: the planning and execution figures the
+//! README quotes, measured on this machine in one run. Memory is the peak of bytes
+//! allocated during a solve, counted by the binary's allocator.
+
+use dsm_compiler::geometry::psi::Options;
+use dsm_runtime::graph::Graph;
+use dsm_runtime::policy::{PolicyFile, Progress};
+use dsm_runtime::simulate;
+use dsm_runtime::solve::planner::{self, Planner};
+use dsm_runtime::solve::qlearning;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// Counts live and peak heap bytes, so a benchmark can report a solve's memory.
+pub struct Counting;
+
+static LIVE: AtomicUsize = AtomicUsize::new(0);
+static PEAK: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        let p = unsafe { std::alloc::System.alloc(layout) };
+        if !p.is_null() {
+            let now = LIVE.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
+            PEAK.fetch_max(now, Ordering::Relaxed);
+        }
+        p
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, layout) };
+        LIVE.fetch_sub(layout.size(), Ordering::Relaxed);
+    }
+}
+
+/// Runs `f`, returning its result, wall time in ms and the peak extra heap in MB.
+fn measured<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
+    let base = LIVE.load(Ordering::Relaxed);
+    PEAK.store(base, Ordering::Relaxed);
+    let t = Instant::now();
+    let out = f();
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    let peak = PEAK.load(Ordering::Relaxed).saturating_sub(base);
+    (out, ms, peak as f64 / 1e6)
+}
+
+fn graphs(specs: &[PathBuf]) -> Result<Vec<Graph>, ExitCode> {
+    let geometry = Options::default();
+    specs
+        .iter()
+        .map(|s| crate::graph_cmd::graph_of(s, None, geometry))
+        .collect()
+}
+
+const PLANNERS: [&str; 3] = ["deterministic", "exact", "qlearning"];
+
+fn planner_of(name: &str) -> Box<dyn Planner> {
+    planner::by_name(name, qlearning::Config::default(), 0.99).unwrap_or(Box::new(planner::Exact))
+}
+
+/// Per-step decision + belief update latency (one thread) and episodes per second.
+pub fn runtime(specs: &[PathBuf]) -> ExitCode {
+    let Ok(graphs) = graphs(specs) else {
+        return ExitCode::from(1);
+    };
+    let threads = rayon::current_num_threads();
+    println!("## runtime benchmark (scenario IV; latency on 1 thread, throughput on {threads})\n");
+    println!(
+        "| product / system | planner | steps per episode | decision + belief update (us per step) | episodes per second |\n|---|---|---|---|---|"
+    );
+    for g in &graphs {
+        for name in PLANNERS {
+            let Ok(file) = planner::solve(planner_of(name).as_ref(), g, Some("IV")) else {
+                continue;
+            };
+            let exec = file.executor();
+            // Latency: act + advance only, on the steps of real episodes.
+            let eps = simulate::episodes(
+                &exec,
+                &simulate::Config {
+                    episodes: 200,
+                    seed: 1,
+                    truth: None,
+                },
+                0..200,
+            );
+            let mut steps = 0usize;
+            let t = Instant::now();
+            let reps = 20;
+            for _ in 0..reps {
+                for e in &eps {
+                    let mut p = Progress::new(&file);
+                    for (r, d) in g.observers.direct.iter().enumerate() {
+                        let _ = exec.read(&mut p, r, d.p_fp > 0.5);
+                    }
+                    for &(k, z) in &e.steps {
+                        let chosen = exec.act(&p);
+                        std::hint::black_box(chosen);
+                        if exec.advance(&mut p, k, z).is_err() {
+                            break;
+                        }
+                        steps += 1;
+                    }
+                }
+            }
+            let us = t.elapsed().as_secs_f64() * 1e6 / steps.max(1) as f64;
+            let cfg = simulate::Config {
+                episodes: 20_000,
+                seed: 1,
+                truth: None,
+            };
+            let t = Instant::now();
+            let s = simulate::run(&exec, &cfg);
+            let eps_per_s = s.episodes as f64 / t.elapsed().as_secs_f64();
+            let per_episode = steps as f64 / (reps * eps.len()) as f64;
+            println!(
+                "| {} / {} | {name} | {per_episode:.1} | {us:.2} | {eps_per_s:.0} |",
+                g.product, g.system
+            );
+        }
+    }
+    ExitCode::SUCCESS
+}
+
+fn row(file: &PolicyFile, ms: f64, mb: f64) {
+    let e = file.evaluation;
+    println!(
+        "| {} / {} | {} | {} | {ms:.1} | {mb:.2} | {:.1} | {:.1} | {:.1} % |",
+        file.graph.product,
+        file.graph.system,
+        file.scenario.as_deref().unwrap_or("-"),
+        file.planner,
+        e.expected_time,
+        e.std_time,
+        100.0 * e.success_probability
+    );
+}
+
+/// Solve time and memory per planner, product and scenario; Q-learning's gap by episodes.
+pub fn planners(specs: &[PathBuf]) -> ExitCode {
+    let Ok(graphs) = graphs(specs) else {
+        return ExitCode::from(1);
+    };
+    println!("## planner benchmark (1 solve each; exact evaluation of every policy)\n");
+    println!(
+        "| product / system | scenario | planner | solve (ms) | peak memory (MB) | expected time (s) | std (s) | success |\n|---|---|---|---|---|---|---|---|"
+    );
+    for g in &graphs {
+        for sc in &g.scenarios {
+            for name in PLANNERS {
+                let p = planner_of(name);
+                match measured(|| planner::solve(p.as_ref(), g, Some(&sc.name))) {
+                    (Ok(file), ms, mb) => row(&file, ms, mb),
+                    (Err(e), _, _) => println!(
+                        "| {} / {} | {} | {name} | - | - | {e} | | |",
+                        g.product, g.system, sc.name
+                    ),
+                }
+            }
+        }
+    }
+    println!("\n## Q-learning's gap to the optimum by training episodes (scenario IV, seed 1)\n");
+    println!(
+        "| product / system | episodes | expected time (s) | exact optimum (s) | gap (s) | train (ms) |\n|---|---|---|---|---|---|"
+    );
+    for g in &graphs {
+        let Ok(best) = planner::solve(&planner::Exact, g, Some("IV")) else {
+            continue;
+        };
+        for episodes in [250, 500, 1000, 2000, 5000, 10_000, 20_000] {
+            let q = planner::QLearning(qlearning::Config {
+                episodes,
+                ..Default::default()
+            });
+            if let (Ok(file), ms, _) = measured(|| planner::solve(&q, g, Some("IV"))) {
+                let (t, b) = (file.evaluation.expected_time, best.evaluation.expected_time);
+                println!(
+                    "| {} / {} | {episodes} | {t:.1} | {b:.1} | {:.1} | {ms:.0} |",
+                    g.product,
+                    g.system,
+                    t - b
+                );
+            }
+        }
+    }
+    ExitCode::SUCCESS
+}
