@@ -313,7 +313,8 @@ impl Executor<'_> {
                     .map(|r| r.unwrap_or(false))
                     .collect();
                 let branch = branches.iter().position(|b| b.readings == readings);
-                match branch.and_then(|b| self.exact.get(&(b, s, progress.knowledge.clone()))) {
+                let key = progress.knowledge.pruned(&progress.belief.base);
+                match branch.and_then(|b| self.exact.get(&(b, s, key))) {
                     Some(a) => *a,
                     // Outside the solved beliefs (a report the model deemed impossible):
                     // fall back on the baseline rather than stop.

@@ -41,6 +41,8 @@ struct Solver<'g> {
     /// Beliefs on the recursion stack: reaching one again would be a cycle.
     open: std::collections::BTreeSet<Key>,
     n: usize,
+    /// The variables each action's outcomes depend on, by action id.
+    action_vars: Vec<Vec<usize>>,
 }
 
 /// Checks that the graph's outcomes are decided by the hidden state alone.
@@ -87,6 +89,7 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<ExactPolicy, SolveError> {
             memo: BTreeMap::new(),
             open: Default::default(),
             n: g.hidden.len(),
+            action_vars: g.actions.iter().map(Knowledge::action_vars).collect(),
         };
         let (stats, action) = s.value(g.start, Knowledge::default());
         beliefs += s.memo.len();
@@ -156,7 +159,7 @@ impl Solver<'_> {
         let mut best: Option<(Stats, usize)> = None;
         for &ai in &self.g.states[state].actions {
             let a = &self.g.actions[ai];
-            let Some(kk) = k.extended(&Knowledge::action_vars(a)) else {
+            let Some(kk) = k.extended(&self.action_vars[ai]) else {
                 continue;
             };
             let mut stats = Stats::default();

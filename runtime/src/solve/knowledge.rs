@@ -27,6 +27,9 @@ impl Default for Knowledge {
 impl Knowledge {
     /// The same knowledge over `vars` plus `extra` (nothing learnt about the new ones).
     pub fn extended(&self, extra: &[usize]) -> Option<Knowledge> {
+        if extra.iter().all(|v| self.vars.contains(v)) {
+            return Some(self.clone());
+        }
         let mut vars = self.vars.clone();
         vars.extend(extra.iter().copied().filter(|v| !self.vars.contains(v)));
         vars.sort_unstable();
@@ -90,18 +93,42 @@ impl Knowledge {
     /// P(outcome | knowledge) and the knowledge after seeing it (outcomes must be certain
     /// given the assignment: probabilities 0 or 1). `self` must already cover the action's
     /// variables.
-    pub fn observe(&self, o: &Outcome, priors: &[f64], n: usize) -> (f64, Knowledge) {
+    pub fn observe(&self, o: &Outcome, priors: &[f64], _n: usize) -> (f64, Knowledge) {
         let (mut total, mut hit) = (0.0, 0.0);
         let mut feasible = self.feasible.clone();
+        // Each case's variables as bit positions in this table (absent: always false).
+        let cases: Vec<(Vec<Option<usize>>, &[u8], f64)> = o
+            .cases
+            .iter()
+            .map(|c| {
+                let pos = c
+                    .vars
+                    .iter()
+                    .map(|v| self.vars.iter().position(|w| w == v))
+                    .collect();
+                (pos, c.table.as_bytes(), c.p)
+            })
+            .collect();
         for (k, f) in feasible.iter_mut().enumerate() {
             if !*f {
                 continue;
             }
             let w = self.weight(k, priors);
             total += w;
-            let p = o.probability(&self.assignment(k, n));
+            let p: f64 = cases
+                .iter()
+                .filter(|(pos, table, _)| {
+                    let j = pos
+                        .iter()
+                        .enumerate()
+                        .fold(0usize, |j, (b, p)| j | p.map_or(0, |p| (k >> p & 1) << b));
+                    table.get(j) == Some(&b'1')
+                })
+                .map(|c| c.2)
+                .sum();
             hit += w * p;
-            *f = p > 0.0;
+            // Assignments the priors rule out (a reading that is certain) are dropped too.
+            *f = p > 0.0 && w > 0.0;
         }
         let p = if total > 0.0 { hit / total } else { 0.0 };
         (
@@ -111,6 +138,16 @@ impl Knowledge {
                 feasible,
             },
         )
+    }
+
+    /// The same table without the assignments the priors rule out: the form in which the
+    /// exact planner keys its decisions.
+    pub fn pruned(&self, priors: &[f64]) -> Knowledge {
+        let mut k = self.clone();
+        for (j, f) in k.feasible.iter_mut().enumerate() {
+            *f = *f && self.weight(j, priors) > 0.0;
+        }
+        k
     }
 
     /// The feasible assignment closest to the nominal model: fewest conditions true.
