@@ -97,7 +97,8 @@ impl Knowledge {
         let (mut total, mut hit) = (0.0, 0.0);
         let mut feasible = self.feasible.clone();
         // Each case's variables as bit positions in this table (absent: always false).
-        let cases: Vec<(Vec<Option<usize>>, &[u8], f64)> = o
+        type Lookup<'o> = (Vec<Option<usize>>, &'o [u8], f64);
+        let cases: Vec<Lookup> = o
             .cases
             .iter()
             .map(|c| {
