@@ -8,6 +8,7 @@
 pub mod checks;
 pub mod diagnostic;
 pub mod error;
+pub mod experiment;
 pub mod geometry;
 pub mod graph;
 pub mod load;

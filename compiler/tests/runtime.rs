@@ -113,6 +113,8 @@ fn executing_under_every_truth_reproduces_each_planners_evaluation_exactly() {
             }
             let e = file.evaluation;
             let what = format!("{product} {} {scenario}", p.name());
+            let misses = exec.misses.load(std::sync::atomic::Ordering::Relaxed);
+            assert_eq!(misses, 0, "{what}: beliefs the exact rule did not cover");
             assert!(
                 (time - e.expected_time).abs() < 1e-6,
                 "{what}: {time} vs {e:?}"

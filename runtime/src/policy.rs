@@ -235,6 +235,7 @@ impl PolicyFile {
                 first_action: None,
             },
             flat_keys,
+            misses: std::sync::atomic::AtomicUsize::new(0),
         }
     }
 }
@@ -262,6 +263,17 @@ impl Progress {
         }
     }
 
+    /// What the ideal start readings established: (variable, value).
+    pub fn facts(&self, g: &Graph) -> Vec<(usize, bool)> {
+        g.observers
+            .direct
+            .iter()
+            .zip(&self.readings)
+            .filter(|(r, _)| r.p_tp == 1.0 && r.p_fp == 0.0)
+            .filter_map(|(r, said)| said.map(|x| (r.variable, x)))
+            .collect()
+    }
+
     /// The graph state the policies act on: the only one with ideal feedback, the
     /// likeliest one with noisy feedback.
     pub fn state(&self) -> Option<usize> {
@@ -275,6 +287,8 @@ pub struct Executor<'p> {
     exact: BTreeMap<(usize, usize, Knowledge), Option<usize>>,
     q: crate::solve::qlearning::QPolicy,
     flat_keys: BTreeMap<String, ActionKey>,
+    /// Beliefs the exact rule had no decision for (the baseline decided instead).
+    pub misses: std::sync::atomic::AtomicUsize,
 }
 
 /// Plans that run longer than this many steps give up (a policy that loops would
@@ -313,15 +327,28 @@ impl Executor<'_> {
                     .map(|r| r.unwrap_or(false))
                     .collect();
                 let branch = branches.iter().position(|b| b.readings == readings);
-                let key = progress.knowledge.pruned(&progress.belief.base);
+                let key = progress
+                    .knowledge
+                    .pruned(&progress.belief.base)
+                    .relevant(g, s);
                 match branch.and_then(|b| self.exact.get(&(b, s, key))) {
                     Some(a) => *a,
                     // Outside the solved beliefs (a report the model deemed impossible):
                     // fall back on the baseline rather than stop.
-                    None => self.replan(s, progress),
+                    None => {
+                        self.misses
+                            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        self.replan(s, progress)
+                    }
                 }
             }
-            Rule::Qlearning { .. } => self.q.act(g, s, &progress.knowledge),
+            Rule::Qlearning { .. } => {
+                let k = progress
+                    .knowledge
+                    .with_facts(&progress.facts(g))
+                    .relevant(g, s);
+                self.q.act(g, s, &k)
+            }
             Rule::Pbvi {
                 alphas, actions, ..
             } => {
@@ -342,24 +369,11 @@ impl Executor<'_> {
     fn replan(&self, s: usize, progress: &Progress) -> Option<usize> {
         let g = self.graph();
         let n = g.hidden.len();
-        let facts: Vec<(usize, bool)> = g
-            .observers
-            .direct
-            .iter()
-            .zip(&progress.readings)
-            .filter(|(r, _)| r.p_tp == 1.0 && r.p_fp == 0.0)
-            .filter_map(|(r, said)| said.map(|x| (r.variable, x)))
-            .collect();
-        let vars: Vec<usize> = facts.iter().map(|f| f.0).collect();
-        let mut k = progress
+        let assumed = progress
             .knowledge
-            .extended(&vars)
-            .unwrap_or_else(|| progress.knowledge.clone());
-        for j in 0..k.feasible.len() {
-            let h = k.assignment(j, n);
-            k.feasible[j] = k.feasible[j] && facts.iter().all(|&(v, x)| h[v] == x);
-        }
-        let assumed = k.most_nominal(n).unwrap_or_else(|| vec![false; n]);
+            .with_facts(&progress.facts(g))
+            .most_nominal(n)
+            .unwrap_or_else(|| vec![false; n]);
         crate::solve::deterministic::plan(g, s, &assumed)
     }
 

@@ -128,26 +128,10 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<DeterministicPolicy, SolveErro
     if n > MAX_HIDDEN {
         return Err(SolveError::TooManyVariables(n));
     }
-    let ideal_readings: Vec<usize> = g
-        .observers
-        .direct
-        .iter()
-        .filter(|r| r.p_tp == 1.0 && r.p_fp == 0.0)
-        .map(|r| r.variable)
-        .collect();
     let mut total = Stats::default();
     for (p, truth) in super::assignments(priors) {
         // Ideal start readings are facts; the rest of the nominal model is assumed.
-        let mut k = Knowledge::default()
-            .extended(&ideal_readings)
-            .unwrap_or_default();
-        for (j, f) in k.feasible.iter_mut().enumerate() {
-            *f = k
-                .vars
-                .iter()
-                .enumerate()
-                .all(|(b, &v)| (j >> b & 1 == 1) == truth[v]);
-        }
+        let k = Knowledge::default().with_facts(&Knowledge::ideal_facts(g, &truth));
         let stats = play(g, g.start, &k, &truth, 0);
         total.add(p, 0.0, 0.0, &stats);
     }

@@ -6,6 +6,7 @@
 use super::knowledge::Knowledge;
 use super::{Evaluation, SolveError, Stats, outcome_time, reading_branches};
 use crate::graph::{Graph, Terminal};
+use rayon::prelude::*;
 use std::collections::BTreeMap;
 
 /// The optimal policy as a decision table over the beliefs it reaches, and its value.
@@ -81,21 +82,39 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<ExactPolicy, SolveError> {
     let mut beliefs = 0;
     let mut decisions = vec![];
     let mut branch_readings = vec![];
-    for (branch, (p, post, readings)) in reading_branches(g, priors)?.into_iter().enumerate() {
+    let action_vars: Vec<Vec<usize>> = g.actions.iter().map(Knowledge::action_vars).collect();
+    // Branches of the start readings are independent problems: solved in parallel, then
+    // combined in branch order (the result does not depend on the thread count).
+    let branches = reading_branches(g, priors)?;
+    let solved: Vec<_> = branches
+        .into_par_iter()
+        .enumerate()
+        .map(|(branch, (p, post, readings))| {
+            let mut s = Solver {
+                g,
+                priors: post,
+                memo: BTreeMap::new(),
+                open: Default::default(),
+                n: g.hidden.len(),
+                action_vars: action_vars.clone(),
+            };
+            let (stats, action) = s.value(g.start, Knowledge::default());
+            (
+                p,
+                readings,
+                stats,
+                action,
+                s.memo.len(),
+                s.reachable(branch),
+            )
+        })
+        .collect();
+    for (p, readings, stats, action, memo, reachable) in solved {
         branch_readings.push(readings);
-        let mut s = Solver {
-            g,
-            priors: post,
-            memo: BTreeMap::new(),
-            open: Default::default(),
-            n: g.hidden.len(),
-            action_vars: g.actions.iter().map(Knowledge::action_vars).collect(),
-        };
-        let (stats, action) = s.value(g.start, Knowledge::default());
-        beliefs += s.memo.len();
+        beliefs += memo;
         total.add(p, 0.0, 0.0, &stats);
         first_actions.push((p, action));
-        decisions.extend(s.reachable(branch));
+        decisions.extend(reachable);
     }
     Ok(ExactPolicy {
         evaluation: total.evaluation(),
@@ -137,6 +156,7 @@ impl Solver<'_> {
             };
             for o in a.outcomes.iter().rev() {
                 let (p, after) = kk.observe(o, &self.priors, self.n);
+                let after = after.relevant(self.g, o.next);
                 if p > 0.0 && self.g.states[o.next].terminal.is_none() {
                     stack.push((o.next, after));
                 }
@@ -166,6 +186,7 @@ impl Solver<'_> {
             let mut useless = false;
             for o in &a.outcomes {
                 let (p, after) = kk.observe(o, &self.priors, self.n);
+                let after = after.relevant(self.g, o.next);
                 if p <= 0.0 {
                     continue;
                 }

@@ -1,7 +1,7 @@
 //! What the robot knows about the hidden variables: the assignments still possible, over
 //! the variables it has learnt something about, weighted by independent priors.
 
-use crate::graph::{Action, Outcome};
+use crate::graph::{Action, Graph, Outcome};
 
 /// The feasible assignments of the variables touched so far (ascending), as a table:
 /// entry k has `vars[b]` true exactly for the set bits b of k. Untouched variables keep
@@ -139,6 +139,79 @@ impl Knowledge {
                 feasible,
             },
         )
+    }
+
+    /// What is still worth knowing in graph state `s`: variables of parts no longer present
+    /// can never matter again and are dropped, when the table factors so that dropping
+    /// them loses nothing (always, unless one observation tied them to a present part's
+    /// variable). Keeps tables small and equal beliefs equal.
+    pub fn relevant(self, g: &Graph, s: usize) -> Knowledge {
+        let removed = &g.states[s].removed;
+        if g.states[s].terminal.is_some() || self.vars.is_empty() {
+            return self;
+        }
+        let gone = |v: usize| {
+            let h = &g.hidden[v];
+            removed.contains(&h.part) || h.with.is_some_and(|w| removed.contains(&w))
+        };
+        let drop: Vec<usize> = (0..self.vars.len())
+            .filter(|&b| gone(self.vars[b]))
+            .collect();
+        if drop.is_empty() {
+            return self;
+        }
+        let keep: Vec<usize> = (0..self.vars.len()).filter(|b| !drop.contains(b)).collect();
+        let project = |k: usize, bits: &[usize]| {
+            bits.iter()
+                .enumerate()
+                .fold(0usize, |j, (i, &b)| j | ((k >> b & 1) << i))
+        };
+        let mut kept = vec![false; 1 << keep.len()];
+        let mut dropped = vec![false; 1 << drop.len()];
+        for (k, &f) in self.feasible.iter().enumerate() {
+            if f {
+                kept[project(k, &keep)] = true;
+                dropped[project(k, &drop)] = true;
+            }
+        }
+        let factors = self
+            .feasible
+            .iter()
+            .enumerate()
+            .all(|(k, &f)| f == (kept[project(k, &keep)] && dropped[project(k, &drop)]));
+        if !factors {
+            return self;
+        }
+        Knowledge {
+            vars: keep.iter().map(|&b| self.vars[b]).collect(),
+            feasible: kept,
+        }
+    }
+
+    /// The same knowledge plus facts (variable, value): what ideal start readings establish.
+    pub fn with_facts(&self, facts: &[(usize, bool)]) -> Knowledge {
+        let vars: Vec<usize> = facts.iter().map(|f| f.0).collect();
+        let mut k = self.extended(&vars).unwrap_or_else(|| self.clone());
+        for j in 0..k.feasible.len() {
+            let ok = facts.iter().all(|&(v, x)| {
+                k.vars
+                    .iter()
+                    .position(|&u| u == v)
+                    .is_none_or(|b| (j >> b & 1 == 1) == x)
+            });
+            k.feasible[j] = k.feasible[j] && ok;
+        }
+        k
+    }
+
+    /// The facts ideal direct-state readers establish when the hidden truth is `truth`.
+    pub fn ideal_facts(g: &Graph, truth: &[bool]) -> Vec<(usize, bool)> {
+        g.observers
+            .direct
+            .iter()
+            .filter(|r| r.p_tp == 1.0 && r.p_fp == 0.0)
+            .map(|r| (r.variable, truth[r.variable]))
+            .collect()
     }
 
     /// The same table without the assignments the priors rule out: the form in which the

@@ -13,7 +13,8 @@ use std::collections::BTreeMap;
 pub struct Config {
     pub episodes: usize,
     pub gamma: f64,
-    /// The initial learning rate, multiplied by `decay` after every episode.
+    /// The initial learning rate of every Q entry, multiplied by `decay` at each visit of it
+    /// (floor 0.01).
     pub alpha: f64,
     pub decay: f64,
     pub seed: u64,
@@ -26,7 +27,7 @@ impl Default for Config {
             episodes: 5000,
             gamma: 0.99,
             alpha: 0.7,
-            decay: 0.999,
+            decay: 0.99,
             seed: 1,
         }
     }
@@ -90,11 +91,12 @@ fn sample_outcome<'g>(
 
 /// What the filter knows after seeing outcome `o` of `a` from knowledge `k`.
 fn learn(
+    g: &Graph,
     k: &Knowledge,
     a: &crate::graph::Action,
     o: &crate::graph::Outcome,
-    n: usize,
 ) -> Knowledge {
+    let n = g.hidden.len();
     let mut kk = k
         .extended(&Knowledge::action_vars(a))
         .unwrap_or_else(|| k.clone());
@@ -102,7 +104,7 @@ fn learn(
     for (j, f) in kk.feasible.iter_mut().enumerate() {
         *f = *f && o.probability(&vars.assignment(j, n)) > 0.0;
     }
-    kk
+    kk.relevant(g, o.next)
 }
 
 pub fn solve(g: &Graph, priors: &[f64], cfg: Config) -> Result<QPolicy, SolveError> {
@@ -119,11 +121,14 @@ pub fn solve(g: &Graph, priors: &[f64], cfg: Config) -> Result<QPolicy, SolveErr
             .collect()
     };
     let max_steps = 4 * g.parts.len() + 16;
-    let mut alpha = cfg.alpha;
     for e in 0..cfg.episodes {
         let epsilon = (1.0 - e as f64 / cfg.episodes.max(1) as f64).max(0.05);
         let truth = sample_truth(&mut rng, priors);
-        let (mut s, mut k) = (g.start, Knowledge::default());
+        // Ideal start readings are facts the filter starts from (the camera saw it).
+        let (mut s, mut k) = (
+            g.start,
+            Knowledge::default().with_facts(&Knowledge::ideal_facts(g, &truth)),
+        );
         for _ in 0..max_steps {
             if g.states[s].terminal.is_some() {
                 break;
@@ -145,7 +150,7 @@ pub fn solve(g: &Graph, priors: &[f64], cfg: Config) -> Result<QPolicy, SolveErr
             let Some(o) = sample_outcome(&mut rng, a, &truth) else {
                 break;
             };
-            let k2 = learn(&k, a, o, n);
+            let k2 = learn(g, &k, a, o);
             let future = match g.states[o.next].terminal {
                 Some(_) => 0.0,
                 None => {
@@ -161,12 +166,14 @@ pub fn solve(g: &Graph, priors: &[f64], cfg: Config) -> Result<QPolicy, SolveErr
                 }
             };
             let entry = &mut q.get_mut(&(s, k.clone())).expect("row just inserted")[pick];
-            entry.1 += alpha * (o.reward + cfg.gamma * future - entry.1);
+            // The learning rate decays with the visits of this entry (a stochastic-
+            // approximation schedule), so rarely seen beliefs still learn quickly.
+            let rate = (cfg.alpha * cfg.decay.powi(entry.2 as i32)).max(0.01);
+            entry.1 += rate * (o.reward + cfg.gamma * future - entry.1);
             entry.2 += 1;
             s = o.next;
             k = k2;
         }
-        alpha = (alpha * cfg.decay).max(1e-3);
     }
     let mut policy = QPolicy {
         q,
@@ -221,7 +228,8 @@ impl QPolicy {
     pub fn evaluate(&self, g: &Graph, priors: &[f64]) -> Result<Evaluation, SolveError> {
         let mut total = Stats::default();
         for (p, truth) in super::assignments(priors) {
-            let stats = self.play(g, g.start, &Knowledge::default(), &truth, 0);
+            let k = Knowledge::default().with_facts(&Knowledge::ideal_facts(g, &truth));
+            let stats = self.play(g, g.start, &k, &truth, 0);
             total.add(p, 0.0, 0.0, &stats);
         }
         Ok(total.evaluation())
@@ -251,7 +259,7 @@ impl QPolicy {
         for o in &a.outcomes {
             let p = o.probability(truth);
             if p > 0.0 {
-                let next = self.play(g, o.next, &learn(k, a, o, g.hidden.len()), truth, depth + 1);
+                let next = self.play(g, o.next, &learn(g, k, a, o), truth, depth + 1);
                 stats.add(
                     p,
                     o.reward,

@@ -18,11 +18,13 @@ pub struct Counting;
 
 static LIVE: AtomicUsize = AtomicUsize::new(0);
 static PEAK: AtomicUsize = AtomicUsize::new(0);
+/// Counting only while a benchmark measures: shared counters would slow parallel code.
+static COUNTING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 unsafe impl std::alloc::GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
         let p = unsafe { std::alloc::System.alloc(layout) };
-        if !p.is_null() {
+        if !p.is_null() && COUNTING.load(Ordering::Relaxed) {
             let now = LIVE.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
             PEAK.fetch_max(now, Ordering::Relaxed);
         }
@@ -30,19 +32,26 @@ unsafe impl std::alloc::GlobalAlloc for Counting {
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
         unsafe { std::alloc::System.dealloc(ptr, layout) };
-        LIVE.fetch_sub(layout.size(), Ordering::Relaxed);
+        if COUNTING.load(Ordering::Relaxed) {
+            // Saturating: blocks allocated before counting began may be freed during it.
+            let _ = LIVE.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |l| {
+                Some(l.saturating_sub(layout.size()))
+            });
+        }
     }
 }
 
-/// Runs `f`, returning its result, wall time in ms and the peak extra heap in MB.
-fn measured<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
-    let base = LIVE.load(Ordering::Relaxed);
-    PEAK.store(base, Ordering::Relaxed);
+/// Runs `f` twice: timed (wall ms), then counted (peak heap MB; counting slows threads).
+fn measured<T>(f: impl Fn() -> T) -> (T, f64, f64) {
     let t = Instant::now();
     let out = f();
     let ms = t.elapsed().as_secs_f64() * 1e3;
-    let peak = PEAK.load(Ordering::Relaxed).saturating_sub(base);
-    (out, ms, peak as f64 / 1e6)
+    LIVE.store(0, Ordering::Relaxed);
+    PEAK.store(0, Ordering::Relaxed);
+    COUNTING.store(true, Ordering::Relaxed);
+    drop(f());
+    COUNTING.store(false, Ordering::Relaxed);
+    (out, ms, PEAK.load(Ordering::Relaxed) as f64 / 1e6)
 }
 
 fn graphs(specs: &[PathBuf]) -> Result<Vec<Graph>, ExitCode> {
@@ -162,7 +171,7 @@ pub fn planners(specs: &[PathBuf]) -> ExitCode {
     }
     println!("\n## Q-learning's gap to the optimum by training episodes (scenario IV, seed 1)\n");
     println!(
-        "| product / system | episodes | expected time (s) | exact optimum (s) | gap (s) | train (ms) |\n|---|---|---|---|---|---|"
+        "| product / system | episodes | expected time (s) | total reward | exact optimum | gap | train (ms) |\n|---|---|---|---|---|---|---|"
     );
     for g in &graphs {
         let Ok(best) = planner::solve(&planner::Exact, g, Some("IV")) else {
@@ -174,12 +183,13 @@ pub fn planners(specs: &[PathBuf]) -> ExitCode {
                 ..Default::default()
             });
             if let (Ok(file), ms, _) = measured(|| planner::solve(&q, g, Some("IV"))) {
-                let (t, b) = (file.evaluation.expected_time, best.evaluation.expected_time);
+                let (r, b) = (file.evaluation.total_reward, best.evaluation.total_reward);
                 println!(
-                    "| {} / {} | {episodes} | {t:.1} | {b:.1} | {:.1} | {ms:.0} |",
+                    "| {} / {} | {episodes} | {:.1} | {r:.1} | {b:.1} | {:.1} | {ms:.0} |",
                     g.product,
                     g.system,
-                    t - b
+                    file.evaluation.expected_time,
+                    b - r
                 );
             }
         }

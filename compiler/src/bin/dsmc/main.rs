@@ -111,6 +111,47 @@ enum Command {
         #[command(flatten)]
         geometry: GeometryArgs,
     },
+    /// The paper's experiment (Fig. 6): every system x scenario x planner solved and simulated.
+    Experiment {
+        file: PathBuf,
+        /// Comma-separated systems; default: the product's own.
+        #[arg(long)]
+        systems: Option<String>,
+        /// Comma-separated scenarios, or `all` (the default).
+        #[arg(long)]
+        scenarios: Option<String>,
+        /// Comma-separated planners.
+        #[arg(long, default_value = "deterministic,qlearning,exact")]
+        planners: String,
+        /// Simulated episodes per cell.
+        #[arg(long, default_value_t = 1000)]
+        episodes: usize,
+        /// Q-learning's training episodes.
+        #[arg(long, default_value_t = 5000)]
+        q_episodes: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Where results.csv, results.md and the plots go; default: experiment-PRODUCT/.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        geometry: GeometryArgs,
+    },
+    /// Assign products to robot systems by success probability and expected time.
+    Assign {
+        products: Vec<PathBuf>,
+        /// Comma-separated systems to choose from.
+        #[arg(long)]
+        systems: String,
+        /// `product weight` per line: the share of each product among arrivals (default equal).
+        #[arg(long)]
+        mix: Option<PathBuf>,
+        /// Whose priors; default: the conditions' declared priors.
+        #[arg(long)]
+        scenario: Option<String>,
+        #[command(flatten)]
+        geometry: GeometryArgs,
+    },
     /// Run a policy (from `solve -o`) against simulated products: time distribution, success.
     Simulate {
         policy: PathBuf,
@@ -251,6 +292,7 @@ impl GeometryArgs {
 
 mod bench_cmd;
 mod bench_plan;
+mod experiment_cmd;
 
 /// Counts heap bytes so that `dsmc bench planners` can report a solve's peak memory.
 #[global_allocator]
@@ -321,6 +363,40 @@ fn main() -> ExitCode {
             },
             output: output.as_deref(),
             json,
+            geometry: geometry.options(),
+        }),
+        Command::Experiment {
+            file,
+            systems,
+            scenarios,
+            planners,
+            episodes,
+            q_episodes,
+            seed,
+            out,
+            geometry,
+        } => experiment_cmd::experiment(experiment_cmd::ExperimentArgs {
+            spec: &file,
+            systems: systems.as_deref(),
+            scenarios: scenarios.as_deref(),
+            planners: Some(&planners),
+            episodes,
+            q_episodes,
+            seed,
+            out: out.as_deref(),
+            geometry: geometry.options(),
+        }),
+        Command::Assign {
+            products,
+            systems,
+            mix,
+            scenario,
+            geometry,
+        } => experiment_cmd::assign(experiment_cmd::AssignArgs {
+            products: &products,
+            systems: &systems,
+            mix: mix.as_deref(),
+            scenario: scenario.as_deref(),
             geometry: geometry.options(),
         }),
         Command::Simulate {

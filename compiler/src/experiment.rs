@@ -1,0 +1,408 @@
+//! The paper's experiment (Fig. 6) on any product: for every system x scenario x planner,
+//! solve, simulate, and tabulate the disassembly-time distribution; and the system
+//! assignment the paper closes with. Input: compiled graphs; output: rows, CSV, markdown,
+//! SVG box plots.
+
+use dsm_runtime::graph::Graph;
+use dsm_runtime::policy::PolicyFile;
+use dsm_runtime::simulate;
+use dsm_runtime::solve::planner::{self, Planner};
+use dsm_runtime::solve::qlearning;
+use plotters::prelude::*;
+use std::time::Instant;
+
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// Scenario names; empty: every scenario of the product.
+    pub scenarios: Vec<String>,
+    pub planners: Vec<String>,
+    pub episodes: usize,
+    pub seed: u64,
+    /// Q-learning's training episodes (the paper's 5,000 by default).
+    pub q_episodes: usize,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            scenarios: vec![],
+            planners: vec!["deterministic".into(), "qlearning".into(), "exact".into()],
+            episodes: 1000,
+            seed: 1,
+            q_episodes: 5000,
+        }
+    }
+}
+
+/// One cell of the experiment: a planner's policy on one system and scenario, simulated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    pub product: String,
+    pub system: String,
+    pub scenario: String,
+    pub planner: String,
+    pub mean_time: f64,
+    pub std_time: f64,
+    pub p50: f64,
+    pub p90: f64,
+    pub success_rate: f64,
+    pub destroyed_value: f64,
+    pub solve_ms: f64,
+    /// The planner's own evaluation (exact for all but pbvi).
+    pub expected_time: f64,
+    pub success_probability: f64,
+    pub total_reward: f64,
+    pub first_action: String,
+    /// Every simulated episode's time, for the plots.
+    pub times: Vec<f64>,
+}
+
+/// Why a cell is missing: the planner refused the model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Skipped {
+    pub system: String,
+    pub scenario: String,
+    pub planner: String,
+    pub reason: String,
+}
+
+pub fn planner_by_name(name: &str, cfg: &Config) -> Option<Box<dyn Planner>> {
+    let q = qlearning::Config {
+        episodes: cfg.q_episodes,
+        seed: cfg.seed,
+        ..Default::default()
+    };
+    planner::by_name(name, q, dsm_runtime::solve::DISCOUNT)
+}
+
+/// Runs the grid on the graphs (one per system).
+pub fn run(graphs: &[Graph], cfg: &Config) -> (Vec<Row>, Vec<Skipped>) {
+    let (mut rows, mut skipped) = (vec![], vec![]);
+    for g in graphs {
+        let scenarios: Vec<String> = if cfg.scenarios.is_empty() {
+            g.scenarios.iter().map(|s| s.name.clone()).collect()
+        } else {
+            cfg.scenarios.clone()
+        };
+        for sc in &scenarios {
+            for name in &cfg.planners {
+                let skip = |reason: String| Skipped {
+                    system: g.system.clone(),
+                    scenario: sc.clone(),
+                    planner: name.clone(),
+                    reason,
+                };
+                let Some(p) = planner_by_name(name, cfg) else {
+                    skipped.push(skip(format!("no planner `{name}`")));
+                    continue;
+                };
+                let t = Instant::now();
+                match planner::solve(p.as_ref(), g, Some(sc)) {
+                    Ok(file) => {
+                        let solve_ms = t.elapsed().as_secs_f64() * 1e3;
+                        rows.push(row(&file, solve_ms, cfg));
+                    }
+                    Err(e) => skipped.push(skip(e.to_string())),
+                }
+            }
+        }
+    }
+    (rows, skipped)
+}
+
+fn row(file: &PolicyFile, solve_ms: f64, cfg: &Config) -> Row {
+    let exec = file.executor();
+    let sim = simulate::Config {
+        episodes: cfg.episodes,
+        seed: cfg.seed,
+        truth: None,
+    };
+    let eps = simulate::episodes(&exec, &sim, 0..cfg.episodes);
+    let s = simulate::summarize(&file.graph, &eps);
+    let first = s
+        .first_actions
+        .iter()
+        .max_by_key(|(_, n)| **n)
+        .map_or(String::new(), |(a, _)| a.clone());
+    Row {
+        product: file.graph.product.clone(),
+        system: file.graph.system.clone(),
+        scenario: file.scenario.clone().unwrap_or_default(),
+        planner: file.planner.clone(),
+        mean_time: s.mean_time,
+        std_time: s.std_time,
+        p50: s.p50,
+        p90: s.p90,
+        success_rate: s.success_rate,
+        destroyed_value: s.destroyed_value,
+        solve_ms,
+        expected_time: file.evaluation.expected_time,
+        success_probability: file.evaluation.success_probability,
+        total_reward: file.evaluation.total_reward,
+        first_action: first,
+        times: eps.iter().map(|e| e.time_s).collect(),
+    }
+}
+
+/// `results.csv`: the documented columns, one row per cell.
+pub fn csv(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "system,scenario,planner,mean_time,std_time,p50,p90,success_rate,destroyed_value,solve_ms\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{:.3},{:.3},{:.3},{:.3},{:.4},{:.3},{:.3}\n",
+            r.system,
+            r.scenario,
+            r.planner,
+            r.mean_time,
+            r.std_time,
+            r.p50,
+            r.p90,
+            r.success_rate,
+            r.destroyed_value,
+            r.solve_ms
+        ));
+    }
+    s
+}
+
+/// The table as markdown (simulated figures, and the planner's exact expectation).
+pub fn markdown(rows: &[Row], skipped: &[Skipped]) -> String {
+    let mut s = String::from(
+        "| system | scenario | planner | mean time (s) | std (s) | p50 | p90 | success | destroyed value (s) | exact E[time] | first action |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} % | {:.1} | {:.1} | {} |\n",
+            r.system,
+            r.scenario,
+            r.planner,
+            r.mean_time,
+            r.std_time,
+            r.p50,
+            r.p90,
+            100.0 * r.success_rate,
+            r.destroyed_value,
+            r.expected_time,
+            r.first_action
+        ));
+    }
+    for k in skipped {
+        s.push_str(&format!(
+            "| {} | {} | {} | - | - | - | - | - | - | - | refused: {} |\n",
+            k.system, k.scenario, k.planner, k.reason
+        ));
+    }
+    s
+}
+
+const COLOURS: [RGBColor; 5] = [
+    RGBColor(198, 40, 40),
+    RGBColor(21, 101, 192),
+    RGBColor(46, 125, 50),
+    RGBColor(239, 108, 0),
+    RGBColor(106, 27, 154),
+];
+
+/// Box plots of time per scenario, planners side by side (the paper's Fig. 6), one system.
+pub fn plot(rows: &[Row], system: &str) -> Result<String, String> {
+    let rows: Vec<&Row> = rows.iter().filter(|r| r.system == system).collect();
+    let mut scenarios: Vec<&str> = vec![];
+    let mut planners: Vec<&str> = vec![];
+    for r in &rows {
+        if !scenarios.contains(&r.scenario.as_str()) {
+            scenarios.push(&r.scenario);
+        }
+        if !planners.contains(&r.planner.as_str()) {
+            planners.push(&r.planner);
+        }
+    }
+    let product = rows.first().map_or("", |r| r.product.as_str());
+    let top = rows
+        .iter()
+        .flat_map(|r| r.times.iter().copied())
+        .fold(1.0f64, f64::max)
+        * 1.08;
+    // Scenario i is centred on x = i; its planners sit side by side around it.
+    let step = 0.8 / planners.len().max(1) as f64;
+    let width = scenarios.len() as f64 - 0.5;
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (960, 480)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let labels = scenarios.clone();
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!("{product} on system {system}: disassembly time by scenario"),
+                ("sans-serif", 18),
+            )
+            .margin(14)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(-0.5..width, 0.0f32..top as f32)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(scenarios.len())
+            .x_label_formatter(&|x| {
+                let i = x.round();
+                if (x - i).abs() < 1e-6 && i >= 0.0 {
+                    labels
+                        .get(i as usize)
+                        .map_or(String::new(), |s| format!("scenario {s}"))
+                } else {
+                    String::new()
+                }
+            })
+            .y_desc("time (s)")
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (pi, p) in planners.iter().enumerate() {
+            let colour = COLOURS[pi % COLOURS.len()];
+            let boxes: Vec<Boxplot<_, _>> = rows
+                .iter()
+                .filter(|r| r.planner == *p && !r.times.is_empty())
+                .filter_map(|r| {
+                    let si = scenarios.iter().position(|s| *s == r.scenario)?;
+                    let x = si as f64 + (pi as f64 - (planners.len() - 1) as f64 / 2.0) * step;
+                    let q = Quartiles::new(&r.times);
+                    Some(
+                        Boxplot::new_vertical(x, &q)
+                            .width(18)
+                            .whisker_width(0.6)
+                            .style(colour),
+                    )
+                })
+                .collect();
+            chart
+                .draw_series(boxes)
+                .map_err(|e| e.to_string())?
+                .label(p.to_string())
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled())
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+/// One product's figures on one system, for the assignment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Capability {
+    pub product: String,
+    pub system: String,
+    pub expected_time: f64,
+    pub success_probability: f64,
+}
+
+/// The chosen system per product and the facility's expected throughput.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Assignment {
+    /// (product, system, reason).
+    pub choice: Vec<(String, String, String)>,
+    /// Successfully disassembled products per hour, with every system working in parallel.
+    pub throughput_per_hour: f64,
+    /// The busiest system's share of the cycle: what limits the facility.
+    pub bottleneck: String,
+}
+
+/// Assigns each product (with its share of the arrivals) to one system so that successful
+/// disassemblies per hour are highest; each system works its queue in parallel with the
+/// others, so the busiest one sets the pace. Exhaustive over assignments (few products).
+pub fn assign(caps: &[Capability], mix: &[(String, f64)]) -> Option<Assignment> {
+    let products: Vec<&str> = mix.iter().map(|(p, _)| p.as_str()).collect();
+    let mut systems: Vec<&str> = caps.iter().map(|c| c.system.as_str()).collect();
+    systems.sort_unstable();
+    systems.dedup();
+    let options: Vec<Vec<&Capability>> = products
+        .iter()
+        .map(|p| caps.iter().filter(|c| c.product == *p).collect())
+        .collect();
+    if options.iter().any(Vec::is_empty) {
+        return None;
+    }
+    let total_weight: f64 = mix.iter().map(|m| m.1).sum();
+    let mut best: Option<(f64, f64, Vec<usize>, String)> = None;
+    let count: usize = options.iter().map(Vec::len).product();
+    for code in 0..count {
+        let mut pick = vec![];
+        let mut c = code;
+        for o in &options {
+            pick.push(c % o.len());
+            c /= o.len();
+        }
+        // Seconds of work per arriving product, per system.
+        let mut load = vec![0.0; systems.len()];
+        let mut good = 0.0;
+        for (i, &k) in pick.iter().enumerate() {
+            let cap = options[i][k];
+            let w = mix[i].1 / total_weight;
+            let s = systems.iter().position(|x| *x == cap.system).unwrap_or(0);
+            load[s] += w * cap.expected_time;
+            good += w * cap.success_probability;
+        }
+        let (bi, busiest) = load
+            .iter()
+            .enumerate()
+            .fold((0, 0.0f64), |b, (i, &l)| if l > b.1 { (i, l) } else { b });
+        let per_hour = if busiest > 0.0 {
+            3600.0 / busiest * good
+        } else {
+            0.0
+        };
+        let time: f64 = load.iter().sum();
+        let better = best.as_ref().is_none_or(|b| {
+            per_hour > b.0 + 1e-9 || ((per_hour - b.0).abs() <= 1e-9 && time < b.1 - 1e-9)
+        });
+        if better {
+            best = Some((per_hour, time, pick, systems[bi].to_string()));
+        }
+    }
+    let (per_hour, _, pick, bottleneck) = best?;
+    let choice = pick
+        .iter()
+        .enumerate()
+        .map(|(i, &k)| {
+            let cap = options[i][k];
+            let others: Vec<String> = options[i]
+                .iter()
+                .filter(|c| c.system != cap.system)
+                .map(|c| {
+                    format!(
+                        "{}: {:.1} s, success {:.1} %",
+                        c.system,
+                        c.expected_time,
+                        100.0 * c.success_probability
+                    )
+                })
+                .collect();
+            let reason = format!(
+                "{}: {:.1} s, success {:.1} %{}",
+                cap.system,
+                cap.expected_time,
+                100.0 * cap.success_probability,
+                if others.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (vs {})", others.join("; "))
+                }
+            );
+            (cap.product.clone(), cap.system.clone(), reason)
+        })
+        .collect();
+    Some(Assignment {
+        choice,
+        throughput_per_hour: per_hour,
+        bottleneck,
+    })
+}
