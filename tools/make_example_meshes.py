@@ -123,7 +123,23 @@ def angle_grinder():
     save("angle_grinder", parts)
 
 
+def lid_family():
+    """One lid held by up to 20 identical screws (the N-screw planner benchmark): a cup, a
+    core inside it (the target), a lid on the cup's rim with 20 holes, screws 1-20."""
+    holes = ring(20, 55.0)
+    housing = cyl(60, 0, 60) - cyl(50, 10, 61)
+    lid = cyl(60, 60, 65)
+    for x, y in holes:
+        housing -= cyl(2, 50, 61, 24, x, y)
+        lid -= cyl(2, 59, 66, 24, x, y)
+    parts = {"housing": housing, "core": cyl(50, 10, 60), "lid": lid}
+    for k, (x, y) in enumerate(holes, 1):
+        parts[f"screw{k}"] = screw(x, y, 50, 65, 2, 3.5, 3)
+    save("lid_family", parts)
+
+
 if __name__ == "__main__":
+    lid_family()
     motor_one_lid()
     motor_two_lids()
     angle_grinder()

@@ -227,6 +227,8 @@ impl Belief {
         let n = g.hidden.len();
         let mut next: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
         let size = 1usize << self.vars.len();
+        // The renamings of the outcomes that carry mass (graphs compiled with symmetry).
+        let mut renamings: Vec<&crate::graph::Relabel> = vec![];
         for (&s, w) in &self.mass {
             let Some(a) = action.find(g, s) else {
                 let gone = action
@@ -257,11 +259,27 @@ impl Belief {
                         }
                     })
                     .collect();
+                if row.iter().any(|&x| x > 0.0) && !renamings.contains(&&o.relabel) {
+                    renamings.push(&o.relabel);
+                }
                 add(&mut next, o.next, size, row.into_iter());
             }
         }
         next.retain(|_, w| w.iter().any(|&x| x > 0.0));
         self.mass = next;
+        self.settle();
+        match renamings.as_slice() {
+            [] => {}
+            [r] if r.is_identity() => {}
+            [r] => self.rename(&r.var_map(n)),
+            _ => {
+                return Err(BeliefError::Unknown(format!(
+                    "`{}` reported `{}` leaves twin parts named two ways; graphs compiled with symmetry need an ideal feedback observer",
+                    action.label(g),
+                    z.name()
+                )));
+            }
+        }
         self.normalize(|| z.name().to_string())
             .map_err(|_| BeliefError::Contradiction {
                 action: action.label(g),
@@ -430,6 +448,62 @@ impl Belief {
             h[v] = k >> b & 1 == 1;
         }
         h
+    }
+
+    /// Variables the belief has settled (all mass on one value) leave the joint table for
+    /// `base` (marginal 0 or 1): tables stay small however many screws were tried.
+    fn settle(&mut self) {
+        let mut b = 0;
+        while b < self.vars.len() {
+            let (mut zero, mut one) = (0.0, 0.0);
+            for w in self.mass.values() {
+                for (k, &x) in w.iter().enumerate() {
+                    if k >> b & 1 == 1 {
+                        one += x;
+                    } else {
+                        zero += x;
+                    }
+                }
+            }
+            if zero > 0.0 && one > 0.0 {
+                b += 1;
+                continue;
+            }
+            let value = one > 0.0;
+            let v = self.vars.remove(b);
+            self.base[v] = if value { 1.0 } else { 0.0 };
+            let low = (1usize << b) - 1;
+            for w in self.mass.values_mut() {
+                *w = (0..w.len() / 2)
+                    .map(|j| w[(j & low) | ((j & !low) << 1) | (usize::from(value) << b)])
+                    .collect();
+            }
+        }
+    }
+
+    /// Renames variables (v is called `map[v]` afterwards): what a symmetric graph's
+    /// outcome asks after twin parts were reordered.
+    pub fn rename(&mut self, map: &[usize]) {
+        self.base = crate::solve::exact::permute_priors(&self.base, map);
+        let renamed: Vec<usize> = self.vars.iter().map(|&v| map[v]).collect();
+        let mut vars = renamed.clone();
+        vars.sort_unstable();
+        let pos: Vec<usize> = renamed
+            .iter()
+            .map(|v| vars.iter().position(|w| w == v).unwrap_or(0))
+            .collect();
+        for w in self.mass.values_mut() {
+            let mut out = vec![0.0; w.len()];
+            for (k, &x) in w.iter().enumerate() {
+                let j = pos
+                    .iter()
+                    .enumerate()
+                    .fold(0usize, |j, (b, &p)| j | ((k >> b & 1) << p));
+                out[j] = x;
+            }
+            *w = out;
+        }
+        self.vars = vars;
     }
 
     /// Tabulates `extra` jointly too (their marginals move into the table).

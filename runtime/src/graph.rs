@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 pub const FORMAT: &str = "dsm-graph";
-pub const VERSION: u32 = 1;
+/// Version 2 adds symmetry (relabelling outcomes); graphs without it are still written as 1.
+pub const VERSION: u32 = 2;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Graph {
@@ -33,6 +34,10 @@ pub struct Graph {
     pub failure: usize,
     pub states: Vec<State>,
     pub actions: Vec<Action>,
+    /// Classes of interchangeable parts (compiled with symmetry): states keep the removed
+    /// members of a class first, and outcomes rename members to keep it so.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub symmetry: Vec<Vec<usize>>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -151,6 +156,53 @@ pub struct Outcome {
     pub next: usize,
     pub reward: f64,
     pub cases: Vec<Case>,
+    /// The renaming of interchangeable parts that follows this outcome (graphs compiled
+    /// with symmetry); the identity otherwise.
+    #[serde(default, skip_serializing_if = "Relabel::is_identity")]
+    pub relabel: Relabel,
+}
+
+/// Part label `from` is called `to` after the outcome (and so are their hidden variables):
+/// how a graph compiled with symmetry keeps one state for all orders of twin parts.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Relabel {
+    pub parts: Vec<[usize; 2]>,
+    pub vars: Vec<[usize; 2]>,
+}
+
+impl Relabel {
+    pub fn is_identity(&self) -> bool {
+        self.parts.is_empty() && self.vars.is_empty()
+    }
+
+    /// Variable v is called `map[v]` afterwards.
+    pub fn var_map(&self, n: usize) -> Vec<usize> {
+        full_map(&self.vars, n)
+    }
+
+    /// Part p is called `map[p]` afterwards.
+    pub fn part_map(&self, n: usize) -> Vec<usize> {
+        full_map(&self.parts, n)
+    }
+}
+
+fn full_map(pairs: &[[usize; 2]], n: usize) -> Vec<usize> {
+    let mut m: Vec<usize> = (0..n).collect();
+    for &[from, to] in pairs {
+        if from < n {
+            m[from] = to;
+        }
+    }
+    m
+}
+
+/// Whether `pairs` is a permutation of indices below n.
+fn is_permutation(pairs: &[[usize; 2]], n: usize) -> bool {
+    let mut from: Vec<usize> = pairs.iter().map(|p| p[0]).collect();
+    let mut to: Vec<usize> = pairs.iter().map(|p| p[1]).collect();
+    from.sort_unstable();
+    to.sort_unstable();
+    from.windows(2).all(|w| w[0] != w[1]) && from == to && from.iter().all(|&x| x < n)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -234,7 +286,7 @@ impl Graph {
             return Err(GraphError::NotAGraph);
         }
         let version = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
-        if version != VERSION {
+        if !(1..=VERSION).contains(&version) {
             return Err(GraphError::Version { found: version });
         }
         let g: Graph = serde_json::from_value(v).map_err(|e| GraphError::Json(e.to_string()))?;
@@ -243,7 +295,9 @@ impl Graph {
     }
 
     pub fn to_json(&self) -> String {
-        let mut s = serde_json::to_string_pretty(self).unwrap_or_default();
+        let mut g = self.clone();
+        g.version = if self.symmetry.is_empty() { 1 } else { VERSION };
+        let mut s = serde_json::to_string_pretty(&g).unwrap_or_default();
         s.push('\n');
         s
     }
@@ -276,6 +330,12 @@ impl Graph {
         for a in &self.actions {
             if a.state >= n || a.outcomes.iter().any(|o| o.next >= n) {
                 return Err(format!("action {} points outside the states", a.id));
+            }
+            if a.outcomes.iter().any(|o| {
+                !is_permutation(&o.relabel.parts, self.parts.len())
+                    || !is_permutation(&o.relabel.vars, self.hidden.len())
+            }) {
+                return Err(format!("action {} renames parts inconsistently", a.id));
             }
             let mut vars: Vec<usize> = a
                 .outcomes
@@ -333,6 +393,14 @@ impl Graph {
             p_success += weight * moved.iter().map(|o| o.probability(&h)).sum::<f64>();
         }
         p_success > delta
+    }
+
+    /// Whether outcomes rename parts (compiled with symmetry): planners that do not follow
+    /// renamings refuse such graphs.
+    pub fn has_relabels(&self) -> bool {
+        self.actions
+            .iter()
+            .any(|a| a.outcomes.iter().any(|o| !o.relabel.is_identity()))
     }
 
     /// Human-readable name of an action: `unscrew screw1 (screwdriver)`.

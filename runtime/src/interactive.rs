@@ -68,7 +68,10 @@ pub fn run(s: &mut Session<'_>, input: &mut impl BufRead, out: &mut impl Write) 
                             m.pull[0], m.pull[1], m.pull[2], m.distance_mm
                         )
                     });
-                (step, format!("step {step}: {}{motion}", action.label(g)))
+                (
+                    step,
+                    format!("step {step}: {}{motion}", s.physical_label(action)),
+                )
             }
         };
         writeln!(out, "{prompt}")?;

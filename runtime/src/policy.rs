@@ -70,6 +70,9 @@ pub struct QRow {
     pub state: usize,
     pub known_vars: Vec<usize>,
     pub feasible: String,
+    /// Settled variables and their values.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fixed: Vec<(usize, bool)>,
     /// (action, Q value, visits).
     pub actions: Vec<(usize, f64, u32)>,
 }
@@ -108,10 +111,11 @@ impl std::fmt::Display for PolicyError {
 }
 
 /// Knowledge from its stored form (`0`/`1` per table entry).
-pub fn knowledge_of(vars: &[usize], feasible: &str) -> Knowledge {
+pub fn knowledge_of(vars: &[usize], feasible: &str, fixed: &[(usize, bool)]) -> Knowledge {
     Knowledge {
         vars: vars.to_vec(),
         feasible: feasible.bytes().map(|b| b == b'1').collect(),
+        fixed: fixed.to_vec(),
     }
 }
 
@@ -203,8 +207,14 @@ impl PolicyFile {
         match &self.rule {
             Rule::Exact { decisions, .. } => {
                 for d in decisions {
+                    let twin = d.twin_priors.iter().map(|p| p.to_bits()).collect();
                     exact.insert(
-                        (d.branch, d.state, knowledge_of(&d.known_vars, &d.feasible)),
+                        (
+                            d.branch,
+                            d.state,
+                            knowledge_of(&d.known_vars, &d.feasible, &d.fixed),
+                            twin,
+                        ),
                         d.action,
                     );
                 }
@@ -212,7 +222,7 @@ impl PolicyFile {
             Rule::Qlearning { rows, .. } => {
                 for r in rows {
                     q.insert(
-                        (r.state, knowledge_of(&r.known_vars, &r.feasible)),
+                        (r.state, knowledge_of(&r.known_vars, &r.feasible, &r.fixed)),
                         r.actions.clone(),
                     );
                 }
@@ -236,6 +246,7 @@ impl PolicyFile {
             },
             flat_keys,
             misses: std::sync::atomic::AtomicUsize::new(0),
+            twins: crate::solve::exact::Twins::of(g),
         }
     }
 }
@@ -251,6 +262,12 @@ pub struct Progress {
     /// The start readings, one per direct-state observer, once taken.
     pub readings: Vec<Option<bool>>,
     pub steps: usize,
+    /// Part label -> physical part: graphs compiled with symmetry rename twin parts as
+    /// they go; the cell is always told the physical part.
+    pub labels: Vec<usize>,
+    /// The priors after the start readings, in the current naming: what the exact
+    /// planner's decisions are keyed by.
+    pub priors: Vec<f64>,
 }
 
 impl Progress {
@@ -260,7 +277,14 @@ impl Progress {
             knowledge: Knowledge::default(),
             readings: vec![None; p.graph.observers.direct.len()],
             steps: 0,
+            labels: (0..p.graph.parts.len()).collect(),
+            priors: p.priors.clone(),
         }
+    }
+
+    /// The physical part an action's part label names now.
+    pub fn physical(&self, label: usize) -> usize {
+        self.labels.get(label).copied().unwrap_or(label)
     }
 
     /// What the ideal start readings established: (variable, value).
@@ -284,7 +308,8 @@ impl Progress {
 /// A policy file ready to answer "what next?".
 pub struct Executor<'p> {
     pub file: &'p PolicyFile,
-    exact: BTreeMap<(usize, usize, Knowledge), Option<usize>>,
+    exact: BTreeMap<(usize, usize, Knowledge, Vec<u64>), Option<usize>>,
+    twins: crate::solve::exact::Twins,
     q: crate::solve::qlearning::QPolicy,
     flat_keys: BTreeMap<String, ActionKey>,
     /// Beliefs the exact rule had no decision for (the baseline decided instead).
@@ -327,11 +352,9 @@ impl Executor<'_> {
                     .map(|r| r.unwrap_or(false))
                     .collect();
                 let branch = branches.iter().position(|b| b.readings == readings);
-                let key = progress
-                    .knowledge
-                    .pruned(&progress.belief.base)
-                    .relevant(g, s);
-                match branch.and_then(|b| self.exact.get(&(b, s, key))) {
+                let key = progress.knowledge.pruned(&progress.priors).relevant(g, s);
+                let twin = self.twins.prior_key(&progress.priors);
+                match branch.and_then(|b| self.exact.get(&(b, s, key, twin))) {
                     Some(a) => *a,
                     // Outside the solved beliefs (a report the model deemed impossible):
                     // fall back on the baseline rather than stop.
@@ -408,10 +431,24 @@ impl Executor<'_> {
                     .iter()
                     .filter(|o| z.likelihood(g, a.kind, o.result) > 0.0)
                     .collect();
-                let mut learnt = kk.clone();
-                for (j, f) in learnt.feasible.iter_mut().enumerate() {
-                    let h = kk.assignment(j, n);
-                    *f = *f && seen.iter().any(|o| o.probability(&h) > 0.0);
+                let mut learnt = kk.restricted(n, |h| seen.iter().any(|o| o.probability(h) > 0.0));
+                // Symmetric graphs: keep tables small (twins come by the dozen) and follow
+                // the renaming of the outcome that happened.
+                if let ([o], false) = (seen.as_slice(), g.symmetry.is_empty()) {
+                    if !o.relabel.is_identity() {
+                        learnt = learnt.permuted(&o.relabel.var_map(n));
+                        let map = o.relabel.part_map(g.parts.len());
+                        let mut labels = progress.labels.clone();
+                        for (l, &to) in map.iter().enumerate() {
+                            labels[to] = progress.labels[l];
+                        }
+                        progress.labels = labels;
+                        progress.priors = crate::solve::exact::permute_priors(
+                            &progress.priors,
+                            &o.relabel.var_map(n),
+                        );
+                    }
+                    learnt = learnt.relevant(g, o.next);
                 }
                 progress.knowledge = learnt;
             }
@@ -430,6 +467,9 @@ impl Executor<'_> {
         progress.belief.read(self.graph(), r, said)?;
         if let Some(x) = progress.readings.get_mut(r) {
             *x = Some(said);
+        }
+        if let Some(d) = self.graph().observers.direct.get(r) {
+            progress.priors[d.variable] = progress.belief.marginal(d.variable);
         }
         Ok(())
     }

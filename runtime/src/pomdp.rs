@@ -137,8 +137,13 @@ fn num(x: f64) -> String {
 #[derive(Debug, PartialEq)]
 pub enum ExportError {
     UnknownScenario(String),
-    TooLarge { hidden: usize, states: usize },
+    TooLarge {
+        hidden: usize,
+        states: usize,
+    },
     Discount(f64),
+    /// Compiled with symmetry: flat states would need the renamings unfolded.
+    Symmetric,
 }
 
 impl std::fmt::Display for ExportError {
@@ -153,11 +158,15 @@ impl std::fmt::Display for ExportError {
                 f,
                 "discount {g} must lie in (0, 1): point-based solvers need gamma < 1"
             ),
+            ExportError::Symmetric => write!(f, "{SYMMETRIC}"),
         }
     }
 }
 
 pub const MAX_FLAT: usize = 500_000;
+
+/// Why a planner or export refuses a graph compiled with symmetry.
+pub const SYMMETRIC: &str = "this graph was compiled with --symmetry (twin parts share states), which only the exact planner and the runtime follow; compile without --symmetry for the deterministic, Q-learning and point-based planners and the flat exports";
 
 /// The flat model's name of an action, the same in every state: `remove-screw1-gripper`.
 pub fn flat_label(g: &Graph, a: &crate::graph::Action) -> String {
@@ -178,6 +187,9 @@ pub fn flat_label(g: &Graph, a: &crate::graph::Action) -> String {
 pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp, ExportError> {
     if !(discount > 0.0 && discount < 1.0) {
         return Err(ExportError::Discount(discount));
+    }
+    if g.has_relabels() {
+        return Err(ExportError::Symmetric);
     }
     let priors = g
         .priors(scenario)

@@ -88,9 +88,9 @@ pub fn request_message(s: &Session<'_>) -> Value {
             json!({
                 "type": "action",
                 "step": step,
-                "label": action.label(g),
+                "label": s.physical_label(action),
                 "kind": action.kind,
-                "part": action.part.map(|p| g.parts[p].name.clone()),
+                "part": action.part.map(|p| g.parts[s.progress.physical(p)].name.clone()),
                 "tool": action.tool.map(|t| g.tools[t].clone()),
                 "time_s": a.map(|a| a.time_s),
                 "motion": a.and_then(|a| a.motion.clone()),

@@ -102,6 +102,8 @@ pub struct Session<'p> {
     journal: Option<File>,
     time_s: f64,
     step_times: Vec<f64>,
+    /// The physical part each step acted on (twin parts are renamed as the run goes).
+    step_parts: Vec<Option<usize>>,
     aborted: bool,
 }
 
@@ -161,6 +163,7 @@ impl<'p> Session<'p> {
             journal,
             time_s: 0.0,
             step_times: vec![],
+            step_parts: vec![],
             aborted: false,
         };
         s.settle()?;
@@ -218,6 +221,7 @@ impl<'p> Session<'p> {
             journal: None,
             time_s: 0.0,
             step_times: vec![],
+            step_parts: vec![],
             aborted: false,
         };
         let mut complete = header_len(&text);
@@ -246,6 +250,15 @@ impl<'p> Session<'p> {
         s.journal = Some(f);
         s.settle()?;
         Ok(s)
+    }
+
+    /// An action's label with the physical part (twin parts are renamed as the run goes).
+    pub fn physical_label(&self, action: ActionKey) -> String {
+        ActionKey {
+            part: action.part.map(|p| self.progress.physical(p)),
+            ..action
+        }
+        .label(self.graph())
     }
 
     pub fn graph(&self) -> &Graph {
@@ -351,6 +364,11 @@ impl<'p> Session<'p> {
         if matches!(event, Event::Abort { .. }) {
             self.aborted = true;
         }
+        let part = match &event {
+            Event::Action { action, .. } => action.part.map(|p| self.progress.physical(p)),
+            _ => None,
+        };
+        self.step_parts.push(part);
         self.progress = progress;
         self.time_s += time;
         self.step_times.push(time);
@@ -423,14 +441,14 @@ impl<'p> Session<'p> {
         let success = state.is_some_and(|s| s.terminal == Some(Terminal::Goal));
         let (mut recovered, mut destroyed) = (vec![], vec![]);
         // Goal and failure states keep no part list: rebuild it from the events.
-        for e in &self.events {
+        for (e, part) in self.events.iter().zip(&self.step_parts) {
             if let Event::Action {
                 action,
                 observation,
                 ..
             } = e
             {
-                let Some(p) = action.part else { continue };
+                let Some(p) = *part else { continue };
                 let name = g.parts[p].name.clone();
                 match (action.kind, observation) {
                     (ActionKind::Destroy, Observation::Destroyed) => destroyed.push(name),
@@ -443,7 +461,8 @@ impl<'p> Session<'p> {
             .events
             .iter()
             .zip(&self.step_times)
-            .map(|(e, &t)| match e {
+            .zip(&self.step_parts)
+            .map(|((e, &t), part)| match e {
                 Event::Reading {
                     step,
                     reading,
@@ -463,7 +482,11 @@ impl<'p> Session<'p> {
                     observation,
                 } => StepReport {
                     step: *step,
-                    what: action.label(g),
+                    what: ActionKey {
+                        part: *part,
+                        ..*action
+                    }
+                    .label(g),
                     observation: observation.name().into(),
                     time_s: t,
                 },

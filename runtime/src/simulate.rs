@@ -156,7 +156,7 @@ fn continue_from(
         steps: vec![],
     };
     let rng = &mut *rng;
-    let truth = truth.to_vec();
+    let mut truth = truth.to_vec();
     let mut discount = 1.0;
     for _ in 0..limit {
         if g.states[state].terminal.is_some() {
@@ -170,6 +170,15 @@ fn continue_from(
                 let o = draw(rng, a, &truth);
                 let t = crate::solve::outcome_time(g, a.kind, a.part, o.result, o.reward);
                 state = o.next;
+                // The truth is about physical parts; the graph renamed its twins.
+                if !o.relabel.is_identity() {
+                    let map = o.relabel.var_map(truth.len());
+                    let mut renamed = truth.clone();
+                    for (v, &to) in map.iter().enumerate() {
+                        renamed[to] = truth[v];
+                    }
+                    truth = renamed;
+                }
                 (o.result, o.reward, t)
             }
             // The belief was wrong about the state (noisy feedback): the attempt finds the

@@ -62,6 +62,35 @@ pub fn fastener_grid(parts: usize) -> Vec<Solid> {
     out
 }
 
+/// The N-screw benchmark family as a `.dsm` spec: one lid held by screws 1..=n of
+/// `examples/meshes/lid_family` (in `meshes`), each stuck with prior q; a cell that can
+/// unscrew the screws or mill the lid off to reach the core.
+pub fn lid_family_spec(n: usize, q: f64, meshes: &std::path::Path) -> String {
+    let mesh = |name: &str| meshes.join(format!("{name}.stl")).display().to_string();
+    let mut s = format!(
+        "product lid_{n} {{\n  targets: [core]\n  system: cell\n}}\n\n\
+         part housing {{\n  mesh: \"{}\"\n  kind: housing\n  value: 300 s\n}}\n\n\
+         part core {{\n  mesh: \"{}\"\n  kind: core\n  value: 600 s\n}}\n\n\
+         part lid {{\n  mesh: \"{}\"\n  kind: lid\n  value: 120 s\n}}\n\n",
+        mesh("housing"),
+        mesh("core"),
+        mesh("lid")
+    );
+    for k in 1..=n {
+        s += &format!(
+            "part screw{k} {{\n  mesh: \"{}\"\n  kind: screw\n  value: 1 s\n}}\n\n\
+             condition screw{k}_stuck {{\n  effect: stuck(screw{k})\n  prior: {q}\n}}\n\n",
+            mesh(&format!("screw{k}"))
+        );
+    }
+    s += "tool gripper {\n  motion: pull\n  separates: [core, lid]\n  pull_distance: 100 mm\n  speed: 50 mm/s\n}\n\n\
+          tool screwdriver {\n  motion: unscrew\n  separates: kind(screw)\n  time: 25 s\n}\n\n\
+          tool mill {\n  motion: mill\n  separates: [lid]\n  feed: 4 mm/s\n}\n\n\
+          observer pose_check {\n  mode: action_feedback\n  detects: stuck\n  p_tp: 1.0\n  p_fp: 0.0\n}\n\n\
+          system cell {\n  tools: [gripper, screwdriver, mill]\n  observers: [pose_check]\n  t_change: 20 s\n  t_place: 8 s\n}\n";
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,6 +2,7 @@
 //! its actions, outcomes, rewards and motion parameters (docs/model.md).
 
 use super::eol::{Eol, MAX_VARS_PER_PART};
+use super::symmetry::Symmetry;
 use crate::geometry::mesh::V3;
 use crate::geometry::psi::{Analysis, Solid};
 use crate::model::{ActionTime, Model, ObserverMode, System};
@@ -14,6 +15,8 @@ pub struct GraphOptions {
     pub max_states: usize,
     /// The reward of giving up; `None`: minus the targets' total value.
     pub failure_penalty: Option<f64>,
+    /// One state for every order of interchangeable parts (docs/model.md, symmetry).
+    pub symmetry: bool,
 }
 
 impl Default for GraphOptions {
@@ -21,6 +24,7 @@ impl Default for GraphOptions {
         GraphOptions {
             max_states: 200_000,
             failure_penalty: None,
+            symmetry: false,
         }
     }
 }
@@ -36,6 +40,9 @@ pub enum BuildError {
         part: String,
         count: usize,
     },
+    /// A candidate class of twins turned out not to be interchangeable (internal: the
+    /// builder retries without it).
+    Asymmetric(usize),
 }
 
 impl std::fmt::Display for BuildError {
@@ -53,12 +60,13 @@ impl std::fmt::Display for BuildError {
                 f,
                 "part `{part}`: {count} hidden variables bear on whether it can move (at most {MAX_VARS_PER_PART}); attach fewer conditions to it and its neighbours"
             ),
+            BuildError::Asymmetric(c) => write!(f, "twin class {c} is not interchangeable"),
         }
     }
 }
 
 /// A node before numbering: removed parts, destroyed parts, tool.
-#[derive(Clone, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
 struct Key {
     removed: Vec<bool>,
     destroyed: Vec<bool>,
@@ -80,6 +88,25 @@ struct Builder<'a> {
     targets: Vec<usize>,
     /// Freedom tables by (part, parts present): states differing only in the tool share them.
     free_memo: BTreeMap<(usize, Vec<bool>), (super::eol::FreeTable, Option<usize>)>,
+    sym: Symmetry,
+}
+
+/// Where an outcome leads, before states are numbered.
+#[derive(Clone, Debug, PartialEq)]
+enum Next {
+    Key(Key),
+    Failure,
+}
+
+/// An action before its outcomes' states are numbered: what verification compares.
+#[derive(Clone, Debug)]
+struct Spec {
+    kind: ActionKind,
+    part: usize,
+    tool: usize,
+    time_s: f64,
+    motion: MotionParams,
+    outcomes: Vec<(ActionResult, Next, f64, Vec<Case>)>,
 }
 
 pub fn build(
@@ -88,6 +115,27 @@ pub fn build(
     analysis: &Analysis,
     solids: &[Solid],
     opts: GraphOptions,
+) -> Result<Graph, BuildError> {
+    let mut sym = if opts.symmetry {
+        Symmetry::candidates(model, system, solids)
+    } else {
+        Symmetry::none()
+    };
+    loop {
+        match build_with(model, system, analysis, solids, opts, sym.clone()) {
+            Err(BuildError::Asymmetric(c)) => sym = sym.without(c, model),
+            other => return other,
+        }
+    }
+}
+
+fn build_with(
+    model: &Model,
+    system: &System,
+    analysis: &Analysis,
+    solids: &[Solid],
+    opts: GraphOptions,
+    sym: Symmetry,
 ) -> Result<Graph, BuildError> {
     let product = model.product.as_ref();
     let targets: Vec<usize> = product
@@ -119,8 +167,9 @@ pub fn build(
         failure: 1,
         targets: targets.clone(),
         free_memo: BTreeMap::new(),
+        sym,
     };
-    let start = b.state(Key {
+    let (start, _) = b.state(Key {
         removed: vec![false; n],
         destroyed: vec![false; n],
         tool: None,
@@ -133,7 +182,7 @@ pub fn build(
         .unwrap_or_else(|| targets.iter().map(|&t| model.parts[t].value_s).sum());
     let mut graph = Graph {
         format: FORMAT.into(),
-        version: VERSION,
+        version: 1,
         product: product.map_or_else(String::new, |p| p.name.clone()),
         system: system.name.clone(),
         sources: vec![],
@@ -181,7 +230,11 @@ pub fn build(
         failure: b.failure,
         states: b.states,
         actions: b.actions,
+        symmetry: vec![],
     };
+    if graph.has_relabels() {
+        graph.symmetry = b.sym.classes.clone();
+    }
     // Giving up costs the targets' value.
     for a in graph
         .actions
@@ -238,19 +291,149 @@ fn table_string(t: &[bool]) -> String {
     t.iter().map(|&b| if b { '1' } else { '0' }).collect()
 }
 
+/// A key with its parts renamed (part p is called `map[p]`).
+fn rename(key: &Key, map: &[usize]) -> Key {
+    let mut removed = vec![false; key.removed.len()];
+    let mut destroyed = vec![false; key.destroyed.len()];
+    for (p, &to) in map.iter().enumerate() {
+        removed[to] = key.removed[p];
+        destroyed[to] = key.destroyed[p];
+    }
+    Key {
+        removed,
+        destroyed,
+        tool: key.tool,
+    }
+}
+
+/// Whether `a` renamed by (parts, vars) is `b`: same actions on the renamed parts, same
+/// times and motions, outcomes to the renamed states with the same probabilities under
+/// every assignment (renamed).
+fn same_actions(
+    a: &[Spec],
+    b: &[Spec],
+    parts: &[usize],
+    vars: &[usize],
+    n_vars: usize,
+    motions: &dyn Fn(&Spec, &Spec) -> bool,
+) -> bool {
+    a.len() == b.len()
+        && a.iter().all(|x| {
+            b.iter().any(|y| {
+                x.kind == y.kind
+                    && parts[x.part] == y.part
+                    && x.tool == y.tool
+                    && (x.time_s - y.time_s).abs() < 1e-9
+                    && motions(x, y)
+                    && x.outcomes.len() == y.outcomes.len()
+                    && x.outcomes.iter().zip(&y.outcomes).all(|(o, p)| {
+                        o.0 == p.0
+                            && (o.2 - p.2).abs() < 1e-9
+                            && match (&o.1, &p.1) {
+                                (Next::Failure, Next::Failure) => true,
+                                (Next::Key(k), Next::Key(l)) => rename(k, parts) == *l,
+                                _ => false,
+                            }
+                            && same_cases(&o.3, &p.3, vars, n_vars)
+                    })
+            })
+        })
+}
+
+/// The probability of `a` at an assignment equals that of `b` at the renamed assignment.
+fn same_cases(a: &[Case], b: &[Case], vars: &[usize], n_vars: usize) -> bool {
+    let mut used: Vec<usize> = a
+        .iter()
+        .flat_map(|c| c.vars.iter().map(|&v| vars[v]))
+        .chain(b.iter().flat_map(|c| c.vars.iter().copied()))
+        .collect();
+    used.sort_unstable();
+    used.dedup();
+    if used.len() > 16 {
+        return false;
+    }
+    let p = |cases: &[Case], h: &[bool]| -> f64 {
+        cases.iter().filter(|c| c.holds(h)).map(|c| c.p).sum()
+    };
+    (0..1usize << used.len()).all(|k| {
+        let mut hb = vec![false; n_vars];
+        for (i, &v) in used.iter().enumerate() {
+            hb[v] = k >> i & 1 == 1;
+        }
+        // a's variable v is b's vars[v].
+        let ha: Vec<bool> = (0..n_vars).map(|v| hb[vars[v]]).collect();
+        (p(a, &ha) - p(b, &hb)).abs() < 1e-12
+    })
+}
+
 impl Builder<'_> {
+    /// The free direction closest to one of part i's cylinder axes (either sense), if any
+    /// lies within 1 degree of it.
+    fn axis_pull(&self, i: usize, present: &[bool]) -> Option<usize> {
+        let a = self.eol.analysis;
+        let free = a.removable(i, present);
+        let axes = &self.solids.get(i)?.axes;
+        free.ones()
+            .filter_map(|k| {
+                let d = a.directions.get(k);
+                let best = axes
+                    .iter()
+                    .map(|x| x.normalize().dot(&d).abs())
+                    .fold(f64::NEG_INFINITY, f64::max);
+                (best > 1.0f64.to_radians().cos()).then_some((k, best))
+            })
+            .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)))
+            .map(|(k, _)| k)
+    }
+
+    /// Numbers an action's outcome states and adds it to state `id`.
+    fn register(&mut self, id: usize, spec: Spec) -> Result<(), BuildError> {
+        let mut outcomes = vec![];
+        for (result, next, reward, cases) in spec.outcomes {
+            let (next, relabel) = match next {
+                Next::Failure => (self.failure, Relabel::default()),
+                Next::Key(k) => self.state(k)?,
+            };
+            outcomes.push(Outcome {
+                result,
+                next,
+                reward,
+                cases,
+                relabel,
+            });
+        }
+        let aid = self.actions.len();
+        self.actions.push(Action {
+            id: aid,
+            state: id,
+            kind: spec.kind,
+            part: Some(spec.part),
+            tool: Some(spec.tool),
+            time_s: spec.time_s,
+            motion: Some(spec.motion),
+            outcomes,
+        });
+        self.states[id].actions.push(aid);
+        Ok(())
+    }
+
     /// The id of a state, creating and queueing it when new.
-    fn state(&mut self, key: Key) -> Result<usize, BuildError> {
+    /// The id of a state (in canonical order of twins) and the renaming that got it there,
+    /// creating and queueing it when new.
+    fn state(&mut self, key: Key) -> Result<(usize, Relabel), BuildError> {
         if self
             .targets
             .iter()
             .all(|&t| key.removed[t] && !key.destroyed[t])
             && !self.targets.is_empty()
         {
-            return Ok(self.goal);
+            return Ok((self.goal, Relabel::default()));
         }
+        let map = self.sym.canonical(&key.removed, &key.destroyed);
+        let relabel = self.sym.relabel(&map, self.model.conditions.len());
+        let key = rename(&key, &map);
         if let Some(&id) = self.keys.get(&key) {
-            return Ok(id);
+            return Ok((id, relabel));
         }
         let id = self.states.len();
         if id >= self.opts.max_states {
@@ -274,7 +457,7 @@ impl Builder<'_> {
         });
         self.keys.insert(key.clone(), id);
         self.queue.push_back(key);
-        Ok(id)
+        Ok((id, relabel))
     }
 
     fn change(&self, key: &Key, tool: usize) -> f64 {
@@ -285,22 +468,89 @@ impl Builder<'_> {
         }
     }
 
-    fn expand(&mut self, key: &Key) -> Result<(), BuildError> {
-        let id = self.keys[key];
+    /// Every action of a state, before numbering its outcomes' states.
+    fn specs(&mut self, key: &Key) -> Result<Vec<Spec>, BuildError> {
         let present: Vec<bool> = key.removed.iter().map(|r| !r).collect();
         let n = present.len();
+        let mut out = vec![];
         for i in (0..n).filter(|&i| present[i]) {
             for t in self.system.tools.clone() {
                 let tool = &self.model.tools[t.index];
                 if !tool.separates_part(i, &self.model.parts[i]) {
                     continue;
                 }
-                if tool.motion.is_destructive() {
-                    self.destroy(id, key, &present, i, t.index)?;
+                let spec = if tool.motion.is_destructive() {
+                    self.destroy(key, &present, i, t.index)
                 } else {
-                    self.remove(id, key, &present, i, t.index)?;
+                    self.remove(key, &present, i, t.index)?
+                };
+                out.extend(spec);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Checks that swapping twins maps this state's actions onto those of the swapped
+    /// state: between neighbours of one status (the state is its own image) and across
+    /// the boundary of two statuses (the image is another order of the same state).
+    fn verify(&mut self, key: &Key, specs: &[Spec]) -> Result<(), BuildError> {
+        let n_vars = self.model.conditions.len();
+        for (c, class) in self.sym.classes.clone().iter().enumerate() {
+            for w in class.windows(2) {
+                let (a, b) = (w[0], w[1]);
+                let mut swap: Vec<usize> = (0..key.removed.len()).collect();
+                swap[a] = b;
+                swap[b] = a;
+                let vars = self.sym.var_map(&swap, n_vars);
+                let image = rename(key, &swap);
+                let other = if image == *key {
+                    specs.to_vec()
+                } else {
+                    self.specs(&image)?
+                };
+                // Pull directions may differ (clearance picks among near-equal ones); the
+                // graph keeps one, so each must be free in the other order too.
+                let a = self.eol.analysis;
+                let here: Vec<bool> = key.removed.iter().map(|r| !r).collect();
+                let there: Vec<bool> = image.removed.iter().map(|r| !r).collect();
+                let pull_free = |part: usize, present: &[bool], m: &MotionParams| {
+                    let d = V3::new(m.pull[0], m.pull[1], m.pull[2]);
+                    let k = (0..a.directions.len())
+                        .max_by(|&x, &y| {
+                            a.directions
+                                .get(x)
+                                .dot(&d)
+                                .total_cmp(&a.directions.get(y).dot(&d))
+                        })
+                        .unwrap_or(0);
+                    a.removable(part, present).get(k)
+                };
+                // A mill may come from another side when the time is the same: any side it
+                // can reach passes only through parts touching the one it cuts.
+                let motions = |x: &Spec, y: &Spec| {
+                    x.motion == y.motion
+                        || x.kind == ActionKind::Destroy
+                        || (x.kind == ActionKind::Remove
+                            && x.motion.distance_mm == y.motion.distance_mm
+                            && pull_free(y.part, &there, &x.motion)
+                            && pull_free(x.part, &here, &y.motion))
+                };
+                if !same_actions(specs, &other, &swap, &vars, n_vars, &motions) {
+                    return Err(BuildError::Asymmetric(c));
                 }
             }
+        }
+        Ok(())
+    }
+
+    fn expand(&mut self, key: &Key) -> Result<(), BuildError> {
+        let id = self.keys[key];
+        let specs = self.specs(key)?;
+        if !self.sym.classes.is_empty() {
+            self.verify(key, &specs)?;
+        }
+        for spec in specs {
+            self.register(id, spec)?;
         }
         let give_up = self.actions.len();
         self.actions.push(Action {
@@ -320,6 +570,7 @@ impl Builder<'_> {
                     table: "1".into(),
                     p: 1.0,
                 }],
+                relabel: Default::default(),
             }],
         });
         self.states[id].actions.push(give_up);
@@ -328,12 +579,11 @@ impl Builder<'_> {
 
     fn remove(
         &mut self,
-        id: usize,
         key: &Key,
         present: &[bool],
         i: usize,
         tool_index: usize,
-    ) -> Result<(), BuildError> {
+    ) -> Result<Option<Spec>, BuildError> {
         let memo_key = (i, present.to_vec());
         let (free, pull) = match self.free_memo.get(&memo_key) {
             Some(f) => f.clone(),
@@ -357,11 +607,18 @@ impl Builder<'_> {
         let missing = self.eol.missing_var(i);
         // preq with delta = 0: an action that can never change the state is left out.
         if (free.never() || tool.p_success == 0.0) && missing.is_none() {
-            return Ok(());
+            return Ok(None);
         }
         // No direction to pull along under any assignment: nothing to attempt.
         let Some(pull) = pull else {
-            return Ok(());
+            return Ok(None);
+        };
+        // A screw comes out along its own axis when that way is free: the motion the
+        // screwdriver makes, and the same for every twin screw.
+        let pull = if tool.motion == crate::model::Motion::Unscrew {
+            self.axis_pull(i, present).unwrap_or(pull)
+        } else {
+            pull
         };
         let d = self.eol.analysis.directions.get(pull);
         let distance = tool.pull_distance_mm.unwrap_or(0.0);
@@ -410,12 +667,12 @@ impl Builder<'_> {
         let mut outcomes = vec![];
         let p = tool.p_success;
         if movable.contains('1') && p > 0.0 {
-            outcomes.push(Outcome {
-                result: ActionResult::Moved,
-                next: self.state(moved_key.clone())?,
-                reward: -(time + change + place),
-                cases: vec![case(movable.clone(), p)],
-            });
+            outcomes.push((
+                ActionResult::Moved,
+                Next::Key(moved_key.clone()),
+                -(time + change + place),
+                vec![case(movable.clone(), p)],
+            ));
         }
         let mut fail = vec![];
         if movable.contains('1') && p < 1.0 {
@@ -425,60 +682,54 @@ impl Builder<'_> {
             fail.push(case(stuck, 1.0));
         }
         if !fail.is_empty() {
-            outcomes.push(Outcome {
-                result: ActionResult::NotMoved,
-                next: self.state(stay_key)?,
-                reward: -(time + change),
-                cases: fail,
-            });
+            outcomes.push((
+                ActionResult::NotMoved,
+                Next::Key(stay_key),
+                -(time + change),
+                fail,
+            ));
         }
         if missing.is_some() {
             let absent = table(&|_, a| a);
             // A missing target is lost: the goal cannot be reached any more.
             let next = if self.targets.contains(&i) {
-                self.failure
+                Next::Failure
             } else {
-                self.state(moved_key)?
+                Next::Key(moved_key)
             };
-            outcomes.push(Outcome {
-                result: ActionResult::Absent,
+            outcomes.push((
+                ActionResult::Absent,
                 next,
-                reward: -(time + change),
-                cases: vec![case(absent, 1.0)],
-            });
+                -(time + change),
+                vec![case(absent, 1.0)],
+            ));
         }
-        let aid = self.actions.len();
-        self.actions.push(Action {
-            id: aid,
-            state: id,
+        Ok(Some(Spec {
             kind: ActionKind::Remove,
-            part: Some(i),
-            tool: Some(tool_index),
+            part: i,
+            tool: tool_index,
             time_s: time,
-            motion: Some(MotionParams {
+            motion: MotionParams {
                 pull: round3(d),
                 distance_mm: distance,
                 approach: round3(-d),
-            }),
+            },
             outcomes,
-        });
-        self.states[id].actions.push(aid);
-        Ok(())
+        }))
     }
 
     fn destroy(
         &mut self,
-        id: usize,
         key: &Key,
         present: &[bool],
         i: usize,
         tool_index: usize,
-    ) -> Result<(), BuildError> {
+    ) -> Option<Spec> {
         let product = self.model.product.as_ref();
         let protected =
             product.is_some_and(|p| p.targets.iter().chain(&p.keep).any(|r| r.index == i));
         if protected {
-            return Ok(());
+            return None;
         }
         let a = self.eol.analysis;
         // Cutting a part out is worth considering only when it frees a part that is stuck
@@ -490,11 +741,20 @@ impl Builder<'_> {
             .filter(|&j| !a.removable(j, present).any() && a.removable(j, &without).any())
             .collect();
         if freed.is_empty() {
-            return Ok(());
+            return None;
         }
         // The mill must reach the part: along some axis, only parts touching it are in the way.
         let touching = |j: usize| a.contacts.contains(&(i.min(j), i.max(j)));
-        // Of those axes, the one with the fewest parts in the way (milling through them too).
+        // Of those, along the part's own axis first (a lid is faced from above or below: the
+        // same whichever twin screws remain), then a principal axis, then the fewest parts
+        // in the way (milling through them too).
+        let own_axes = self.solids.get(i).map_or(&[][..], |s| s.axes.as_slice());
+        let on_axis = |k: usize| {
+            let d = a.directions.get(k);
+            !own_axes
+                .iter()
+                .any(|x| x.normalize().dot(&d).abs() > 1.0f64.to_radians().cos())
+        };
         let approach = (0..a.directions.len())
             .filter_map(|k| {
                 let blockers: Vec<usize> = a
@@ -502,16 +762,16 @@ impl Builder<'_> {
                     .into_iter()
                     .filter(|&j| present[j])
                     .collect();
-                blockers
-                    .iter()
-                    .all(|&j| touching(j))
-                    .then_some((blockers.len(), k))
+                blockers.iter().all(|&j| touching(j)).then_some((
+                    on_axis(k),
+                    a.directions.origins[k] as u8,
+                    blockers.len(),
+                    k,
+                ))
             })
             .min()
-            .map(|(_, k)| k);
-        let Some(k) = approach else {
-            return Ok(());
-        };
+            .map(|(_, _, _, k)| k);
+        let k = approach?;
         let tool = &self.model.tools[tool_index];
         let d = a.directions.get(k);
         let time = match tool.time {
@@ -525,41 +785,36 @@ impl Builder<'_> {
         removed[i] = true;
         let mut destroyed = key.destroyed.clone();
         destroyed[i] = true;
-        let next = self.state(Key {
+        let next = Next::Key(Key {
             removed,
             destroyed,
             tool: Some(tool_index),
-        })?;
+        });
         let reward = -(time
             + self.change(key, tool_index)
             + self.system.t_place_s
             + self.model.parts[i].value_s);
-        let aid = self.actions.len();
-        self.actions.push(Action {
-            id: aid,
-            state: id,
+        Some(Spec {
             kind: ActionKind::Destroy,
-            part: Some(i),
-            tool: Some(tool_index),
+            part: i,
+            tool: tool_index,
             time_s: time,
-            motion: Some(MotionParams {
+            motion: MotionParams {
                 pull: round3(d),
                 distance_mm: 0.0,
                 approach: round3(-d),
-            }),
-            outcomes: vec![Outcome {
-                result: ActionResult::Destroyed,
+            },
+            outcomes: vec![(
+                ActionResult::Destroyed,
                 next,
                 reward,
-                cases: vec![Case {
+                vec![Case {
                     vars: vec![],
                     table: "1".into(),
                     p: 1.0,
                 }],
-            }],
-        });
-        self.states[id].actions.push(aid);
-        Ok(())
+            )],
+        })
     }
 }
 

@@ -216,23 +216,40 @@ impl<'a> Eol<'a> {
             .collect();
         vars.sort_unstable();
         vars.dedup();
+        let mut active = vec![false; self.rules.len()];
+        let free_under = |active: &[bool]| {
+            let mut free = full.clone();
+            for &j in &others {
+                let absent = self.missing_var(j).is_some_and(|v| active[v]);
+                if !absent {
+                    free.and(&self.relation(i, j, active));
+                }
+            }
+            free.any()
+        };
+        // Conditions that only ever hold parts tighter (stuck) cannot free a part that the
+        // nominal geometry blocks: then none of them matters, however many there are.
+        let only_blocking = vars.iter().all(|&v| {
+            self.rules
+                .iter()
+                .filter(|r| r.var == v)
+                .all(|r| !r.missing && matches!(r.op, Op::Block))
+        });
+        if only_blocking && !free_under(&active) {
+            return Ok(FreeTable {
+                vars: vec![],
+                table: vec![false],
+            });
+        }
         if vars.len() > MAX_VARS_PER_PART {
             return Err(vars.len());
         }
-        let mut active = vec![false; self.rules.len()];
         let table = (0..1usize << vars.len())
             .map(|k| {
                 for (b, &v) in vars.iter().enumerate() {
                     active[v] = k >> b & 1 == 1;
                 }
-                let mut free = full.clone();
-                for &j in &others {
-                    let absent = self.missing_var(j).is_some_and(|v| active[v]);
-                    if !absent {
-                        free.and(&self.relation(i, j, &active));
-                    }
-                }
-                free.any()
+                free_under(&active)
             })
             .collect();
         Ok(FreeTable { vars, table })

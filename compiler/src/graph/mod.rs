@@ -3,6 +3,7 @@
 
 pub mod build;
 pub mod eol;
+pub mod symmetry;
 
 use crate::error::CheckError;
 use crate::geometry::psi;

@@ -108,10 +108,7 @@ fn play(g: &Graph, state: usize, k: &Knowledge, truth: &[bool], depth: usize) ->
             continue;
         }
         // What the observation teaches: the assignments under which this outcome can happen.
-        let mut learnt = kk.clone();
-        for (j, f) in learnt.feasible.iter_mut().enumerate() {
-            *f = *f && o.probability(&kk.assignment(j, n)) > 0.0;
-        }
+        let learnt = kk.restricted(n, |h| o.probability(h) > 0.0);
         let next = play(g, o.next, &learnt, truth, depth + 1);
         stats.add(
             p,
@@ -125,6 +122,9 @@ fn play(g: &Graph, state: usize, k: &Knowledge, truth: &[bool], depth: usize) ->
 
 pub fn solve(g: &Graph, priors: &[f64]) -> Result<DeterministicPolicy, SolveError> {
     let n = g.hidden.len();
+    if g.has_relabels() {
+        return Err(SolveError::Symmetric);
+    }
     if n > MAX_HIDDEN {
         return Err(SolveError::TooManyVariables(n));
     }

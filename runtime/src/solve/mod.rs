@@ -84,6 +84,8 @@ pub enum SolveError {
     TooManyVariables(usize),
     /// The flat model could not be built or solved.
     Flat(String),
+    /// The planner does not follow the renamings of a graph compiled with symmetry.
+    Symmetric,
 }
 
 impl fmt::Display for SolveError {
@@ -98,6 +100,7 @@ impl fmt::Display for SolveError {
                 write!(f, "{n} hidden variables are too many to enumerate")
             }
             SolveError::Flat(e) => write!(f, "{e}"),
+            SolveError::Symmetric => write!(f, "{}", crate::pomdp::SYMMETRIC),
         }
     }
 }

@@ -143,6 +143,7 @@ impl Planner for QLearning {
                     state: *state,
                     known_vars: k.vars.clone(),
                     feasible: feasible_string(k),
+                    fixed: k.fixed.clone(),
                     actions: row.clone(),
                 })
                 .collect();

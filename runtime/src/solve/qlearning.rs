@@ -97,18 +97,17 @@ fn learn(
     o: &crate::graph::Outcome,
 ) -> Knowledge {
     let n = g.hidden.len();
-    let mut kk = k
-        .extended(&Knowledge::action_vars(a))
-        .unwrap_or_else(|| k.clone());
-    let vars = kk.clone();
-    for (j, f) in kk.feasible.iter_mut().enumerate() {
-        *f = *f && o.probability(&vars.assignment(j, n)) > 0.0;
-    }
-    kk.relevant(g, o.next)
+    k.extended(&Knowledge::action_vars(a))
+        .unwrap_or_else(|| k.clone())
+        .restricted(n, |h| o.probability(h) > 0.0)
+        .relevant(g, o.next)
 }
 
 pub fn solve(g: &Graph, priors: &[f64], cfg: Config) -> Result<QPolicy, SolveError> {
     let n = g.hidden.len();
+    if g.has_relabels() {
+        return Err(SolveError::Symmetric);
+    }
     if n > super::deterministic::MAX_HIDDEN {
         return Err(SolveError::TooManyVariables(n));
     }

@@ -49,12 +49,14 @@ pub fn cap_graph() -> dsm_runtime::graph::Graph {
                 next: 0,
                 reward: moved_r,
                 cases: vec![case("10")],
+                relabel: Default::default(),
             },
             Outcome {
                 result: ActionResult::NotMoved,
                 next: 3,
                 reward: failed_r,
                 cases: vec![case("01")],
+                relabel: Default::default(),
             },
         ],
     };
@@ -71,6 +73,7 @@ pub fn cap_graph() -> dsm_runtime::graph::Graph {
             next: 1,
             reward: -100.0,
             cases: vec![always()],
+            relabel: Default::default(),
         }],
     };
     Graph {
@@ -118,5 +121,6 @@ pub fn cap_graph() -> dsm_runtime::graph::Graph {
             remove(2, 3, -7.0, -2.0),
             give_up(3, 3),
         ],
+        symmetry: vec![],
     }
 }

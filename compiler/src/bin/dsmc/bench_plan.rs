@@ -196,3 +196,107 @@ pub fn planners(specs: &[PathBuf]) -> ExitCode {
     }
     ExitCode::SUCCESS
 }
+
+/// The N-screw family: exact on the symmetric graph, exact on the plain graph and PBVI on
+/// its flat export while they stay tractable.
+pub fn symmetry(meshes: &std::path::Path, ns: &[usize], q: f64) -> ExitCode {
+    use dsm_compiler::geometry::synthetic::lid_family_spec;
+    use dsm_compiler::graph::build::GraphOptions;
+    let dir = std::env::temp_dir().join(format!("dsm-lid-family-{}", std::process::id()));
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        eprintln!("error: cannot create {}: {e}", dir.display());
+        return ExitCode::from(1);
+    }
+    let meshes = match std::fs::canonicalize(meshes) {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!(
+                "error: {}: {e} (the meshes of examples/meshes/lid_family)",
+                meshes.display()
+            );
+            return ExitCode::from(1);
+        }
+    };
+    println!(
+        "## N-screw family: one lid, N screws each stuck with prior {q}, unscrew or mill (exact solves, release, 2 cores)\n"
+    );
+    println!(
+        "| N | graph states (symmetric / plain) | exact, symmetric (ms) | exact, plain (ms) | PBVI on the flat export (ms) | expected time (s) | first action |\n|---|---|---|---|---|---|---|"
+    );
+    for &n in ns {
+        let spec = dir.join(format!("lid_{n}.dsm"));
+        if let Err(e) = std::fs::write(&spec, lid_family_spec(n, q, &meshes)) {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+        let compile = |symmetry: bool, max_states: usize| {
+            crate::graph_cmd::graph_with(
+                &spec,
+                Options::default(),
+                GraphOptions {
+                    symmetry,
+                    max_states,
+                    ..GraphOptions::default()
+                },
+            )
+        };
+        let Ok(sym) = compile(true, 200_000) else {
+            return ExitCode::from(1);
+        };
+        let (s, sym_ms, _) = measured(|| planner::solve(&planner::Exact, &sym, None));
+        let Ok(s) = s else {
+            eprintln!("error: the exact planner failed on N = {n}");
+            return ExitCode::from(1);
+        };
+        let plain = if n <= 12 {
+            compile(false, 200_000).ok()
+        } else {
+            None
+        };
+        let plain_cell = plain
+            .as_ref()
+            .map_or(("-".to_string(), "-".to_string()), |g| {
+                let (p, ms, _) = measured(|| planner::solve(&planner::Exact, g, None));
+                let agrees = p.as_ref().is_ok_and(|p| {
+                    (p.evaluation.total_reward - s.evaluation.total_reward).abs() < 1e-6
+                });
+                (
+                    g.states.len().to_string(),
+                    format!("{ms:.1}{}", if agrees { "" } else { " (differs!)" }),
+                )
+            });
+        let pbvi = plain
+            .as_ref()
+            .filter(|_| n <= 4)
+            .map_or("-".to_string(), |g| {
+                let (p, ms, _) = measured(|| {
+                    planner::solve(
+                        &planner::Pbvi {
+                            gamma: 0.99,
+                            config: Default::default(),
+                        },
+                        g,
+                        None,
+                    )
+                });
+                match p {
+                    Ok(_) => format!("{ms:.0}"),
+                    Err(e) => format!("refused: {e}"),
+                }
+            });
+        let first = dsm_runtime::policy::Progress::new(&s);
+        let first = s
+            .executor()
+            .act(&first)
+            .map_or(String::new(), |k| k.label(&s.graph));
+        println!(
+            "| {n} | {} / {} | {sym_ms:.1} | {} | {pbvi} | {:.1} | {first} |",
+            sym.states.len(),
+            plain_cell.0,
+            plain_cell.1,
+            s.evaluation.expected_time
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    ExitCode::SUCCESS
+}

@@ -197,6 +197,24 @@ pub(crate) fn graph_of(
     system: Option<&str>,
     geometry: Options,
 ) -> Result<Graph, ExitCode> {
+    graph_opts(input, system, geometry, GraphOptions::default())
+}
+
+/// A spec's graph on its own system with these graph options.
+pub(crate) fn graph_with(
+    input: &Path,
+    geometry: Options,
+    opts: GraphOptions,
+) -> Result<Graph, ExitCode> {
+    graph_opts(input, None, geometry, opts)
+}
+
+fn graph_opts(
+    input: &Path,
+    system: Option<&str>,
+    geometry: Options,
+    opts: GraphOptions,
+) -> Result<Graph, ExitCode> {
     if input.extension().is_some_and(|e| e == "json") {
         return load_graph(input).map_err(|e| {
             eprintln!("error: {e}");
@@ -215,7 +233,7 @@ pub(crate) fn graph_of(
         &checked.db,
         &FsProvider,
         system,
-        (geometry, GraphOptions::default()),
+        (geometry, opts),
         cache_dir.as_deref(),
     ) {
         Ok((g, _, _)) => Ok(g),

@@ -74,6 +74,10 @@ enum Command {
         /// The reward of giving up; default: minus the targets' total value.
         #[arg(long)]
         failure_penalty: Option<f64>,
+        /// One state for every order of interchangeable parts (only the exact planner and
+        /// the runtime follow such graphs).
+        #[arg(long)]
+        symmetry: bool,
         #[command(flatten)]
         geometry: GeometryArgs,
         /// Print the summary as JSON.
@@ -273,6 +277,8 @@ enum BenchStage {
     Planners,
     /// Runtime: per-step decision + belief update latency, simulated episodes per second.
     Runtime,
+    /// The N-screw family (examples/meshes/lid_family): the exact planner with symmetry.
+    Symmetry,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -319,6 +325,7 @@ fn main() -> ExitCode {
             output,
             max_states,
             failure_penalty,
+            symmetry,
             geometry,
             json,
             no_cache,
@@ -330,6 +337,7 @@ fn main() -> ExitCode {
             graph: dsm_compiler::graph::build::GraphOptions {
                 max_states,
                 failure_penalty: failure_penalty.map(f64::abs),
+                symmetry,
             },
             json,
             cache: !no_cache,
@@ -459,6 +467,13 @@ fn main() -> ExitCode {
             }
             BenchStage::Planners => bench_plan::planners(&specs),
             BenchStage::Runtime => bench_plan::runtime(&specs),
+            BenchStage::Symmetry => bench_plan::symmetry(
+                specs
+                    .first()
+                    .map_or(Path::new("examples/meshes/lid_family"), PathBuf::as_path),
+                &[1, 2, 4, 8, 12, 16, 20],
+                0.2,
+            ),
         },
         Command::Analyze {
             meshes,
