@@ -1,0 +1,182 @@
+#!/usr/bin/env python3
+"""Solve a Cassandra .pomdp file (as `dsmc export --format pomdp` writes it) with pomdp_py's
+POUCT at its start belief: an independent, established solver for cross-checks.
+
+    python3 tests/reference/pomdp_py_pouct.py MODEL.pomdp [--sims 20000] [--depth 25]
+
+Prints one JSON object: the best first action and POUCT's value estimate of it. Exits 3
+(with a message) when pomdp_py is not installed, so that callers can skip.
+"""
+
+import argparse
+import json
+import random
+import sys
+
+try:
+    import pomdp_py
+except ImportError:
+    print("pomdp_py is not installed (pip install pomdp-py)", file=sys.stderr)
+    sys.exit(3)
+
+
+def parse(path):
+    """The subset of the format dsm writes: explicit T, O (rows) and R (per next state)."""
+    m = {"T": {}, "O": {}, "R": {}}
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.split("#")[0].strip()
+            if not line:
+                continue
+            key, _, rest = line.partition(":")
+            rest = rest.strip()
+            if key in ("states", "actions", "observations"):
+                m[key] = rest.split()
+            elif key == "discount":
+                m["discount"] = float(rest)
+            elif key == "start":
+                m["start"] = [float(x) for x in rest.split()]
+            elif key == "T":
+                a, s, tail = [x.strip() for x in rest.split(":")]
+                s2, p = tail.split()
+                m["T"].setdefault((s, a), []).append((s2, float(p)))
+            elif key == "O":
+                a, tail = [x.strip() for x in rest.split(":", 1)]
+                s2, *ps = tail.split()
+                m["O"][(a, s2)] = [float(p) for p in ps]
+            elif key == "R":
+                parts = [x.strip() for x in rest.split(":")]
+                a, s, s2 = parts[0], parts[1], parts[2]
+                r = float(parts[3].split()[-1])
+                m["R"][(a, s, s2)] = r
+    return m
+
+
+class State(pomdp_py.State):
+    def __init__(self, name):
+        self.name = name
+
+    def __hash__(self):
+        return hash(self.name)
+
+    def __eq__(self, other):
+        return isinstance(other, State) and self.name == other.name
+
+
+class Action(pomdp_py.Action):
+    def __init__(self, name):
+        self.name = name
+
+    def __hash__(self):
+        return hash(self.name)
+
+    def __eq__(self, other):
+        return isinstance(other, Action) and self.name == other.name
+
+
+class Obs(pomdp_py.Observation):
+    def __init__(self, name):
+        self.name = name
+
+    def __hash__(self):
+        return hash(self.name)
+
+    def __eq__(self, other):
+        return isinstance(other, Obs) and self.name == other.name
+
+
+def draw(pairs):
+    x = random.random()
+    for item, p in pairs:
+        if x < p:
+            return item
+        x -= p
+    return pairs[-1][0]
+
+
+class T(pomdp_py.TransitionModel):
+    def __init__(self, m):
+        self.m = m
+
+    def sample(self, state, action):
+        return State(draw(self.m["T"][(state.name, action.name)]))
+
+    def probability(self, next_state, state, action):
+        return dict(self.m["T"][(state.name, action.name)]).get(next_state.name, 0.0)
+
+
+class O(pomdp_py.ObservationModel):
+    def __init__(self, m):
+        self.m = m
+
+    def sample(self, next_state, action):
+        row = self.m["O"][(action.name, next_state.name)]
+        return Obs(draw(list(zip(self.m["observations"], row))))
+
+    def probability(self, observation, next_state, action):
+        row = self.m["O"][(action.name, next_state.name)]
+        return row[self.m["observations"].index(observation.name)]
+
+
+class R(pomdp_py.RewardModel):
+    def __init__(self, m):
+        self.m = m
+
+    def sample(self, state, action, next_state):
+        return self.m["R"].get((action.name, state.name, next_state.name), 0.0)
+
+
+class Policy(pomdp_py.RolloutPolicy):
+    """Random rollouts over the actions that are not the export's invalid self-loops."""
+
+    def __init__(self, m):
+        self.m = m
+        self.actions = [Action(a) for a in m["actions"]]
+        worst = min(m["R"].values(), default=0.0)
+        self.invalid = {(a, s) for (a, s, s2), r in m["R"].items() if s == s2 and r <= worst}
+
+    def get_all_actions(self, state=None, history=None):
+        if state is None:
+            return self.actions
+        ok = [a for a in self.actions if (a.name, state.name) not in self.invalid]
+        return ok or self.actions
+
+    def rollout(self, state, history=None):
+        return random.choice(self.get_all_actions(state))
+
+    def sample(self, state):
+        return self.rollout(state)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("model")
+    ap.add_argument("--sims", type=int, default=20000)
+    ap.add_argument("--depth", type=int, default=25)
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    random.seed(args.seed)
+    m = parse(args.model)
+    belief = pomdp_py.Histogram(
+        {State(s): p for s, p in zip(m["states"], m["start"]) if p > 0}
+    )
+    policy = Policy(m)
+    agent = pomdp_py.Agent(belief, policy, T(m), O(m), R(m))
+    # UCB's exploration constant on the scale of the rewards (the export's invalid-action
+    # penalty aside), or random rollouts make every real plan look worse than giving up.
+    worst = min(m["R"].values(), default=0.0)
+    scale = max((abs(r) for r in m["R"].values() if r > worst), default=1.0)
+    planner = pomdp_py.POUCT(
+        max_depth=args.depth,
+        num_sims=args.sims,
+        discount_factor=m["discount"],
+        exploration_const=scale,
+        rollout_policy=policy,
+    )
+    action = planner.plan(agent)
+    value = agent.tree[action].value
+    print(json.dumps({"action": action.name, "value": value, "sims": args.sims}))
+
+
+if __name__ == "__main__":
+    main()
