@@ -94,23 +94,7 @@ fn executing_under_every_truth_reproduces_each_planners_evaluation_exactly() {
         ] {
             let file = planner::solve(p, &g, Some(scenario)).expect("solves");
             let exec = file.executor();
-            let n = g.hidden.len();
-            let (mut time, mut success, mut reward) = (0.0, 0.0, 0.0);
-            for h in 0..1usize << n {
-                let t: Vec<bool> = (0..n).map(|v| h >> v & 1 == 1).collect();
-                let w: f64 = t
-                    .iter()
-                    .zip(&file.priors)
-                    .map(|(&x, &q)| if x { q } else { 1.0 - q })
-                    .product();
-                if w == 0.0 {
-                    continue;
-                }
-                let ep = simulate::episode(&exec, 1, 0, Some(&t));
-                time += w * ep.time_s;
-                reward += w * ep.reward;
-                success += w * f64::from(u8::from(ep.success));
-            }
+            let (time, reward, success) = common::played_expectation(&exec, &file.priors);
             let e = file.evaluation;
             let what = format!("{product} {} {scenario}", p.name());
             let misses = exec.misses.load(std::sync::atomic::Ordering::Relaxed);
@@ -256,25 +240,51 @@ fn a_killed_run_resumes_from_its_journal_without_losing_a_step() {
     let belief = until(&mut stdout, "belief");
     assert_eq!(belief["variables"][0]["name"], "screw1_stuck");
     assert_eq!(belief["variables"][0]["probability"], 1.0);
-    let mut msg = resumed;
-    let done = loop {
+    let done = finish(resumed, &mut stdout, &mut stdin);
+    assert_eq!(done["success"], true);
+    assert_eq!(done["steps"][0]["what"], "remove screw1 (screwdriver)");
+    assert!(again.wait().expect("exits").success());
+}
+
+/// Answers every action from `first` on as a cell where everything comes off (milled
+/// parts destroyed) until the run is done; returns the `done` message.
+fn finish(first: serde_json::Value, r: &mut impl BufRead, w: &mut impl Write) -> serde_json::Value {
+    let mut msg = first;
+    loop {
         let result = if msg["kind"] == "destroy" {
             "destroyed"
         } else {
             "moved"
         };
-        answer(&mut stdin, &msg["step"], result);
+        answer(w, &msg["step"], result);
         let mut line = String::new();
-        stdout.read_line(&mut line).expect("reads");
+        r.read_line(&mut line).expect("reads");
         let v: serde_json::Value = serde_json::from_str(&line).expect("JSON");
         if v["type"] == "done" {
-            break v;
+            return v;
         }
         msg = v;
-    };
-    assert_eq!(done["success"], true);
-    assert_eq!(done["steps"][0]["what"], "remove screw1 (screwdriver)");
-    assert!(again.wait().expect("exits").success());
+    }
+}
+
+/// `dsmc run --listen` on a free loopback port, and the address it announced.
+fn listening(policy: &Path) -> (std::process::Child, String) {
+    let mut server = dsmc()
+        .args(["run", "--listen", "127.0.0.1:0"])
+        .arg(policy)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    let mut err = BufReader::new(server.stderr.take().expect("stderr"));
+    let mut line = String::new();
+    err.read_line(&mut line).expect("reads");
+    let addr = line
+        .trim()
+        .strip_prefix("listening on ")
+        .unwrap_or_else(|| panic!("announces its address: {line}"))
+        .to_string();
+    (server, addr)
 }
 
 fn python() -> Option<&'static str> {
@@ -293,21 +303,7 @@ fn the_python_client_drives_a_run_over_tcp() {
         return;
     };
     let policy = policy_file("tcp.policy.json", "motor_one_lid", "B", "II");
-    let mut server = dsmc()
-        .args(["run", "--listen", "127.0.0.1:0"])
-        .arg(&policy)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("starts");
-    let mut err = BufReader::new(server.stderr.take().expect("stderr"));
-    let mut line = String::new();
-    err.read_line(&mut line).expect("reads");
-    let addr = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap_or_else(|| panic!("announces its address: {line}"))
-        .to_string();
+    let (mut server, addr) = listening(&policy);
     let client = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/cell_client.py");
     let out = Command::new(py)
         .arg(client)
@@ -342,17 +338,7 @@ fn listen_refuses_a_network_address_unless_allowed() {
 fn the_tcp_listener_answers_bad_messages_and_serves_a_reconnecting_controller() {
     use std::net::TcpStream;
     let policy = policy_file("tcp2.policy.json", "motor_one_lid", "B", "II");
-    let mut server = dsmc()
-        .args(["run", "--listen", "127.0.0.1:0"])
-        .arg(&policy)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("starts");
-    let mut err = BufReader::new(server.stderr.take().expect("stderr"));
-    let mut line = String::new();
-    err.read_line(&mut line).expect("reads");
-    let addr = line.trim().trim_start_matches("listening on ").to_string();
+    let (mut server, addr) = listening(&policy);
     let connect = || {
         let s = TcpStream::connect(&addr).expect("connects");
         (BufReader::new(s.try_clone().expect("clone")), s)
@@ -376,23 +362,8 @@ fn the_tcp_listener_answers_bad_messages_and_serves_a_reconnecting_controller() 
     let (mut r, mut w) = connect();
     let again = until(&mut r, "action");
     assert_eq!(again["step"], second["step"]);
-    let mut msg = again;
-    loop {
-        let result = if msg["kind"] == "destroy" {
-            "destroyed"
-        } else {
-            "moved"
-        };
-        answer(&mut w, &msg["step"], result);
-        let mut l = String::new();
-        r.read_line(&mut l).expect("reads");
-        let v: serde_json::Value = serde_json::from_str(&l).expect("JSON");
-        if v["type"] == "done" {
-            assert_eq!(v["success"], true);
-            break;
-        }
-        msg = v;
-    }
+    let done = finish(again, &mut r, &mut w);
+    assert_eq!(done["success"], true);
     assert!(server.wait().expect("exits").success());
 }
 

@@ -8,13 +8,24 @@ use dsm_compiler::graph::build::GraphOptions;
 use dsm_runtime::belief::Observation;
 use dsm_runtime::graph::Graph;
 use dsm_runtime::session::{Request, Session};
-use dsm_runtime::simulate;
 use dsm_runtime::solve::planner::{self, Exact};
 
 fn symmetric() -> GraphOptions {
     GraphOptions {
         symmetry: true,
         ..GraphOptions::default()
+    }
+}
+
+/// Declared priors that send the two-lid motor's policy to the small lid and make it take
+/// the last twin (screw 5, the doubtful one there) first, so that renamings happen.
+fn doubt_the_last_twin(g: &mut Graph) {
+    for h in &mut g.hidden {
+        h.prior = match h.name.as_str() {
+            "screw1_stuck" | "screw2_stuck" => 0.6,
+            "screw5_stuck" => 0.4,
+            _ => 0.05,
+        };
     }
 }
 
@@ -64,31 +75,11 @@ fn symmetric_policies_execute_exactly_what_was_evaluated() {
     let (_, mut sym) = pair("motor_two_lids", "A");
     // Declared priors that make the policy take the last twin first, so that renamings
     // happen on the way (scenarios II and IV take twins in order).
-    for h in &mut sym.hidden {
-        h.prior = match h.name.as_str() {
-            "screw1_stuck" | "screw2_stuck" => 0.6,
-            "screw5_stuck" => 0.4,
-            _ => 0.05,
-        };
-    }
+    doubt_the_last_twin(&mut sym);
     for scenario in [Some("II"), Some("IV"), None] {
         let file = planner::solve(&Exact, &sym, scenario).expect("solves");
         let exec = file.executor();
-        let n = sym.hidden.len();
-        let (mut time, mut success) = (0.0, 0.0);
-        for h in 0..1usize << n {
-            let t: Vec<bool> = (0..n).map(|v| h >> v & 1 == 1).collect();
-            let w: f64 = t
-                .iter()
-                .zip(&file.priors)
-                .map(|(&x, &q)| if x { q } else { 1.0 - q })
-                .product();
-            if w > 0.0 {
-                let ep = simulate::episode(&exec, 1, 0, Some(&t));
-                time += w * ep.time_s;
-                success += w * f64::from(u8::from(ep.success));
-            }
-        }
+        let (time, _, success) = common::played_expectation(&exec, &file.priors);
         let e = file.evaluation;
         assert!(
             (time - e.expected_time).abs() < 1e-6,
@@ -108,13 +99,7 @@ fn a_cell_is_always_told_the_physical_screw() {
     // the graph does, the session must name screws as they are on the product, try each at
     // most once, and recover through the large lid.
     let (_, mut sym) = pair("motor_two_lids", "A");
-    for h in &mut sym.hidden {
-        h.prior = match h.name.as_str() {
-            "screw1_stuck" | "screw2_stuck" => 0.6,
-            "screw5_stuck" => 0.4,
-            _ => 0.05,
-        };
-    }
+    doubt_the_last_twin(&mut sym);
     let file = planner::solve(&Exact, &sym, None).expect("solves");
     let text = file.to_json();
     let mut s = Session::new(&file, "m2.json".as_ref(), &text, None).expect("session");

@@ -109,6 +109,16 @@ impl ActionKey {
         }
     }
 
+    /// What an attempt finds in a state that lacks the action (the belief was wrong about
+    /// the state): the part gone, or blocked.
+    pub fn result_where_missing(self, g: &Graph, s: usize) -> ActionResult {
+        if self.part.is_some_and(|p| g.states[s].removed.contains(&p)) {
+            ActionResult::Absent
+        } else {
+            ActionResult::NotMoved
+        }
+    }
+
     /// This action among those of graph state `s`.
     pub fn find(self, g: &Graph, s: usize) -> Option<&Action> {
         g.states[s]
@@ -231,14 +241,7 @@ impl Belief {
         let mut renamings: Vec<&crate::graph::Relabel> = vec![];
         for (&s, w) in &self.mass {
             let Some(a) = action.find(g, s) else {
-                let gone = action
-                    .part
-                    .is_some_and(|p| g.states[s].removed.contains(&p));
-                let result = if gone {
-                    ActionResult::Absent
-                } else {
-                    ActionResult::NotMoved
-                };
+                let result = action.result_where_missing(g, s);
                 let l = z.likelihood(g, action.kind, result);
                 add(&mut next, s, size, w.iter().map(|x| x * l));
                 continue;
@@ -298,14 +301,7 @@ impl Belief {
         let mut total = 0.0;
         for (&s, w) in &self.mass {
             let Some(a) = action.find(g, s) else {
-                let gone = action
-                    .part
-                    .is_some_and(|p| g.states[s].removed.contains(&p));
-                let result = if gone {
-                    ActionResult::Absent
-                } else {
-                    ActionResult::NotMoved
-                };
+                let result = action.result_where_missing(g, s);
                 total += w.iter().sum::<f64>() * z.likelihood(g, action.kind, result);
                 continue;
             };

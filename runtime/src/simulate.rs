@@ -184,19 +184,11 @@ fn continue_from(
             // The belief was wrong about the state (noisy feedback): the attempt finds the
             // part gone or blocked, and takes its time.
             None => {
-                let gone = key
-                    .part
-                    .is_some_and(|p| g.states[state].removed.contains(&p));
                 let believed = progress
                     .state()
                     .and_then(|s| key.find(g, s))
                     .map_or(0.0, |a| a.time_s);
-                let r = if gone {
-                    ActionResult::Absent
-                } else {
-                    ActionResult::NotMoved
-                };
-                (r, -believed, believed)
+                (key.result_where_missing(g, state), -believed, believed)
             }
         };
         if key.kind == ActionKind::Destroy && result == ActionResult::Destroyed {

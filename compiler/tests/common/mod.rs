@@ -56,3 +56,28 @@ impl dsm_compiler::source::Provider for Rooted {
         FsProvider.read_bytes(&self.0.join(path))
     }
 }
+
+/// A policy's expectation computed by playing every hidden assignment through the runtime
+/// (exact when outcomes are deterministic): (time, total reward, success probability).
+pub fn played_expectation(
+    exec: &dsm_runtime::policy::Executor<'_>,
+    priors: &[f64],
+) -> (f64, f64, f64) {
+    let n = priors.len();
+    let (mut time, mut reward, mut success) = (0.0, 0.0, 0.0);
+    for h in 0..1usize << n {
+        let t: Vec<bool> = (0..n).map(|v| h >> v & 1 == 1).collect();
+        let w: f64 = t
+            .iter()
+            .zip(priors)
+            .map(|(&x, &q)| if x { q } else { 1.0 - q })
+            .product();
+        if w > 0.0 {
+            let ep = dsm_runtime::simulate::episode(exec, 1, 0, Some(&t));
+            time += w * ep.time_s;
+            reward += w * ep.reward;
+            success += w * f64::from(u8::from(ep.success));
+        }
+    }
+    (time, reward, success)
+}
