@@ -11,6 +11,7 @@ pub mod error;
 pub mod experiment;
 pub mod geometry;
 pub mod graph;
+pub mod ide;
 pub mod load;
 pub mod model;
 pub mod resolve;

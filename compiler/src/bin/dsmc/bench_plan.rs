@@ -300,3 +300,49 @@ pub fn symmetry(meshes: &std::path::Path, ns: &[usize], q: f64) -> ExitCode {
     let _ = std::fs::remove_dir_all(&dir);
     ExitCode::SUCCESS
 }
+
+/// What the language server does per keystroke (check from memory, then answer a hover),
+/// on each spec: median of 50 runs.
+pub fn lsp(specs: &[PathBuf]) -> ExitCode {
+    use dsm_compiler::ide::Analysis;
+    use dsm_compiler::source::{FsProvider, MemProvider};
+    println!("## language server latency per keystroke (median of 50, 1 thread)\n");
+    println!(
+        "| spec | bytes (with imports) | check (ms) | hover on the last name (ms) |\n|---|---|---|---|"
+    );
+    for spec in specs {
+        let Ok(text) = std::fs::read_to_string(spec) else {
+            eprintln!("error: cannot read {}", spec.display());
+            return ExitCode::from(1);
+        };
+        let provider = MemProvider {
+            files: [(spec.clone(), text)].into_iter().collect(),
+            fallback: Some(Box::new(FsProvider)),
+        };
+        let mut checks = vec![];
+        let mut hovers = vec![];
+        let mut bytes = 0;
+        for _ in 0..50 {
+            let t = Instant::now();
+            let a = Analysis::new(spec, &provider);
+            checks.push(t.elapsed().as_secs_f64() * 1e3);
+            bytes = a.db.iter().map(|(_, f)| f.text.len()).sum();
+            let t = Instant::now();
+            if let Some(o) = a.occurrences().last() {
+                std::hint::black_box(a.hover(o.file, o.span.start));
+            }
+            hovers.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        println!(
+            "| {} | {bytes} | {:.2} | {:.3} |",
+            spec.display(),
+            median(&mut checks),
+            median(&mut hovers)
+        );
+    }
+    ExitCode::SUCCESS
+}

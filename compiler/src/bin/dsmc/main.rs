@@ -156,6 +156,8 @@ enum Command {
         #[command(flatten)]
         geometry: GeometryArgs,
     },
+    /// The language server for editors (LSP over stdio; see editors/).
+    Lsp,
     /// Run a policy (from `solve -o`) against simulated products: time distribution, success.
     Simulate {
         policy: PathBuf,
@@ -279,6 +281,8 @@ enum BenchStage {
     Runtime,
     /// The N-screw family (examples/meshes/lid_family): the exact planner with symmetry.
     Symmetry,
+    /// The language server: check and hover latency per keystroke.
+    Lsp,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -299,6 +303,7 @@ impl GeometryArgs {
 mod bench_cmd;
 mod bench_plan;
 mod experiment_cmd;
+mod lsp_cmd;
 
 /// Counts heap bytes so that `dsmc bench planners` can report a solve's peak memory.
 #[global_allocator]
@@ -407,6 +412,7 @@ fn main() -> ExitCode {
             scenario: scenario.as_deref(),
             geometry: geometry.options(),
         }),
+        Command::Lsp => lsp_cmd::lsp(),
         Command::Simulate {
             policy,
             episodes,
@@ -467,6 +473,7 @@ fn main() -> ExitCode {
             }
             BenchStage::Planners => bench_plan::planners(&specs),
             BenchStage::Runtime => bench_plan::runtime(&specs),
+            BenchStage::Lsp => bench_plan::lsp(&specs),
             BenchStage::Symmetry => bench_plan::symmetry(
                 specs
                     .first()

@@ -1,0 +1,259 @@
+//! What an editor asks of a spec, independent of the editor protocol: diagnostics, the
+//! declarations (outline), the name under the cursor, its definition and references across
+//! imports, hover text and completions. Positions are byte offsets; `dsmc lsp` converts.
+
+use crate::diagnostic::Diagnostic;
+use crate::error::CheckError;
+use crate::load::{self, Loaded};
+use crate::model::Model;
+use crate::source::{FileId, Provider, SourceDb};
+use dsm_grammar::Span;
+use dsm_grammar::ast::{DeclKind, Item, Value, ValueKind};
+use std::path::Path;
+
+/// One check of a root file and its imports, kept for the editor's questions.
+pub struct Analysis {
+    pub db: SourceDb,
+    pub files: Vec<Loaded>,
+    pub model: Option<Model>,
+    pub errors: Vec<CheckError>,
+}
+
+/// A declaration: its kind, name and where it is.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Symbol {
+    pub kind: DeclKind,
+    pub name: String,
+    pub file: FileId,
+    pub name_span: Span,
+    pub span: Span,
+}
+
+/// A name used somewhere (a declaration's own name included).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Occurrence {
+    pub name: String,
+    pub file: FileId,
+    pub span: Span,
+    pub is_declaration: bool,
+}
+
+/// Keywords and the property keys an editor may offer.
+pub const KEYWORDS: [&str; 8] = [
+    "import",
+    "product",
+    "part",
+    "tool",
+    "system",
+    "observer",
+    "condition",
+    "scenario",
+];
+
+impl Analysis {
+    /// Loads, parses, resolves and checks `root` through `provider` (an editor's open
+    /// buffers over the disk).
+    pub fn new(root: &Path, provider: &dyn Provider) -> Analysis {
+        let mut db = SourceDb::default();
+        let mut errors = Vec::new();
+        let files = load::load(root, provider, &mut db, &mut errors);
+        let mut model = None;
+        if errors.is_empty() {
+            let (m, e) = crate::resolve::resolve(&files, &db, provider);
+            model = m;
+            errors = e;
+        }
+        Analysis {
+            db,
+            files,
+            model,
+            errors,
+        }
+    }
+
+    pub fn diagnostics(&self) -> Vec<Diagnostic> {
+        self.errors.iter().map(CheckError::diagnostic).collect()
+    }
+
+    pub fn file(&self, path: &Path) -> Option<FileId> {
+        self.db.find(path)
+    }
+
+    /// Every declaration of every loaded file, in file order.
+    pub fn symbols(&self) -> Vec<Symbol> {
+        let mut out = vec![];
+        for l in &self.files {
+            for item in &l.ast.items {
+                if let Item::Decl(d) = item {
+                    out.push(Symbol {
+                        kind: d.kind,
+                        name: d.name.name.clone(),
+                        file: l.file,
+                        name_span: d.name.span,
+                        span: d.span,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Every name in every loaded file: declarations and the identifiers in values
+    /// (`targets: [rotor]`, `effect: stuck(screw1)`, `separates: [kind(screw)]`...).
+    pub fn occurrences(&self) -> Vec<Occurrence> {
+        let declared: std::collections::BTreeSet<String> =
+            self.symbols().into_iter().map(|s| s.name).collect();
+        let mut out = vec![];
+        for l in &self.files {
+            for item in &l.ast.items {
+                let Item::Decl(d) = item else { continue };
+                out.push(Occurrence {
+                    name: d.name.name.clone(),
+                    file: l.file,
+                    span: d.name.span,
+                    is_declaration: true,
+                });
+                for p in &d.props {
+                    idents(&p.value, &mut |name, span| {
+                        if declared.contains(name) {
+                            out.push(Occurrence {
+                                name: name.to_string(),
+                                file: l.file,
+                                span,
+                                is_declaration: false,
+                            });
+                        }
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// The name at a byte offset of a file.
+    pub fn at(&self, file: FileId, offset: u32) -> Option<Occurrence> {
+        self.occurrences()
+            .into_iter()
+            .find(|o| o.file == file && o.span.start <= offset && offset <= o.span.end)
+    }
+
+    pub fn definition(&self, file: FileId, offset: u32) -> Option<Symbol> {
+        let o = self.at(file, offset)?;
+        self.symbols().into_iter().find(|s| s.name == o.name)
+    }
+
+    pub fn references(
+        &self,
+        file: FileId,
+        offset: u32,
+        include_declaration: bool,
+    ) -> Vec<Occurrence> {
+        let Some(o) = self.at(file, offset) else {
+            return vec![];
+        };
+        self.occurrences()
+            .into_iter()
+            .filter(|x| x.name == o.name && (include_declaration || !x.is_declaration))
+            .collect()
+    }
+
+    /// Markdown for the name at an offset: its declaration, and what the resolved model
+    /// knows (a part's kind, value and the tools that separate it; a tool's motion).
+    pub fn hover(&self, file: FileId, offset: u32) -> Option<String> {
+        let s = self.definition(file, offset)?;
+        let text = &self.db.get(s.file).text;
+        let decl = text
+            .get(s.span.start as usize..s.span.end as usize)
+            .unwrap_or("");
+        let mut out = format!(
+            "**{} `{}`** ({})\n\n```dsm\n{}\n```",
+            s.kind.keyword(),
+            s.name,
+            self.db.display_path(s.file),
+            decl.trim_end()
+        );
+        if let Some(extra) = self.model.as_ref().and_then(|m| model_facts(m, &s)) {
+            out.push_str("\n\n");
+            out.push_str(&extra);
+        }
+        Some(out)
+    }
+
+    /// Declared names and keywords, with what each is.
+    pub fn completions(&self) -> Vec<(String, String)> {
+        let mut out: Vec<(String, String)> = self
+            .symbols()
+            .into_iter()
+            .map(|s| (s.name, s.kind.keyword().to_string()))
+            .collect();
+        out.extend(
+            KEYWORDS
+                .iter()
+                .map(|k| (k.to_string(), "keyword".to_string())),
+        );
+        out.sort();
+        out.dedup();
+        out
+    }
+}
+
+/// Visits every identifier of a value with its span.
+fn idents(v: &Value, f: &mut impl FnMut(&str, Span)) {
+    match &v.kind {
+        ValueKind::Ident(name) => f(name, v.span),
+        ValueKind::List { items, .. } => items.iter().for_each(|x| idents(x, f)),
+        ValueKind::Call { args, .. } => args.iter().for_each(|a| idents(&a.value, f)),
+        _ => {}
+    }
+}
+
+fn model_facts(m: &Model, s: &Symbol) -> Option<String> {
+    match s.kind {
+        DeclKind::Part => {
+            let (i, p) = m.parts.iter().enumerate().find(|(_, p)| p.name == s.name)?;
+            let tools: Vec<String> = m
+                .tools
+                .iter()
+                .filter(|t| t.separates_part(i, p))
+                .map(|t| format!("`{}` ({})", t.name, t.motion.name()))
+                .collect();
+            let conditions: Vec<String> = m
+                .conditions
+                .iter()
+                .filter(|c| c.effect.part().index == i)
+                .map(|c| {
+                    format!(
+                        "`{}` ({}, prior {})",
+                        c.name,
+                        c.effect.kind().name(),
+                        c.prior
+                    )
+                })
+                .collect();
+            Some(format!(
+                "kind: {}; value: {} s\n\ntaken by: {}\n\nconditions: {}",
+                p.kind.as_deref().unwrap_or("-"),
+                p.value_s,
+                if tools.is_empty() {
+                    "no tool".to_string()
+                } else {
+                    tools.join(", ")
+                },
+                if conditions.is_empty() {
+                    "none".to_string()
+                } else {
+                    conditions.join(", ")
+                }
+            ))
+        }
+        DeclKind::Tool => {
+            let t = m.tools.iter().find(|t| t.name == s.name)?;
+            Some(format!(
+                "motion: {}; p_success: {}",
+                t.motion.name(),
+                t.p_success
+            ))
+        }
+        _ => None,
+    }
+}

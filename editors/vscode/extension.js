@@ -1,0 +1,25 @@
+// Starts `dsmc lsp` for .dsm files: diagnostics as you type, hover, go-to-definition,
+// references, completion, outline and formatting.
+const vscode = require("vscode");
+const { LanguageClient } = require("vscode-languageclient/node");
+
+let client;
+
+function activate(context) {
+  const command = vscode.workspace.getConfiguration("dsm").get("server.path") || "dsmc";
+  const server = { command, args: ["lsp"] };
+  client = new LanguageClient(
+    "dsm",
+    "dsm language server",
+    { run: server, debug: server },
+    { documentSelector: [{ scheme: "file", language: "dsm" }] }
+  );
+  context.subscriptions.push({ dispose: () => client && client.stop() });
+  return client.start();
+}
+
+function deactivate() {
+  return client ? client.stop() : undefined;
+}
+
+module.exports = { activate, deactivate };
