@@ -110,10 +110,11 @@ def angle_grinder():
         cover -= cyl(2, 180, 200, 24, x, y)
     handle = Manifold.cylinder(90, 12, 12, 32).rotate((0, 90, 0)).translate((34, 0, 172))
     handle += Manifold.cylinder(12, 5, 5, 24).rotate((0, 90, 0)).translate((22, 0, 172))
+    # The gear head is cast with the body (one housing, held by the cell's fixture): the
+    # gearbox leaves upwards, through the cover, once its four screws are out.
     parts = {
-        "body": body,
+        "body": body + head,
         "motor": cyl(24, 6, 100),
-        "head": head,
         "gearbox": cyl(21, 156, 186) + cyl(6, 150, 156, 24),
         "cover": cover,
         "handle": handle,

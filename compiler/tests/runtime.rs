@@ -73,6 +73,16 @@ fn the_angle_grinder_never_unscrews_the_screw_the_camera_found_missing() {
             "{}: {steps:?}",
             p.name()
         );
+        // The other three hold the cover and must come out first.
+        for s in ["screw1", "screw3", "screw4"] {
+            assert!(
+                steps
+                    .iter()
+                    .any(|x| x.starts_with(&format!("remove {s} (screwdriver)"))),
+                "{}: {steps:?}",
+                p.name()
+            );
+        }
     }
 }
 
