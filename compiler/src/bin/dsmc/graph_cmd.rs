@@ -188,6 +188,7 @@ pub struct SolveArgs<'a> {
     pub gamma: f64,
     pub output: Option<&'a Path>,
     pub json: bool,
+    pub symmetry: bool,
     pub geometry: Options,
 }
 
@@ -331,7 +332,11 @@ pub fn solve(args: SolveArgs<'_>) -> ExitCode {
     {
         return solve_pomdp_file(&args);
     }
-    let g = match graph_of(args.input, args.system, args.geometry) {
+    let opts = GraphOptions {
+        symmetry: args.symmetry,
+        ..GraphOptions::default()
+    };
+    let g = match graph_opts(args.input, args.system, args.geometry, opts) {
         Ok(g) => g,
         Err(code) => return code,
     };

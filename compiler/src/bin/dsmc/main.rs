@@ -112,6 +112,9 @@ enum Command {
         output: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+        /// Compiling a .dsm: one state for every order of interchangeable parts (exact planner).
+        #[arg(long)]
+        symmetry: bool,
         #[command(flatten)]
         geometry: GeometryArgs,
     },
@@ -357,6 +360,7 @@ fn main() -> ExitCode {
             gamma,
             output,
             json,
+            symmetry,
             geometry,
         } => graph_cmd::solve(graph_cmd::SolveArgs {
             input: &input,
@@ -376,6 +380,7 @@ fn main() -> ExitCode {
             },
             output: output.as_deref(),
             json,
+            symmetry,
             geometry: geometry.options(),
         }),
         Command::Experiment {
