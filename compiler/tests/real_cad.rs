@@ -63,17 +63,142 @@ fn only_along(a: &Analysis, i: usize, present: &[bool], axis: V3) -> bool {
             .all(|k| a.directions.get(k).dot(&axis) > 1f64.to_radians().cos())
 }
 
+// Tessellated coaxial fits interfere by up to ~0.2 mm (SOURCE.md): a 0.3 mm tolerance.
+const AS1: Options = Options {
+    sampled: 256,
+    tolerance_mm: 0.3,
+};
+
 #[test]
 fn as1_comes_apart_in_the_order_its_design_implies() {
-    // Tessellated coaxial fits interfere by up to ~0.2 mm (SOURCE.md): a 0.3 mm tolerance.
-    let a = load(
-        "as1_step_ap214/stl",
-        "stl",
-        Options {
-            sampled: 256,
-            tolerance_mm: 0.3,
-        },
+    let a = load("as1_step_ap214/stl", "stl", AS1);
+    check_as1(&a);
+}
+
+/// The STEP file's 18 instances, named like the STL exports (`04_bolt`) through the
+/// occurrence paths of part_names.json.
+fn as1_from_step() -> Vec<dsm_compiler::geometry::psi::Solid> {
+    let text = std::fs::read_to_string(shared("as1_step_ap214/as1-oc-214.stp")).expect("step");
+    let parts = dsm_compiler::geometry::step::read(&text, AS1.tolerance_mm / 4.0).expect("reads");
+    let names: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(shared("as1_step_ap214/stl/part_names.json")).expect("names"),
+    )
+    .expect("json");
+    let names = names.as_object().expect("object");
+    assert_eq!(parts.len(), 18, "every instance");
+    parts
+        .into_iter()
+        .map(|p| {
+            // The JSON path alternates occurrence and product names after the root.
+            let stem = names
+                .iter()
+                .find(|(_, path)| {
+                    let c: Vec<&str> = path.as_str().unwrap_or("").split('/').collect();
+                    let occurrences: Vec<&str> = c.iter().skip(1).step_by(2).copied().collect();
+                    format!("{}/{}", c[0], occurrences.join("/")) == p.path
+                })
+                .map(|(f, _)| f.trim_end_matches(".stl").to_string())
+                .unwrap_or_else(|| panic!("{} ({}) in part_names.json", p.name, p.path));
+            let (lo, hi) = p.mesh.aabb();
+            dsm_compiler::geometry::psi::Solid {
+                name: stem,
+                mesh: p.mesh.weld(((hi - lo).norm() * 1e-7).max(1e-9)),
+                axes: p.axes,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn the_step_assembly_places_every_instance_where_the_stl_exports_are() {
+    let solids = as1_from_step();
+    let stl = load("as1_step_ap214/stl", "stl", AS1);
+    let mut rows = vec![];
+    for s in &solids {
+        let (lo, hi) = s.mesh.aabb();
+        // The STL exports (gmsh, 8 mm elements) cut corners off round parts: centres agree
+        // closely, extents within the exports' chord.
+        let mut cache = MeshCache::new(&FsProvider);
+        let path = shared(&format!("as1_step_ap214/stl/{}.stl", s.name));
+        let placement = Placement::default();
+        let spec = MeshSpec {
+            name: s.name.clone(),
+            path: &path,
+            format: MeshFormat::Stl,
+            object: None,
+            scale_to_mm: 1.0,
+            placement: &placement,
+            at: None,
+        };
+        let reference = cache.solid(&spec, &mut vec![]).expect("stl");
+        let (rlo, rhi) = reference.mesh.aabb();
+        let centre = ((lo + hi) - (rlo + rhi)).norm() / 2.0;
+        assert!(centre < 0.5, "{}: centres {centre} mm apart", s.name);
+        assert!(
+            ((hi - lo) - (rhi - rlo)).abs().max() < 2.0,
+            "{}: extents",
+            s.name
+        );
+        let axes: Vec<String> = s
+            .axes
+            .iter()
+            .map(|a| format!("[{:.0}, {:.0}, {:.0}]", a.x.abs(), a.y.abs(), a.z.abs()))
+            .collect();
+        rows.push(format!(
+            "{:<14} [{:7.1} {:7.1} {:7.1}] .. [{:7.1} {:7.1} {:7.1}]  axes {}",
+            s.name,
+            lo.x,
+            lo.y,
+            lo.z,
+            hi.x,
+            hi.y,
+            hi.z,
+            axes.join(" ")
+        ));
+    }
+    assert_eq!(stl.len(), solids.len());
+    rows.sort();
+    insta::assert_snapshot!("as1_step_parts", rows.join("\n"));
+}
+
+#[test]
+fn the_step_assembly_comes_apart_like_its_stl_exports() {
+    let a = analyze(&as1_from_step(), AS1, &|| {}).expect("analysis");
+    check_as1(&a);
+}
+
+#[test]
+fn step_errors_name_the_entity_and_its_line() {
+    use dsm_compiler::geometry::step::read;
+    let err = read("ISO-10303-21;\nnot step at all", 0.1).expect_err("refused");
+    assert!(
+        err.to_string().starts_with("not a readable STEP file"),
+        "{err}"
     );
+    // A placement written as a CARTESIAN_TRANSFORMATION_OPERATOR is not supported.
+    let text = std::fs::read_to_string(shared("as1_step_ap214/as1-oc-214.stp")).expect("step");
+    let broken = text.replacen(
+        "#749 = ITEM_DEFINED_TRANSFORMATION('','',#11,#45);",
+        "#749 = CARTESIAN_TRANSFORMATION_OPERATOR_3D('','',$,#12,$,#13,1.,#14);",
+        1,
+    );
+    assert_ne!(broken, text);
+    let err = read(&broken, 0.1).expect_err("refused").to_string();
+    assert!(
+        err.contains("entity #749 (line 932)") && err.contains("ITEM_DEFINED_TRANSFORMATION"),
+        "{err}"
+    );
+    let no_solids = "ISO-10303-21;\nHEADER;\nFILE_DESCRIPTION((''),'2;1');\nFILE_NAME('','',(''),(''),'','','');\nFILE_SCHEMA(('AUTOMOTIVE_DESIGN'));\nENDSEC;\nDATA;\n#1 = CARTESIAN_POINT('',(0.,0.,0.));\nENDSEC;\nEND-ISO-10303-21;\n";
+    assert!(
+        read(no_solids, 0.1)
+            .expect_err("refused")
+            .to_string()
+            .contains("no solid")
+    );
+}
+
+/// What AS1's design implies, on any loading of it whose parts are named like the STLs.
+fn check_as1(a: &Analysis) {
     assert!(a.interferences.is_empty(), "{:?}", a.interferences);
     let idx = |n: &str| a.index(n).unwrap_or_else(|| panic!("part {n}"));
     let all = vec![true; a.len()];

@@ -10,6 +10,7 @@ pub mod mesh;
 pub mod plot;
 pub mod psi;
 pub mod report;
+pub mod step;
 pub mod synthetic;
 
 use crate::error::CheckError;

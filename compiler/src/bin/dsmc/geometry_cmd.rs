@@ -83,8 +83,15 @@ fn mesh_solids(
             path: path.to_path_buf(),
             reason,
         };
+        if is_step(path) {
+            match step_solids(path, tolerance) {
+                Ok(s) => out.extend(s),
+                Err(e) => problems.push(bad(e)),
+            }
+            continue;
+        }
         let Some(format) = format_of(path) else {
-            problems.push(bad("not an .stl or .obj file".into()));
+            problems.push(bad("not an .stl, .obj, .step or .stp file".into()));
             continue;
         };
         let objects = match format {
@@ -143,6 +150,35 @@ fn mesh_solids(
         print(&diags, &SourceDb::default());
     }
     Ok(out)
+}
+
+fn is_step(p: &Path) -> bool {
+    p.extension().is_some_and(|e| {
+        matches!(
+            e.to_string_lossy().to_ascii_lowercase().as_str(),
+            "step" | "stp"
+        )
+    })
+}
+
+/// The placed instances of a STEP assembly, tessellated at a quarter of the contact
+/// tolerance (chord errors stay well inside it), with the B-rep's exact cylinder axes.
+fn step_solids(path: &Path, tolerance: f64) -> Result<Vec<Solid>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
+    let parts =
+        dsm_compiler::geometry::step::read(&text, tolerance / 4.0).map_err(|e| e.to_string())?;
+    Ok(parts
+        .into_iter()
+        .map(|p| {
+            let (lo, hi) = p.mesh.aabb();
+            let mesh = p.mesh.weld(((hi - lo).norm() * 1e-7).max(1e-9));
+            Solid {
+                name: p.name,
+                mesh,
+                axes: p.axes,
+            }
+        })
+        .collect())
 }
 
 fn stem(p: &Path) -> String {
