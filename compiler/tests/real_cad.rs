@@ -221,7 +221,7 @@ fn check_as1(a: &Analysis) {
     let nuts: Vec<&str> = bolt_nut.iter().map(|b| b.1).collect();
     for nut in &nuts {
         assert!(
-            only_along(&a, idx(nut), &all, -z),
+            only_along(a, idx(nut), &all, -z),
             "{nut} leaves along -z first"
         );
     }
@@ -233,7 +233,7 @@ fn check_as1(a: &Analysis) {
         .collect();
     for (bolt, _) in bolt_nut {
         assert!(
-            only_along(&a, idx(bolt), &without(&rod_and_nuts), z),
+            only_along(a, idx(bolt), &without(&rod_and_nuts), z),
             "{bolt} leaves along +z once nuts and rod are out"
         );
         let under_rod = a.blockers(idx(bolt), 4).contains(&idx("03_rod"));
@@ -244,14 +244,14 @@ fn check_as1(a: &Analysis) {
         );
         if !under_rod {
             assert!(
-                only_along(&a, idx(bolt), &without(&nuts), z),
+                only_along(a, idx(bolt), &without(&nuts), z),
                 "{bolt} leaves along +z once its nut is off"
             );
         }
     }
     // The rod's nuts leave along the rod's axis (x), then the rod.
-    assert!(only_along(&a, idx("01_nut"), &all, x) || only_along(&a, idx("01_nut"), &all, -x));
-    assert!(only_along(&a, idx("02_nut"), &all, x) || only_along(&a, idx("02_nut"), &all, -x));
+    assert!(only_along(a, idx("01_nut"), &all, x) || only_along(a, idx("01_nut"), &all, -x));
+    assert!(only_along(a, idx("02_nut"), &all, x) || only_along(a, idx("02_nut"), &all, -x));
     let rod_free = a.removable(idx("03_rod"), &without(&["01_nut", "02_nut"]));
     assert!(
         rod_free.get(0) || rod_free.get(1),
