@@ -94,7 +94,7 @@ impl Walk<'_> {
                         span: imp.path.span,
                     },
                 )),
-                Item::Decl(_) => None,
+                Item::Decl(_) | Item::Assembly(_) => None,
             })
             .collect();
         self.stack.push((canonical, path));

@@ -126,6 +126,13 @@ pub enum Geometry {
         /// Factor from the file's units to mm.
         scale_to_mm: f64,
     },
+    /// One instance of a STEP assembly, placed where the assembly says.
+    Step {
+        /// Resolved against the declaring file's folder.
+        path: PathBuf,
+        /// The instance's part name (`bolt_3`).
+        instance: String,
+    },
     Box {
         size_mm: [f64; 3],
     },

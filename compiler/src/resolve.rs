@@ -24,6 +24,8 @@ pub fn resolve(
         names: BTreeMap::new(),
         errors: vec![],
     };
+    let steps = StepNames::default();
+    let (synthetic, assembly_parts) = assemblies(&mut cx, files, db, provider, &steps);
     let mut by_kind: BTreeMap<DeclKind, Vec<Declared<'_>>> = BTreeMap::new();
     for f in files {
         for item in &f.ast.items {
@@ -32,11 +34,14 @@ pub fn resolve(
             }
         }
     }
+    for (file, d) in &synthetic {
+        declare(&mut cx, &mut by_kind, *file, d);
+    }
     // References are indices into these declaration lists. A declaration that fails to
     // lower is reported and the model discarded, so indices never shift under a reference.
     let decls = |k: DeclKind| by_kind.get(&k).cloned().unwrap_or_default();
     let parts = lower(&mut cx, &decls(DeclKind::Part), |cx, f, d| {
-        part(cx, db, provider, f, d)
+        part(cx, db, provider, (&assembly_parts, &steps), f, d)
     });
     let tools = lower(&mut cx, &decls(DeclKind::Tool), tool);
     let observers = lower(&mut cx, &decls(DeclKind::Observer), observer);
@@ -111,10 +116,164 @@ fn declare<'a>(
     list.push((file, d));
 }
 
+/// Part names of STEP files, read once per check.
+type StepNames = std::cell::RefCell<BTreeMap<std::path::PathBuf, Result<Vec<String>, String>>>;
+
+/// Which assembly provides a part name: the file that said `assembly`, and its path literal.
+type AssemblyParts = BTreeMap<String, (FileId, dsm_grammar::ast::StringLit)>;
+
+fn step_names(
+    steps: &StepNames,
+    provider: &dyn Provider,
+    path: &std::path::Path,
+) -> Result<Vec<String>, String> {
+    steps
+        .borrow_mut()
+        .entry(path.to_path_buf())
+        .or_insert_with(|| {
+            let text = provider.read(path).map_err(|e| e.to_string())?;
+            crate::geometry::step::part_names(&text).map_err(|e| e.to_string())
+        })
+        .clone()
+}
+
+/// The parts `assembly "file.step"` items provide that no declaration names: synthetic
+/// declarations (`step:` and `instance:` at the assembly's path), and every provided name.
+fn assemblies(
+    cx: &mut Cx,
+    files: &[Loaded],
+    db: &SourceDb,
+    provider: &dyn Provider,
+    steps: &StepNames,
+) -> (Vec<(FileId, Decl)>, AssemblyParts) {
+    use dsm_grammar::ast::{Ident, Property, Value};
+    let declared: std::collections::BTreeSet<&str> = files
+        .iter()
+        .flat_map(|f| f.ast.items.iter())
+        .filter_map(|i| match i {
+            Item::Decl(d) if d.kind == DeclKind::Part => Some(d.name.name.as_str()),
+            _ => None,
+        })
+        .collect();
+    let (mut synthetic, mut provided) = (vec![], AssemblyParts::new());
+    for f in files {
+        for item in &f.ast.items {
+            let Item::Assembly(a) = item else { continue };
+            let path = relative_to(&db.get(f.file).path, &a.path.value);
+            let at = Loc {
+                file: f.file,
+                span: a.path.span,
+            };
+            if !provider.exists(&path) {
+                cx.err(CheckError::MissingMesh { at, path });
+                continue;
+            }
+            let names = match step_names(steps, provider, &path) {
+                Ok(n) => n,
+                Err(e) => {
+                    cx.err(CheckError::WrongValue {
+                        at,
+                        expected: "a STEP assembly with solids".into(),
+                        found: e,
+                        hint: Some(
+                            "export AP203, AP214 or AP242 with solids (MANIFOLD_SOLID_BREP)".into(),
+                        ),
+                    });
+                    continue;
+                }
+            };
+            let span = a.path.span;
+            let string = |s: &str| Value {
+                kind: ValueKind::String(s.to_string()),
+                span,
+            };
+            let key = |k: &str| Ident {
+                name: k.to_string(),
+                span,
+            };
+            for n in names {
+                provided
+                    .entry(n.clone())
+                    .or_insert((f.file, a.path.clone()));
+                if declared.contains(n.as_str()) {
+                    continue;
+                }
+                synthetic.push((
+                    f.file,
+                    Decl {
+                        kind: DeclKind::Part,
+                        kind_span: span,
+                        name: key(&n),
+                        props: vec![
+                            Property {
+                                key: key("step"),
+                                value: string(&a.path.value),
+                                span,
+                            },
+                            Property {
+                                key: key("instance"),
+                                value: string(&n),
+                                span,
+                            },
+                        ],
+                        span,
+                    },
+                ));
+            }
+        }
+    }
+    (synthetic, provided)
+}
+
+/// `step: "file.step"` (and `instance:`, default: the part's own name).
+fn step_geometry(
+    cx: &mut Cx,
+    db: &SourceDb,
+    provider: &dyn Provider,
+    steps: &StepNames,
+    (file, lit): (FileId, &dsm_grammar::ast::StringLit),
+    instance: (String, Loc),
+) -> Option<Geometry> {
+    let path = relative_to(&db.get(file).path, &lit.value);
+    let at = Loc {
+        file,
+        span: lit.span,
+    };
+    if !provider.exists(&path) {
+        cx.err(CheckError::MissingMesh { at, path });
+        return None;
+    }
+    match step_names(steps, provider, &path) {
+        Ok(names) if names.contains(&instance.0) => Some(Geometry::Step {
+            path,
+            instance: instance.0,
+        }),
+        Ok(names) => {
+            cx.err(CheckError::WrongValue {
+                at: instance.1,
+                expected: "a part of the STEP assembly".into(),
+                found: format!("`{}`", instance.0),
+                hint: Some(format!("its parts: {}", names.join(", "))),
+            });
+            None
+        }
+        Err(e) => {
+            cx.err(CheckError::WrongValue {
+                at,
+                expected: "a STEP assembly with solids".into(),
+                found: e,
+                hint: Some("export AP203, AP214 or AP242 with solids (MANIFOLD_SOLID_BREP)".into()),
+            });
+            None
+        }
+    }
+}
+
 fn part(
     cx: &mut Cx,
     db: &SourceDb,
     provider: &dyn Provider,
+    (assembly, steps): (&AssemblyParts, &StepNames),
     file: FileId,
     d: &Decl,
 ) -> Option<Part> {
@@ -123,15 +282,59 @@ fn part(
         file,
         d,
         &[
-            "shape", "mesh", "object", "units", "at", "rotate", "kind", "tags", "value",
+            "shape", "mesh", "step", "instance", "object", "units", "at", "rotate", "kind", "tags",
+            "value",
         ],
     );
     let geometry_at = p.loc(
         p.get("mesh")
             .or(p.get("shape"))
+            .or(p.get("step"))
             .map_or(d.name.span, |g| g.value.span),
     );
+    let instance = match p.get("instance") {
+        Some(i) => (At::of(&p, i).string(cx)?.to_string(), p.loc(i.value.span)),
+        None => (d.name.name.clone(), p.loc(d.name.span)),
+    };
+    let step = match p.get("step") {
+        Some(s) => match &s.value.kind {
+            ValueKind::String(v) => Some((
+                file,
+                dsm_grammar::ast::StringLit {
+                    value: v.clone(),
+                    span: s.value.span,
+                },
+            )),
+            _ => {
+                At::of(&p, s).string(cx)?;
+                None
+            }
+        },
+        // A declared part named like an assembly instance takes the assembly's geometry.
+        None if p.get("shape").is_none() && p.get("mesh").is_none() => {
+            assembly.get(&d.name.name).map(|(f, lit)| (*f, lit.clone()))
+        }
+        None => None,
+    };
+    if let Some(s) = &step {
+        if let Some(other) = p.get("mesh").or(p.get("shape")) {
+            cx.err(CheckError::ConflictingProperties {
+                at: p.loc(other.key.span),
+                other: Loc {
+                    file: s.0,
+                    span: s.1.span,
+                },
+                key: other.key.name.clone(),
+                other_key: "step".into(),
+            });
+            return None;
+        }
+    }
     let geometry = match (p.get("shape"), p.get("mesh")) {
+        _ if step.is_some() => {
+            let s = step.as_ref()?;
+            step_geometry(cx, db, provider, steps, (s.0, &s.1), instance)
+        }
         (Some(s), None) => {
             for key in ["object", "units"] {
                 if let Some(extra) = p.get(key) {
@@ -159,7 +362,7 @@ fn part(
             p.required(
                 cx,
                 "shape",
-                "box(size: [10, 10, 10] mm)` or `mesh: \"part.stl\"",
+                "box(size: [10, 10, 10] mm)`, `mesh: \"part.stl\"` or `step: \"assembly.step\"",
             );
             None
         }

@@ -321,3 +321,90 @@ fn burr_puzzle_first_recorded_move_is_free() {
         );
     }
 }
+
+/// A spec beside the STEP file, held in memory (the STEP file itself is read from disk).
+fn step_spec(text: &str) -> (dsm_compiler::Checked, dsm_compiler::source::MemProvider) {
+    let spec = shared("as1_step_ap214").join("as1.dsm");
+    let provider = dsm_compiler::source::MemProvider {
+        files: [(spec.clone(), text.to_string())].into_iter().collect(),
+        fallback: Some(Box::new(FsProvider)),
+    };
+    (dsm_compiler::check(&spec, &provider), provider)
+}
+
+#[test]
+fn a_spec_takes_its_parts_from_a_step_assembly_by_name() {
+    let (checked, provider) = step_spec(
+        "assembly \"as1-oc-214.stp\"\n\
+         product as1 {\n  targets: [rod]\n}\n\
+         part rod {\n  kind: rod\n  value: 100 s\n}\n\
+         part spare_nut {\n  step: \"as1-oc-214.stp\"\n  instance: \"nut_3\"\n  at: [0, 0, -50] mm\n}\n\
+         tool gripper {\n  motion: pull\n  separates: any\n  time: 5 s\n}\n",
+    );
+    let model = checked.model.unwrap_or_else(|| {
+        panic!(
+            "{:?}",
+            checked
+                .errors
+                .iter()
+                .map(|e| e.diagnostic().message)
+                .collect::<Vec<_>>()
+        )
+    });
+    let names: Vec<&str> = model.parts.iter().map(|p| p.name.as_str()).collect();
+    // Declared parts first (rod keeps its properties), then every other instance.
+    assert_eq!(names[..2], ["rod", "spare_nut"]);
+    assert_eq!(names.len(), 19, "{names:?}");
+    for n in [
+        "plate",
+        "l_bracket_1",
+        "l_bracket_2",
+        "bolt_1",
+        "bolt_6",
+        "nut_1",
+        "nut_8",
+    ] {
+        assert!(names.contains(&n), "{n} in {names:?}");
+    }
+    assert_eq!(model.parts[0].kind.as_deref(), Some("rod"));
+    assert_eq!(model.parts[0].value_s, 100.0);
+    // The geometry comes through the assembly's placements: the rod leaves along its axis
+    // once the two nuts on it are off.
+    let (a, _, solids) =
+        dsm_compiler::geometry::analyze_model(&model, &provider, AS1, None, &|| {})
+            .expect("analysis");
+    let (lo, hi) = solids[1].mesh.aabb();
+    assert!(
+        (hi.z + 50.0).abs() < 0.5 && (lo.z + 53.0).abs() < 0.5,
+        "`at` moves the instance: {lo:?} {hi:?}"
+    );
+    let idx = |n: &str| names.iter().position(|x| *x == n).expect("part");
+    let mut present = vec![true; names.len()];
+    present[idx("nut_1")] = false;
+    present[idx("nut_2")] = false;
+    present[idx("spare_nut")] = false;
+    let free = a.removable(idx("rod"), &present);
+    assert!(free.any() && free.ones().all(|k| a.directions.get(k).x.abs() > 0.999));
+}
+
+#[test]
+fn step_instances_that_do_not_exist_are_named_with_the_alternatives() {
+    let (checked, _) = step_spec(
+        "product as1 {\n  targets: [bolt_9]\n}\n\
+         part bolt_9 {\n  step: \"as1-oc-214.stp\"\n}\n",
+    );
+    assert!(checked.model.is_none());
+    let d = checked.diagnostics();
+    let msg = format!("{} {}", d[0].message, d[0].hint.clone().unwrap_or_default());
+    assert!(
+        msg.contains("`bolt_9`") && msg.contains("bolt_6") && msg.contains("nut_8"),
+        "{msg}"
+    );
+    let (checked, _) = step_spec("assembly \"missing.step\"\n");
+    assert!(checked.model.is_none());
+    assert!(
+        checked.diagnostics()[0].code.contains("missing"),
+        "{:?}",
+        checked.diagnostics()[0]
+    );
+}

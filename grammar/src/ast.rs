@@ -22,13 +22,15 @@ pub struct Comment {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub enum Item {
     Import(Import),
+    /// `assembly "motor.step"`: the STEP file's instances are parts of the product.
+    Assembly(Import),
     Decl(Decl),
 }
 
 impl Item {
     pub fn span(&self) -> Span {
         match self {
-            Item::Import(i) => i.span,
+            Item::Import(i) | Item::Assembly(i) => i.span,
             Item::Decl(d) => d.span,
         }
     }

@@ -36,6 +36,11 @@ pub fn format(file: &SourceFile, text: &str) -> String {
                     .push_str(&format!("import {}", string_lit(&i.path.value)));
                 f.trailing(i.span.end);
             }
+            Item::Assembly(i) => {
+                f.out
+                    .push_str(&format!("assembly {}", string_lit(&i.path.value)));
+                f.trailing(i.span.end);
+            }
             Item::Decl(d) => f.decl(d),
         }
         prev = Some(item);

@@ -49,6 +49,7 @@ pub fn parse(text: &str) -> Result<SourceFile, ParseError> {
     for pair in children(file) {
         match pair.as_rule() {
             Rule::import => items.push(Item::Import(lower_import(pair)?)),
+            Rule::assembly => items.push(Item::Assembly(lower_import(pair)?)),
             Rule::decl => items.push(Item::Decl(lower_decl(pair)?)),
             _ => {}
         }
@@ -319,6 +320,7 @@ fn rule_name(r: Rule) -> Option<String> {
     let s = match r {
         Rule::decl_kind | Rule::decl => DECLARATION,
         Rule::import => "`import`",
+        Rule::assembly => "`assembly`",
         Rule::ident => "a name",
         Rule::property => "a property (`key: value`)",
         Rule::quantity | Rule::number => "a number",

@@ -7,7 +7,7 @@ fn first_value(src: &str) -> ValueKind {
     let file = parse(src).unwrap_or_else(|e| panic!("{src}: {e:?}"));
     match &file.items[0] {
         Item::Decl(d) => d.props[0].value.kind.clone(),
-        Item::Import(_) => panic!("expected a declaration"),
+        Item::Import(_) | Item::Assembly(_) => panic!("expected a declaration"),
     }
 }
 

@@ -102,12 +102,52 @@ fn weld(mesh: Mesh) -> Mesh {
 }
 
 /// The solids of a product, in the model's part order.
+/// The chord tolerance STEP parts are tessellated at (mm): well inside the default contact
+/// tolerance, so chord errors do not look like interference.
+pub const STEP_CHORD_MM: f64 = 0.025;
+
+/// A STEP assembly's instances, read once per file.
+fn step_solid(
+    steps: &mut BTreeMap<PathBuf, Result<Vec<super::step::StepPart>, String>>,
+    provider: &dyn Provider,
+    part: &crate::model::Part,
+    path: &Path,
+    instance: &str,
+) -> Result<Solid, CheckError> {
+    let bad = |reason: String| CheckError::BadMesh {
+        at: Some(part.geometry_at),
+        part: part.name.clone(),
+        path: path.to_path_buf(),
+        reason,
+    };
+    let parts = steps.entry(path.to_path_buf()).or_insert_with(|| {
+        let text = provider.read(path).map_err(|e| e.to_string())?;
+        super::step::read(&text, STEP_CHORD_MM).map_err(|e| e.to_string())
+    });
+    let parts = parts.as_ref().map_err(|e| bad(e.clone()))?;
+    let p = parts
+        .iter()
+        .find(|p| p.name == instance)
+        .ok_or_else(|| bad(format!("no instance `{instance}` in the assembly")))?;
+    let mesh = weld(p.mesh.clone()).placed(&part.placement);
+    let rot = super::mesh::rotation(&part.placement);
+    Ok(Solid {
+        name: part.name.clone(),
+        mesh,
+        axes: p.axes.iter().map(|a| rot * a).collect(),
+    })
+}
+
 pub fn solids(model: &Model, provider: &dyn Provider) -> (Vec<Solid>, Vec<CheckError>) {
     let mut cache = MeshCache::new(provider);
+    let mut steps = BTreeMap::new();
     let mut out = vec![];
     let mut problems = vec![];
     for part in &model.parts {
         let solid = match &part.geometry {
+            Geometry::Step { path, instance } => {
+                step_solid(&mut steps, provider, part, path, instance)
+            }
             Geometry::Mesh {
                 path,
                 format,

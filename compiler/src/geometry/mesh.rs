@@ -185,7 +185,7 @@ impl Mesh {
                 let n = segments(outer_radius_mm, chord_mm);
                 extrude_annulus(Some(inner_radius_mm), outer_radius_mm, length_mm, n)
             }
-            Geometry::Mesh { .. } => return None,
+            Geometry::Mesh { .. } | Geometry::Step { .. } => return None,
         })
     }
 

@@ -3,7 +3,8 @@
 //! tessellates the shells; the placement walk is ours: NEXT_ASSEMBLY_USAGE_OCCURRENCE down
 //! the tree, each occurrence's ITEM_DEFINED_TRANSFORMATION (through its
 //! CONTEXT_DEPENDENT_SHAPE_REPRESENTATION) composed from the root. Repeated products get
-//! one part per instance, named `bolt#1`, `bolt#2`, ... in tree order.
+//! one part per instance, named `bolt_1`, `bolt_2`, ... in tree order (names that `.dsm`
+//! files can refer to).
 
 use super::mesh::{Mesh, V3};
 use nalgebra::{Matrix3, Matrix4, Vector3};
@@ -14,7 +15,8 @@ use std::fmt;
 /// One placed instance of a STEP product.
 #[derive(Clone, Debug)]
 pub struct StepPart {
-    /// Unique: the product name, with `#k` when the product is used more than once.
+    /// Unique and a `.dsm` identifier: the product name, with `_k` when the product is used
+    /// more than once (`bolt_3`).
     pub name: String,
     pub product: String,
     /// The occurrence path from the root (`as1/plate_1`), as the assembly names it.
@@ -390,13 +392,11 @@ fn transformed(mesh: &Mesh, m: &Matrix4<f64>) -> Mesh {
     }
 }
 
-/// Every solid instance of a STEP assembly, placed, in product-tree order.
-pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
-    let exchange = ruststep::parser::parse(text).map_err(|e| {
-        let s = e.to_string();
-        StepError::Syntax(s.lines().next().unwrap_or("").chars().take(200).collect())
-    })?;
-    let data = exchange.data.first().ok_or(StepError::NoSolids)?;
+type Instance = (String, String, u64, Matrix4<f64>);
+
+/// The instances of the tree, depth first from the roots: (product, path, shell, placement).
+/// The records of a data section by entity id (a complex entity has several).
+fn reader<'a>(data: &'a ruststep::ast::DataSection, text: &str) -> Reader<'a> {
     let mut records: Records = BTreeMap::new();
     for e in &data.entities {
         match e {
@@ -406,10 +406,13 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
             }
         }
     }
-    let r = Reader {
+    Reader {
         records,
         lines: line_numbers(text),
-    };
+    }
+}
+
+fn walk(r: &Reader<'_>) -> Result<Vec<Instance>, StepError> {
     // The tree: parent product definition -> (occurrence, child), by occurrence id.
     let mut children: BTreeMap<u64, Vec<(u64, u64, String)>> = BTreeMap::new();
     let mut is_child = std::collections::BTreeSet::new();
@@ -429,10 +432,7 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
         .map(|(id, _)| id)
         .filter(|id| !is_child.contains(id))
         .collect();
-    let table = truck_stepio::r#in::Table::from_data_section(data);
-    let mut meshes: BTreeMap<u64, (Mesh, Vec<Vector3<f64>>)> = BTreeMap::new();
-    let mut instances: Vec<(String, String, u64, Matrix4<f64>)> = vec![];
-    // Depth first, children in occurrence order.
+    let mut instances = vec![];
     let mut stack: Vec<(u64, Matrix4<f64>, String)> = roots
         .iter()
         .rev()
@@ -454,25 +454,73 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
     if instances.is_empty() {
         return Err(StepError::NoSolids);
     }
+    Ok(instances)
+}
+
+/// A product name as a `.dsm` identifier: `l-bracket` -> `l_bracket`.
+fn identifier(name: &str) -> String {
+    let mut s: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    if !s.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') {
+        s.insert(0, '_');
+    }
+    s
+}
+
+/// Unique part names: the product's, with `_k` for every instance of a repeated product.
+fn names(instances: &[Instance]) -> Vec<String> {
     let mut count: BTreeMap<String, usize> = BTreeMap::new();
-    for (product, ..) in &instances {
-        *count.entry(product.clone()).or_default() += 1;
+    for (product, ..) in instances {
+        *count.entry(identifier(product)).or_default() += 1;
     }
     let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+    instances
+        .iter()
+        .map(|(product, ..)| {
+            let base = identifier(product);
+            let k = seen.entry(base.clone()).or_default();
+            *k += 1;
+            if count[&base] > 1 {
+                format!("{base}_{k}")
+            } else {
+                base
+            }
+        })
+        .collect()
+}
+
+fn parse(text: &str) -> Result<ruststep::ast::Exchange, StepError> {
+    ruststep::parser::parse(text).map_err(|e| {
+        let s = e.to_string();
+        StepError::Syntax(s.lines().next().unwrap_or("").chars().take(200).collect())
+    })
+}
+
+/// The part names a STEP assembly provides, without tessellating it.
+pub fn part_names(text: &str) -> Result<Vec<String>, StepError> {
+    let exchange = parse(text)?;
+    let data = exchange.data.first().ok_or(StepError::NoSolids)?;
+    Ok(names(&walk(&reader(data, text))?))
+}
+
+/// Every solid instance of a STEP assembly, placed, in product-tree order.
+pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
+    let exchange = parse(text)?;
+    let data = exchange.data.first().ok_or(StepError::NoSolids)?;
+    let r = reader(data, text);
+    let instances = walk(&r)?;
+    let names = names(&instances);
+    let table = truck_stepio::r#in::Table::from_data_section(data);
+    let mut meshes: BTreeMap<u64, (Mesh, Vec<Vector3<f64>>)> = BTreeMap::new();
     let mut out = vec![];
-    for (product, path, shell, m) in instances {
+    for ((product, path, shell, m), name) in instances.into_iter().zip(names) {
         if let std::collections::btree_map::Entry::Vacant(e) = meshes.entry(shell) {
             let mesh = tessellate(&table, shell, chord_mm, r.line(shell))?;
             e.insert((mesh, r.cylinder_axes(shell)));
         }
         let (mesh, axes) = &meshes[&shell];
-        let k = seen.entry(product.clone()).or_default();
-        *k += 1;
-        let name = if count[&product] > 1 {
-            format!("{product}#{k}")
-        } else {
-            product.clone()
-        };
         let rot = m.fixed_view::<3, 3>(0, 0).into_owned();
         let mesh = transformed(mesh, &m);
         // Exact axes where the B-rep has cylinders; exporters that write round faces as

@@ -77,7 +77,8 @@ fn source_hashes(model: &Model, db: &SourceDb, provider: &dyn Provider) -> Vec<S
         .parts
         .iter()
         .filter_map(|p| match &p.geometry {
-            crate::model::Geometry::Mesh { path, .. } => Some(path.as_path()),
+            crate::model::Geometry::Mesh { path, .. }
+            | crate::model::Geometry::Step { path, .. } => Some(path.as_path()),
             _ => None,
         })
         .collect();
