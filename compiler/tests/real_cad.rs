@@ -188,6 +188,18 @@ fn step_errors_name_the_entity_and_its_line() {
         err.contains("entity #749 (line 932)") && err.contains("ITEM_DEFINED_TRANSFORMATION"),
         "{err}"
     );
+    // An assembly whose parts are placed by MAPPED_ITEM says so, with the entity.
+    let mapped = text.replacen(
+        "#10 = SHAPE_REPRESENTATION('',(#11,#15,#19,#23,#27),#31);",
+        "#10 = SHAPE_REPRESENTATION('',(#11,#9999),#31);\n#9999 = MAPPED_ITEM('',#15,#11);",
+        1,
+    );
+    assert_ne!(mapped, text);
+    let err = read(&mapped, 0.1).expect_err("refused").to_string();
+    assert!(
+        err.contains("entity #9999") && err.contains("MAPPED_ITEM"),
+        "{err}"
+    );
     let no_solids = "ISO-10303-21;\nHEADER;\nFILE_DESCRIPTION((''),'2;1');\nFILE_NAME('','',(''),(''),'','','');\nFILE_SCHEMA(('AUTOMOTIVE_DESIGN'));\nENDSEC;\nDATA;\n#1 = CARTESIAN_POINT('',(0.,0.,0.));\nENDSEC;\nEND-ISO-10303-21;\n";
     assert!(
         read(no_solids, 0.1)

@@ -228,7 +228,7 @@ impl<'a> Reader<'a> {
     }
 
     /// The closed shells of the solids in a representation or those related to it.
-    fn shells(&self, rep: u64) -> Vec<u64> {
+    fn shells(&self, rep: u64) -> Result<Vec<u64>, StepError> {
         let mut reps = vec![rep];
         for (id, r) in self.all("SHAPE_REPRESENTATION_RELATIONSHIP") {
             if self.records[&id].len() > 1 {
@@ -250,6 +250,12 @@ impl<'a> Reader<'a> {
                 refs(p, &mut items);
             }
             for item in items {
+                if self.record(item, "MAPPED_ITEM").is_some() {
+                    return Err(self.bad(
+                        item,
+                        "parts placed by MAPPED_ITEM are not supported; export the assembly with NEXT_ASSEMBLY_USAGE_OCCURRENCE placements (AP214 style)",
+                    ));
+                }
                 if let Ok(shell) = self.ref_at(item, "MANIFOLD_SOLID_BREP", 1) {
                     out.push(shell);
                 }
@@ -257,7 +263,7 @@ impl<'a> Reader<'a> {
         }
         out.sort_unstable();
         out.dedup();
-        out
+        Ok(out)
     }
 
     /// Exact axes of the cylindrical faces of a shell (local frame).
@@ -440,7 +446,7 @@ fn walk(r: &Reader<'_>) -> Result<Vec<Instance>, StepError> {
         .collect::<Result<_, StepError>>()?;
     while let Some((pd, m, path)) = stack.pop() {
         if let Some(shape) = r.shape_of(pd) {
-            for shell in r.shells(shape) {
+            for shell in r.shells(shape)? {
                 instances.push((r.product_name(pd)?, path.clone(), shell, m));
             }
         }
