@@ -546,3 +546,43 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A shell of one cylindrical face whose axis is tilted: the exact axis is read from the
+    /// B-rep, in the placement's frame.
+    #[test]
+    fn cylinder_axes_come_exactly_from_the_brep() {
+        let text = "ISO-10303-21;\nHEADER;\nFILE_DESCRIPTION((''),'2;1');\n\
+FILE_NAME('','',(''),(''),'','','');\nFILE_SCHEMA(('AUTOMOTIVE_DESIGN'));\nENDSEC;\nDATA;\n\
+#1 = CLOSED_SHELL('',(#2,#7));\n\
+#2 = ADVANCED_FACE('',(#9),#3,.T.);\n\
+#3 = CYLINDRICAL_SURFACE('',#4,2.5);\n\
+#4 = AXIS2_PLACEMENT_3D('',#5,#6,$);\n\
+#5 = CARTESIAN_POINT('',(1.,2.,3.));\n\
+#6 = DIRECTION('',(0.,0.6,0.8));\n\
+#7 = ADVANCED_FACE('',(#9),#8,.T.);\n\
+#8 = PLANE('',#4);\n\
+ENDSEC;\nEND-ISO-10303-21;\n";
+        let exchange = parse(text).expect("parses");
+        let r = reader(&exchange.data[0], text);
+        let axes = r.cylinder_axes(1);
+        assert_eq!(axes.len(), 1, "one cylinder, the plane adds nothing");
+        assert!(
+            (axes[0] - Vector3::new(0.0, 0.6, 0.8)).norm() < 1e-12,
+            "{axes:?}"
+        );
+        assert_eq!(r.line(4), 11, "#4 is on line 11");
+    }
+
+    #[test]
+    fn product_names_become_identifiers() {
+        assert_eq!(identifier("l-bracket"), "l_bracket");
+        assert_eq!(identifier("3 way valve"), "_3_way_valve");
+        let inst = |p: &str| (p.to_string(), String::new(), 0u64, Matrix4::identity());
+        let n = names(&[inst("bolt"), inst("plate"), inst("bolt")]);
+        assert_eq!(n, ["bolt_1", "plate", "bolt_2"]);
+    }
+}
