@@ -4,7 +4,6 @@
 //! upper bound. Both are reported, so a user sees how far from optimal the policy may be.
 
 use crate::pomdp::Pomdp;
-use std::time::{Duration, Instant};
 
 #[derive(Clone, Copy, Debug)]
 pub struct Config {
@@ -14,7 +13,9 @@ pub struct Config {
     pub expansions: usize,
     /// Backup sweeps over the belief set per expansion.
     pub sweeps: usize,
-    pub time_limit: Duration,
+    /// Belief backups at most (a work budget, not a wall-clock limit, so that the same
+    /// model gives the same policy on any machine).
+    pub max_backups: usize,
     /// Beliefs kept at most.
     pub max_beliefs: usize,
 }
@@ -25,7 +26,7 @@ impl Default for Config {
             epsilon: 1e-3,
             expansions: 12,
             sweeps: 200,
-            time_limit: Duration::from_secs(60),
+            max_backups: 20_000,
             max_beliefs: 2000,
         }
     }
@@ -164,7 +165,7 @@ pub fn solve(m: &Pomdp, cfg: Config) -> Result<PbviPolicy, String> {
             m.discount
         ));
     }
-    let start = Instant::now();
+    let mut backups = 0usize;
     let (na, ns) = (m.actions.len(), m.states.len());
     let no = m.observations.len().max(1);
     let r: Vec<Vec<f64>> = (0..na)
@@ -207,6 +208,7 @@ pub fn solve(m: &Pomdp, cfg: Config) -> Result<PbviPolicy, String> {
         for _ in 0..cfg.sweeps {
             let fresh: Vec<(usize, Vec<f64>)> =
                 beliefs.iter().map(|b| model.backup(b, &alphas)).collect();
+            backups += beliefs.len();
             let mut merged = fresh;
             merged.sort_by(|x, y| {
                 x.1.partial_cmp(&y.1)
@@ -225,7 +227,7 @@ pub fn solve(m: &Pomdp, cfg: Config) -> Result<PbviPolicy, String> {
                 .map(|b| (value(&merged, b) - value(&alphas, b)).abs())
                 .fold(0.0, f64::max);
             alphas = merged;
-            if upper - lower_at(&alphas) < cfg.epsilon || start.elapsed() > cfg.time_limit {
+            if upper - lower_at(&alphas) < cfg.epsilon || backups >= cfg.max_backups {
                 break 'outer;
             }
             if residual < 1e-9 {
