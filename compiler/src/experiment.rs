@@ -9,7 +9,6 @@ use dsm_runtime::simulate;
 use dsm_runtime::solve::planner::{self, Planner};
 use dsm_runtime::solve::qlearning;
 use plotters::prelude::*;
-use std::time::Instant;
 
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -96,12 +95,8 @@ pub fn run(graphs: &[Graph], cfg: &Config) -> (Vec<Row>, Vec<Skipped>) {
                     skipped.push(skip(format!("no planner `{name}`")));
                     continue;
                 };
-                let t = Instant::now();
                 match planner::solve(p.as_ref(), g, Some(sc)) {
-                    Ok(file) => {
-                        let solve_ms = t.elapsed().as_secs_f64() * 1e3;
-                        rows.push(row(&file, solve_ms, cfg));
-                    }
+                    Ok(file) => rows.push(row(&file, cfg)),
                     Err(e) => skipped.push(skip(e.to_string())),
                 }
             }
@@ -110,7 +105,7 @@ pub fn run(graphs: &[Graph], cfg: &Config) -> (Vec<Row>, Vec<Skipped>) {
     (rows, skipped)
 }
 
-fn row(file: &PolicyFile, solve_ms: f64, cfg: &Config) -> Row {
+fn row(file: &PolicyFile, cfg: &Config) -> Row {
     let exec = file.executor();
     let sim = simulate::Config {
         episodes: cfg.episodes,
@@ -135,7 +130,7 @@ fn row(file: &PolicyFile, solve_ms: f64, cfg: &Config) -> Row {
         p90: s.p90,
         success_rate: s.success_rate,
         destroyed_value: s.destroyed_value,
-        solve_ms,
+        solve_ms: file.solve_ms,
         expected_time: file.evaluation.expected_time,
         success_probability: file.evaluation.success_probability,
         total_reward: file.evaluation.total_reward,

@@ -523,3 +523,158 @@ fn solve_reports_the_documented_fields() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(text(&bad.stderr).contains("no scenario `VII`"));
 }
+
+#[test]
+fn experiment_writes_its_files_and_assign_chooses_systems() {
+    let out = scratch("experiment");
+    let run = dsmc(
+        &[
+            "experiment",
+            "examples/motor_one_lid.dsm",
+            "--systems",
+            "B",
+            "--scenarios",
+            "I,V",
+            "--planners",
+            "deterministic,exact",
+            "--episodes",
+            "50",
+            "--directions",
+            "256",
+            "--out",
+            &out.display().to_string(),
+        ],
+        &workspace(),
+    );
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    assert!(
+        text(&run.stdout).contains("| B | V | exact |"),
+        "{}",
+        text(&run.stdout)
+    );
+    let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
+    assert_eq!(csv.lines().count(), 5, "{csv}");
+    assert!(std::fs::read_to_string(out.join("time-B.svg")).is_ok_and(|s| s.starts_with("<svg")));
+    let bad = dsmc(
+        &[
+            "experiment",
+            "examples/motor_one_lid.dsm",
+            "--planners",
+            "magic",
+        ],
+        &workspace(),
+    );
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(text(&bad.stderr).contains("no planner `magic`"));
+
+    let mix = out.join("mix.txt");
+    std::fs::write(&mix, "motor_one_lid 3\nmotor_two_lids x\n").expect("mix");
+    let bad_mix = dsmc(
+        &[
+            "assign",
+            "examples/motor_one_lid.dsm",
+            "--systems",
+            "A,B",
+            "--directions",
+            "256",
+            "--mix",
+            &mix.display().to_string(),
+        ],
+        &workspace(),
+    );
+    assert_eq!(bad_mix.status.code(), Some(1));
+    assert!(
+        text(&bad_mix.stderr).contains("mix.txt:2: `x` is not a non-negative weight"),
+        "{}",
+        text(&bad_mix.stderr)
+    );
+    let assign = dsmc(
+        &[
+            "assign",
+            "examples/motor_one_lid.dsm",
+            "--systems",
+            "A,B",
+            "--scenario",
+            "V",
+            "--directions",
+            "256",
+        ],
+        &workspace(),
+    );
+    assert_eq!(assign.status.code(), Some(0), "{}", text(&assign.stderr));
+    let table = text(&assign.stdout);
+    assert!(
+        table.contains("| motor_one_lid | B |")
+            && table.contains("successful disassemblies per hour"),
+        "{table}"
+    );
+}
+
+#[test]
+fn analyze_reads_step_assemblies_and_says_what_is_wrong_with_bad_ones() {
+    let dir = scratch("step");
+    let bad = dir.join("broken.step");
+    std::fs::write(&bad, "ISO-10303-21;\nthis is not STEP\n").expect("write");
+    let run = dsmc(&["analyze", &bad.display().to_string()], &workspace());
+    assert_eq!(run.status.code(), Some(1));
+    let err = text(&run.stderr);
+    assert!(
+        err.contains("broken") && err.contains("not a readable STEP file"),
+        "{err}"
+    );
+    let as1 = workspace().join("../shared/assemblies/as1_step_ap214/as1-oc-214.stp");
+    let run = dsmc(
+        &[
+            "analyze",
+            &as1.display().to_string(),
+            "--directions",
+            "128",
+            "--tolerance",
+            "0.3",
+            "--json",
+        ],
+        &workspace(),
+    );
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON");
+    let parts = v["parts"].as_array().expect("parts");
+    assert_eq!(parts.len(), 18);
+    assert!(parts.iter().any(|p| p["name"] == "bolt_6"), "{v}");
+}
+
+#[test]
+fn solve_with_symmetry_matches_the_plain_graph() {
+    let args = |sym: bool| {
+        let mut a = vec![
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--scenario",
+            "IV",
+            "--directions",
+            "256",
+            "--json",
+        ];
+        if sym {
+            a.push("--symmetry");
+        }
+        let out = dsmc(&a, &workspace());
+        assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).expect("JSON")
+    };
+    let (plain, sym) = (args(false), args(true));
+    assert_eq!(plain["expected_time"], sym["expected_time"]);
+    let refused = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--symmetry",
+            "--planner",
+            "qlearning",
+            "--directions",
+            "256",
+        ],
+        &workspace(),
+    );
+    assert_eq!(refused.status.code(), Some(1));
+    assert!(text(&refused.stderr).contains("without --symmetry"));
+}

@@ -4,7 +4,7 @@
 //! marginals; only the touched ones are tabulated jointly, per graph state the product may
 //! be in (one state unless the feedback is noisy).
 
-use crate::graph::{Action, ActionKind, ActionResult, Graph, Outcome, Terminal};
+use crate::graph::{Action, ActionKind, ActionResult, Graph, Outcome};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -66,17 +66,6 @@ impl Observation {
                     _ => 0.0,
                 },
             },
-        }
-    }
-
-    /// The report an ideal observer gives for a result.
-    pub fn of(g: &Graph, result: ActionResult) -> Observation {
-        match (result, &g.observers.feedback) {
-            (ActionResult::Destroyed, _) => Observation::Destroyed,
-            (ActionResult::GaveUp, _) | (_, None) => Observation::None,
-            (ActionResult::Moved, _) => Observation::Moved,
-            (ActionResult::NotMoved, _) => Observation::NotMoved,
-            (ActionResult::Absent, _) => Observation::Absent,
         }
     }
 }
@@ -292,11 +281,6 @@ impl Belief {
 
     /// P(the cell reports z | belief, action): the filter's predictive distribution.
     pub fn predict(&self, g: &Graph, action: ActionKey, z: Observation) -> f64 {
-        self.evidence(g, action, z)
-    }
-
-    /// P(z | belief, action), summed directly.
-    fn evidence(&self, g: &Graph, action: ActionKey, z: Observation) -> f64 {
         let n = g.hidden.len();
         let mut total = 0.0;
         for (&s, w) in &self.mass {
@@ -399,20 +383,6 @@ impl Belief {
                 _ => Some((s, p)),
             })
             .map(|(s, _)| s)
-    }
-
-    /// Mass on goal and failure: the episode is over when it is 1.
-    pub fn terminal_probability(&self, g: &Graph) -> (f64, f64) {
-        let mut out = (0.0, 0.0);
-        for (&s, w) in &self.mass {
-            let p: f64 = w.iter().sum();
-            match g.states[s].terminal {
-                Some(Terminal::Goal) => out.0 += p,
-                Some(Terminal::Failure) => out.1 += p,
-                None => {}
-            }
-        }
-        out
     }
 
     /// The probability of every full assignment in state s, indexed by the assignment's

@@ -242,7 +242,6 @@ impl PolicyFile {
             q: crate::solve::qlearning::QPolicy {
                 q,
                 evaluation: Evaluation::default(),
-                first_action: None,
             },
             flat_keys,
             misses: std::sync::atomic::AtomicUsize::new(0),

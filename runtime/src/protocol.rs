@@ -182,10 +182,7 @@ pub fn serve(
             }
             match handle(s, &line) {
                 Reply::Advanced => break,
-                Reply::Message(v) => send(out, &v)?,
-                Reply::Error(v) => {
-                    send(out, &v)?;
-                }
+                Reply::Send(v) => send(out, &v)?,
             }
         }
     }
@@ -194,28 +191,28 @@ pub fn serve(
 enum Reply {
     /// The session moved on: ask for the next thing.
     Advanced,
-    Message(Value),
-    Error(Value),
+    /// An answer (a query's result or an error); the pending request stands.
+    Send(Value),
 }
 
 fn handle(s: &mut Session<'_>, line: &str) -> Reply {
     let v: Value = match serde_json::from_str(line) {
         Ok(v) => v,
-        Err(e) => return Reply::Error(error("bad_json", format!("not JSON: {e}"))),
+        Err(e) => return Reply::Send(error("bad_json", format!("not JSON: {e}"))),
     };
     let kind = v.get("type").and_then(Value::as_str).unwrap_or("");
     let step = v.get("step").and_then(Value::as_u64).map(|x| x as usize);
     let result = match kind {
-        "status" => return Reply::Message(status_message(s)),
-        "belief" => return Reply::Message(belief_message(s)),
+        "status" => return Reply::Send(status_message(s)),
+        "belief" => return Reply::Send(belief_message(s)),
         "abort" => s.abort(),
         "observation" => {
             let Some(step) = step else {
-                return Reply::Error(error("bad_message", "an observation needs its `step`"));
+                return Reply::Send(error("bad_message", "an observation needs its `step`"));
             };
             let result = v.get("result").and_then(Value::as_str).unwrap_or("");
             let Some(z) = Observation::parse(result) else {
-                return Reply::Error(error(
+                return Reply::Send(error(
                     "bad_value",
                     format!(
                         "`result` must be one of {}, not `{result}`",
@@ -227,19 +224,19 @@ fn handle(s: &mut Session<'_>, line: &str) -> Reply {
         }
         "reading" => {
             let Some(step) = step else {
-                return Reply::Error(error("bad_message", "a reading needs its `step`"));
+                return Reply::Send(error("bad_message", "a reading needs its `step`"));
             };
             let Some(said) = v.get("value").and_then(Value::as_bool) else {
-                return Reply::Error(error(
+                return Reply::Send(error(
                     "bad_value",
                     "a reading's `value` must be true or false",
                 ));
             };
             s.report_reading(step, said)
         }
-        "" => return Reply::Error(error("bad_message", "a message needs a `type`")),
+        "" => return Reply::Send(error("bad_message", "a message needs a `type`")),
         other => {
-            return Reply::Error(error(
+            return Reply::Send(error(
                 "unknown_type",
                 format!(
                     "unknown message type `{other}` (expected observation, reading, status, belief or abort)"
@@ -250,12 +247,12 @@ fn handle(s: &mut Session<'_>, line: &str) -> Reply {
     match result {
         Ok(()) => Reply::Advanced,
         Err(e @ crate::session::SessionError::Belief(_)) => {
-            Reply::Error(error("contradiction", e.to_string()))
+            Reply::Send(error("contradiction", e.to_string()))
         }
         Err(e @ crate::session::SessionError::Journal(_)) => {
-            Reply::Error(error("journal", e.to_string()))
+            Reply::Send(error("journal", e.to_string()))
         }
-        Err(e) => Reply::Error(error("unexpected", e.to_string())),
+        Err(e) => Reply::Send(error("unexpected", e.to_string())),
     }
 }
 

@@ -156,7 +156,14 @@ impl<'p> Session<'p> {
                 Some(f)
             }
         };
-        let mut s = Session {
+        let mut s = Session::start(file, journal);
+        s.settle()?;
+        Ok(s)
+    }
+
+    /// Nothing done yet.
+    fn start(file: &'p PolicyFile, journal: Option<File>) -> Session<'p> {
+        Session {
             exec: file.executor(),
             progress: Progress::new(file),
             events: vec![],
@@ -165,9 +172,7 @@ impl<'p> Session<'p> {
             step_times: vec![],
             step_parts: vec![],
             aborted: false,
-        };
-        s.settle()?;
-        Ok(s)
+        }
     }
 
     /// The policy a journal was written for (its path as recorded).
@@ -214,16 +219,7 @@ impl<'p> Session<'p> {
                 ),
             ));
         }
-        let mut s = Session {
-            exec: file.executor(),
-            progress: Progress::new(file),
-            events: vec![],
-            journal: None,
-            time_s: 0.0,
-            step_times: vec![],
-            step_parts: vec![],
-            aborted: false,
-        };
+        let mut s = Session::start(file, None);
         let mut complete = header_len(&text);
         for (n, line) in lines.enumerate() {
             if !line.ends_with('\n') {

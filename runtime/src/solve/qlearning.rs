@@ -65,7 +65,6 @@ pub struct QPolicy {
     /// Per belief: (action, Q value, visits).
     pub q: BTreeMap<Key, Vec<(usize, f64, u32)>>,
     pub evaluation: Evaluation,
-    pub first_action: Option<usize>,
 }
 
 fn sample_truth(rng: &mut fastrand::Rng, priors: &[f64]) -> Vec<bool> {
@@ -177,9 +176,7 @@ pub fn solve(g: &Graph, priors: &[f64], cfg: Config) -> Result<QPolicy, SolveErr
     let mut policy = QPolicy {
         q,
         evaluation: Evaluation::default(),
-        first_action: None,
     };
-    policy.first_action = policy.act(g, g.start, &Knowledge::default());
     policy.evaluation = policy.evaluate(g, priors)?;
     Ok(policy)
 }

@@ -122,19 +122,18 @@ impl Server {
         a.diagnostics()
             .iter()
             .map(|d: &Diagnostic| {
-                let (r, here) = match &d.primary {
-                    Some(l) => (
+                // Problems in an imported file show at the top of the importer, named.
+                let (r, mut message) = match &d.primary {
+                    Some(l) if Some(l.loc.file) == file => (
                         range(&a.db.get(l.loc.file).text, l.loc.span),
-                        Some(l.loc.file) == file,
+                        d.message.clone(),
                     ),
-                    None => (lt::Range::default(), true),
+                    Some(l) => (
+                        lt::Range::default(),
+                        format!("{}: {}", a.db.display_path(l.loc.file), d.message),
+                    ),
+                    None => (lt::Range::default(), d.message.clone()),
                 };
-                // Problems in an imported file show at the top of the importer.
-                let r = if here { r } else { lt::Range::default() };
-                let mut message = d.message.clone();
-                if let (false, Some(l)) = (here, &d.primary) {
-                    message = format!("{}: {message}", a.db.display_path(l.loc.file));
-                }
                 if let Some(h) = &d.hint {
                     message = format!("{message}\nhint: {h}");
                 }
