@@ -1,7 +1,7 @@
 //! Helpers shared by the workspace tests.
 #![allow(dead_code)]
 
-use dsm_compiler::source::Provider;
+use dsm_frontend::source::Provider;
 use std::path::{Path, PathBuf};
 
 /// Reads files relative to the workspace root, so paths in messages are the same on any

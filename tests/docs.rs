@@ -2,7 +2,7 @@
 
 mod common;
 
-use dsm_compiler::source::MemProvider;
+use dsm_frontend::source::MemProvider;
 
 #[test]
 fn the_language_reference_example_checks_cleanly() {
@@ -15,8 +15,8 @@ fn the_language_reference_example_checks_cleanly() {
         .with("docs/motor.dsm", &doc[start..end])
         .with("docs/cells.dsm", cells)
         .with("docs/meshes/rotor.stl", "solid rotor\nendsolid rotor\n");
-    let checked = dsm_compiler::check(std::path::Path::new("docs/motor.dsm"), &provider);
-    let rendered = dsm_compiler::diagnostic::render(&checked.diagnostics(), &checked.db, false);
+    let checked = dsm_frontend::check(std::path::Path::new("docs/motor.dsm"), &provider);
+    let rendered = dsm_frontend::diagnostic::render(&checked.diagnostics(), &checked.db, false);
     assert!(checked.errors.is_empty(), "{rendered}");
     let model = checked.model.expect("a model");
     assert_eq!(

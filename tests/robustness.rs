@@ -83,7 +83,7 @@ fn check_one(path: &std::path::Path, text: String) -> Result<(), String> {
         root: root(),
         overlay: Some((path.to_path_buf(), text.clone())),
     };
-    let checked = dsm_compiler::check(path, &provider);
+    let checked = dsm_frontend::check(path, &provider);
     let diags = checked.diagnostics();
     for d in &diags {
         for l in d.primary.iter().chain(&d.secondary) {
@@ -100,7 +100,7 @@ fn check_one(path: &std::path::Path, text: String) -> Result<(), String> {
             return Err(format!("diagnostic `{}` has no location", d.message));
         }
     }
-    let _ = dsm_compiler::diagnostic::render(&diags, &checked.db, false);
+    let _ = dsm_frontend::diagnostic::render(&diags, &checked.db, false);
     if checked.has_errors() == checked.model.is_some() {
         return Err("a model must come exactly when there is no error".into());
     }

@@ -3,14 +3,14 @@
 //! Examples snapshot their resolved model (and must check clean); bad inputs snapshot the
 //! diagnostics exactly as a user sees them, and as editors receive them (JSON).
 
-use dsm_compiler::diagnostic::{render, to_json};
+use dsm_frontend::diagnostic::{render, to_json};
 mod common;
 
 use common::{Rooted, relative};
 use std::path::Path;
 
-fn check(path: &Path) -> dsm_compiler::Checked {
-    dsm_compiler::check(&relative(path), &Rooted::new())
+fn check(path: &Path) -> dsm_frontend::Checked {
+    dsm_frontend::check(&relative(path), &Rooted::new())
 }
 
 #[test]

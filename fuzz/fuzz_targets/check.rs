@@ -1,7 +1,7 @@
 //! Any bytes through the whole front end: parse, resolve, check, render, format.
 #![no_main]
 
-use dsm_compiler::source::MemProvider;
+use dsm_frontend::source::MemProvider;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
@@ -11,8 +11,8 @@ fuzz_target!(|data: &[u8]| {
     let provider = MemProvider::default()
         .with("fuzz.dsm", text)
         .with("cells.dsm", include_str!("../../examples/cells.dsm"));
-    let checked = dsm_compiler::check(std::path::Path::new("fuzz.dsm"), &provider);
-    let _ = dsm_compiler::diagnostic::render(&checked.diagnostics(), &checked.db, false);
+    let checked = dsm_frontend::check(std::path::Path::new("fuzz.dsm"), &provider);
+    let _ = dsm_frontend::diagnostic::render(&checked.diagnostics(), &checked.db, false);
     if let Ok(ast) = dsm_grammar::parse(text) {
         let once = dsm_grammar::format::format(&ast, text);
         let again = dsm_grammar::parse(&once).expect("formatted text parses");

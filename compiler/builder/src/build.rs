@@ -1,0 +1,904 @@
+//! Building the graph: every state reachable from the intact product, breadth first, with
+//! its actions, outcomes, rewards and motion parameters (docs/model.md).
+
+use crate::eol::{Eol, MAX_VARS_PER_PART};
+use crate::symmetry::Symmetry;
+use dsm_frontend::model::{ActionTime, Model, ObserverMode, System};
+use dsm_geometry::mesh::V3;
+use dsm_geometry::psi::{Analysis, Solid};
+use dsm_runtime::graph::*;
+use std::collections::{BTreeMap, VecDeque};
+
+#[derive(Clone, Copy, Debug)]
+pub struct GraphOptions {
+    /// States beyond this are an error, not an out-of-memory.
+    pub max_states: usize,
+    /// The reward of giving up; `None`: minus the targets' total value.
+    pub failure_penalty: Option<f64>,
+    /// One state for every order of interchangeable parts (docs/model.md, symmetry).
+    pub symmetry: bool,
+}
+
+impl Default for GraphOptions {
+    fn default() -> Self {
+        GraphOptions {
+            max_states: 200_000,
+            failure_penalty: None,
+            symmetry: false,
+        }
+    }
+}
+
+#[derive(Debug, PartialEq)]
+pub enum BuildError {
+    TooManyStates {
+        product: String,
+        reached: usize,
+        cap: usize,
+    },
+    TooManyVariables {
+        part: String,
+        count: usize,
+    },
+    /// A candidate class of twins turned out not to be interchangeable (internal: the
+    /// builder retries without it).
+    Asymmetric(usize),
+}
+
+impl std::fmt::Display for BuildError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BuildError::TooManyStates {
+                product,
+                reached,
+                cap,
+            } => write!(
+                f,
+                "product `{product}`: the graph reached {reached} states, the cap is {cap}; raise it with `--max-states`, or split the product"
+            ),
+            BuildError::TooManyVariables { part, count } => write!(
+                f,
+                "part `{part}`: {count} hidden variables bear on whether it can move (at most {MAX_VARS_PER_PART}); attach fewer conditions to it and its neighbours"
+            ),
+            BuildError::Asymmetric(c) => write!(f, "twin class {c} is not interchangeable"),
+        }
+    }
+}
+
+/// A node before numbering: removed parts, destroyed parts, tool.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Key {
+    removed: Vec<bool>,
+    destroyed: Vec<bool>,
+    tool: Option<usize>,
+}
+
+struct Builder<'a> {
+    model: &'a Model,
+    system: &'a System,
+    eol: Eol<'a>,
+    solids: &'a [Solid],
+    opts: GraphOptions,
+    keys: BTreeMap<Key, usize>,
+    queue: VecDeque<Key>,
+    states: Vec<State>,
+    actions: Vec<Action>,
+    goal: usize,
+    failure: usize,
+    targets: Vec<usize>,
+    /// Freedom tables by (part, parts present): states differing only in the tool share them.
+    free_memo: BTreeMap<(usize, Vec<bool>), (crate::eol::FreeTable, Option<usize>)>,
+    sym: Symmetry,
+}
+
+/// Where an outcome leads, before states are numbered.
+#[derive(Clone, Debug, PartialEq)]
+enum Next {
+    Key(Key),
+    Failure,
+}
+
+/// An action before its outcomes' states are numbered: what verification compares.
+#[derive(Clone, Debug)]
+struct Spec {
+    kind: ActionKind,
+    part: usize,
+    tool: usize,
+    time_s: f64,
+    motion: MotionParams,
+    outcomes: Vec<(ActionResult, Next, f64, Vec<Case>)>,
+}
+
+pub fn build(
+    model: &Model,
+    system: &System,
+    analysis: &Analysis,
+    solids: &[Solid],
+    opts: GraphOptions,
+) -> Result<Graph, BuildError> {
+    let mut sym = if opts.symmetry {
+        Symmetry::candidates(model, system, solids)
+    } else {
+        Symmetry::none()
+    };
+    loop {
+        match build_with(model, system, analysis, solids, opts, sym.clone()) {
+            Err(BuildError::Asymmetric(c)) => sym = sym.without(c, model),
+            other => return other,
+        }
+    }
+}
+
+fn build_with(
+    model: &Model,
+    system: &System,
+    analysis: &Analysis,
+    solids: &[Solid],
+    opts: GraphOptions,
+    sym: Symmetry,
+) -> Result<Graph, BuildError> {
+    let product = model.product.as_ref();
+    let targets: Vec<usize> = product
+        .map(|p| p.targets.iter().map(|t| t.index).collect())
+        .unwrap_or_default();
+    let keep: Vec<usize> = product
+        .map(|p| p.keep.iter().map(|t| t.index).collect())
+        .unwrap_or_default();
+    let n = model.parts.len();
+    let terminal = |id: usize, t: Terminal| State {
+        id,
+        removed: vec![],
+        destroyed: vec![],
+        tool: None,
+        terminal: Some(t),
+        actions: vec![],
+    };
+    let mut b = Builder {
+        model,
+        system,
+        eol: Eol::new(model, analysis),
+        solids,
+        opts,
+        keys: BTreeMap::new(),
+        queue: VecDeque::new(),
+        states: vec![terminal(0, Terminal::Goal), terminal(1, Terminal::Failure)],
+        actions: vec![],
+        goal: 0,
+        failure: 1,
+        targets: targets.clone(),
+        free_memo: BTreeMap::new(),
+        sym,
+    };
+    let (start, _) = b.state(Key {
+        removed: vec![false; n],
+        destroyed: vec![false; n],
+        tool: None,
+    })?;
+    while let Some(key) = b.queue.pop_front() {
+        b.expand(&key)?;
+    }
+    let failure_penalty = opts
+        .failure_penalty
+        .unwrap_or_else(|| targets.iter().map(|&t| model.parts[t].value_s).sum());
+    let mut graph = Graph {
+        format: FORMAT.into(),
+        version: 1,
+        product: product.map_or_else(String::new, |p| p.name.clone()),
+        system: system.name.clone(),
+        sources: vec![],
+        parts: model
+            .parts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| PartInfo {
+                name: p.name.clone(),
+                value_s: p.value_s,
+                target: targets.contains(&i),
+                keep: keep.contains(&i),
+            })
+            .collect(),
+        tools: model.tools.iter().map(|t| t.name.clone()).collect(),
+        hidden: model
+            .conditions
+            .iter()
+            .map(|c| Hidden {
+                name: c.name.clone(),
+                kind: c.effect.kind().name().into(),
+                part: c.effect.part().index,
+                with: match &c.effect {
+                    dsm_frontend::model::Effect::Stuck { with, .. }
+                    | dsm_frontend::model::Effect::Loosened { with, .. }
+                    | dsm_frontend::model::Effect::Deformed { with, .. }
+                    | dsm_frontend::model::Effect::Damaged { with, .. } => {
+                        with.as_ref().map(|w| w.index)
+                    }
+                    dsm_frontend::model::Effect::Missing { .. } => None,
+                },
+                prior: c.prior,
+            })
+            .collect(),
+        scenarios: model
+            .scenarios
+            .iter()
+            .map(|s| ScenarioPriors {
+                name: s.name.clone(),
+                priors: model.priors(Some(s)),
+            })
+            .collect(),
+        observers: observers(model, system),
+        failure_penalty,
+        start,
+        goal: b.goal,
+        failure: b.failure,
+        states: b.states,
+        actions: b.actions,
+        symmetry: vec![],
+    };
+    if graph.has_relabels() {
+        graph.symmetry = b.sym.classes.clone();
+    }
+    // Giving up costs the targets' value.
+    for a in graph
+        .actions
+        .iter_mut()
+        .filter(|a| a.kind == ActionKind::GiveUp)
+    {
+        a.outcomes[0].reward = -failure_penalty;
+    }
+    Ok(graph)
+}
+
+fn observers(model: &Model, system: &System) -> Observers {
+    let mut out = Observers::default();
+    for o in system.observers.iter().map(|r| &model.observers[r.index]) {
+        match o.mode {
+            ObserverMode::ActionFeedback => {
+                if out.feedback.is_none() {
+                    out.feedback = Some(Feedback {
+                        observer: o.name.clone(),
+                        p_tp: o.p_tp,
+                        p_fp: o.p_fp,
+                    });
+                }
+            }
+            ObserverMode::DirectState => {
+                for (v, c) in model.conditions.iter().enumerate() {
+                    let part = c.effect.part().index;
+                    if c.effect.kind() == o.detects
+                        && o.parts.iter().any(|s| s.matches(part, &model.parts[part]))
+                    {
+                        out.direct.push(Direct {
+                            observer: o.name.clone(),
+                            variable: v,
+                            p_tp: o.p_tp,
+                            p_fp: o.p_fp,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+fn ones(v: &[bool]) -> Vec<usize> {
+    v.iter()
+        .enumerate()
+        .filter(|(_, b)| **b)
+        .map(|(i, _)| i)
+        .collect()
+}
+
+fn table_string(t: &[bool]) -> String {
+    t.iter().map(|&b| if b { '1' } else { '0' }).collect()
+}
+
+/// A key with its parts renamed (part p is called `map[p]`).
+fn rename(key: &Key, map: &[usize]) -> Key {
+    let mut removed = vec![false; key.removed.len()];
+    let mut destroyed = vec![false; key.destroyed.len()];
+    for (p, &to) in map.iter().enumerate() {
+        removed[to] = key.removed[p];
+        destroyed[to] = key.destroyed[p];
+    }
+    Key {
+        removed,
+        destroyed,
+        tool: key.tool,
+    }
+}
+
+/// Whether `a` renamed by (parts, vars) is `b`: same actions on the renamed parts, same
+/// times and motions, outcomes to the renamed states with the same probabilities under
+/// every assignment (renamed).
+fn same_actions(
+    a: &[Spec],
+    b: &[Spec],
+    parts: &[usize],
+    vars: &[usize],
+    n_vars: usize,
+    motions: &dyn Fn(&Spec, &Spec) -> bool,
+) -> bool {
+    a.len() == b.len()
+        && a.iter().all(|x| {
+            b.iter().any(|y| {
+                x.kind == y.kind
+                    && parts[x.part] == y.part
+                    && x.tool == y.tool
+                    && (x.time_s - y.time_s).abs() < 1e-9
+                    && motions(x, y)
+                    && x.outcomes.len() == y.outcomes.len()
+                    && x.outcomes.iter().zip(&y.outcomes).all(|(o, p)| {
+                        o.0 == p.0
+                            && (o.2 - p.2).abs() < 1e-9
+                            && match (&o.1, &p.1) {
+                                (Next::Failure, Next::Failure) => true,
+                                (Next::Key(k), Next::Key(l)) => rename(k, parts) == *l,
+                                _ => false,
+                            }
+                            && same_cases(&o.3, &p.3, vars, n_vars)
+                    })
+            })
+        })
+}
+
+/// The probability of `a` at an assignment equals that of `b` at the renamed assignment.
+fn same_cases(a: &[Case], b: &[Case], vars: &[usize], n_vars: usize) -> bool {
+    let mut used: Vec<usize> = a
+        .iter()
+        .flat_map(|c| c.vars.iter().map(|&v| vars[v]))
+        .chain(b.iter().flat_map(|c| c.vars.iter().copied()))
+        .collect();
+    used.sort_unstable();
+    used.dedup();
+    if used.len() > 16 {
+        return false;
+    }
+    let p = |cases: &[Case], h: &[bool]| -> f64 {
+        cases.iter().filter(|c| c.holds(h)).map(|c| c.p).sum()
+    };
+    (0..1usize << used.len()).all(|k| {
+        let mut hb = vec![false; n_vars];
+        for (i, &v) in used.iter().enumerate() {
+            hb[v] = k >> i & 1 == 1;
+        }
+        // a's variable v is b's vars[v].
+        let ha: Vec<bool> = (0..n_vars).map(|v| hb[vars[v]]).collect();
+        (p(a, &ha) - p(b, &hb)).abs() < 1e-12
+    })
+}
+
+impl Builder<'_> {
+    /// The free direction closest to one of part i's cylinder axes (either sense), if any
+    /// lies within 1 degree of it.
+    fn axis_pull(&self, i: usize, present: &[bool]) -> Option<usize> {
+        let a = self.eol.analysis;
+        let free = a.removable(i, present);
+        let axes = &self.solids.get(i)?.axes;
+        free.ones()
+            .filter_map(|k| {
+                let d = a.directions.get(k);
+                let best = axes
+                    .iter()
+                    .map(|x| x.normalize().dot(&d).abs())
+                    .fold(f64::NEG_INFINITY, f64::max);
+                (best > 1.0f64.to_radians().cos()).then_some((k, best))
+            })
+            .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)))
+            .map(|(k, _)| k)
+    }
+
+    /// Numbers an action's outcome states and adds it to state `id`.
+    fn register(&mut self, id: usize, spec: Spec) -> Result<(), BuildError> {
+        let mut outcomes = vec![];
+        for (result, next, reward, cases) in spec.outcomes {
+            let (next, relabel) = match next {
+                Next::Failure => (self.failure, Relabel::default()),
+                Next::Key(k) => self.state(k)?,
+            };
+            outcomes.push(Outcome {
+                result,
+                next,
+                reward,
+                cases,
+                relabel,
+            });
+        }
+        let aid = self.actions.len();
+        self.actions.push(Action {
+            id: aid,
+            state: id,
+            kind: spec.kind,
+            part: Some(spec.part),
+            tool: Some(spec.tool),
+            time_s: spec.time_s,
+            motion: Some(spec.motion),
+            outcomes,
+        });
+        self.states[id].actions.push(aid);
+        Ok(())
+    }
+
+    /// The id of a state, creating and queueing it when new.
+    /// The id of a state (in canonical order of twins) and the renaming that got it there,
+    /// creating and queueing it when new.
+    fn state(&mut self, key: Key) -> Result<(usize, Relabel), BuildError> {
+        if self
+            .targets
+            .iter()
+            .all(|&t| key.removed[t] && !key.destroyed[t])
+            && !self.targets.is_empty()
+        {
+            return Ok((self.goal, Relabel::default()));
+        }
+        let map = self.sym.canonical(&key.removed, &key.destroyed);
+        let relabel = self.sym.relabel(&map, self.model.conditions.len());
+        let key = rename(&key, &map);
+        if let Some(&id) = self.keys.get(&key) {
+            return Ok((id, relabel));
+        }
+        let id = self.states.len();
+        if id >= self.opts.max_states {
+            return Err(BuildError::TooManyStates {
+                product: self
+                    .model
+                    .product
+                    .as_ref()
+                    .map_or_else(String::new, |p| p.name.clone()),
+                reached: id,
+                cap: self.opts.max_states,
+            });
+        }
+        self.states.push(State {
+            id,
+            removed: ones(&key.removed),
+            destroyed: ones(&key.destroyed),
+            tool: key.tool,
+            terminal: None,
+            actions: vec![],
+        });
+        self.keys.insert(key.clone(), id);
+        self.queue.push_back(key);
+        Ok((id, relabel))
+    }
+
+    fn change(&self, key: &Key, tool: usize) -> f64 {
+        if key.tool == Some(tool) {
+            0.0
+        } else {
+            self.system.t_change_s
+        }
+    }
+
+    /// Every action of a state, before numbering its outcomes' states.
+    fn specs(&mut self, key: &Key) -> Result<Vec<Spec>, BuildError> {
+        let present: Vec<bool> = key.removed.iter().map(|r| !r).collect();
+        let n = present.len();
+        let mut out = vec![];
+        for i in (0..n).filter(|&i| present[i]) {
+            for t in self.system.tools.clone() {
+                let tool = &self.model.tools[t.index];
+                if !tool.separates_part(i, &self.model.parts[i]) {
+                    continue;
+                }
+                let spec = if tool.motion.is_destructive() {
+                    self.destroy(key, &present, i, t.index)
+                } else {
+                    self.remove(key, &present, i, t.index)?
+                };
+                out.extend(spec);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Checks that swapping twins maps this state's actions onto those of the swapped
+    /// state: between neighbours of one status (the state is its own image) and across
+    /// the boundary of two statuses (the image is another order of the same state).
+    fn verify(&mut self, key: &Key, specs: &[Spec]) -> Result<(), BuildError> {
+        let n_vars = self.model.conditions.len();
+        for (c, class) in self.sym.classes.clone().iter().enumerate() {
+            for w in class.windows(2) {
+                let (a, b) = (w[0], w[1]);
+                let mut swap: Vec<usize> = (0..key.removed.len()).collect();
+                swap[a] = b;
+                swap[b] = a;
+                let vars = self.sym.var_map(&swap, n_vars);
+                let image = rename(key, &swap);
+                let other = if image == *key {
+                    specs.to_vec()
+                } else {
+                    self.specs(&image)?
+                };
+                // Pull directions may differ (clearance picks among near-equal ones); the
+                // graph keeps one, so each must be free in the other order too.
+                let a = self.eol.analysis;
+                let here: Vec<bool> = key.removed.iter().map(|r| !r).collect();
+                let there: Vec<bool> = image.removed.iter().map(|r| !r).collect();
+                let pull_free = |part: usize, present: &[bool], m: &MotionParams| {
+                    let d = V3::new(m.pull[0], m.pull[1], m.pull[2]);
+                    let k = (0..a.directions.len())
+                        .max_by(|&x, &y| {
+                            a.directions
+                                .get(x)
+                                .dot(&d)
+                                .total_cmp(&a.directions.get(y).dot(&d))
+                        })
+                        .unwrap_or(0);
+                    a.removable(part, present).get(k)
+                };
+                // A mill may come from another side when the time is the same: any side it
+                // can reach passes only through parts touching the one it cuts.
+                let motions = |x: &Spec, y: &Spec| {
+                    x.motion == y.motion
+                        || x.kind == ActionKind::Destroy
+                        || (x.kind == ActionKind::Remove
+                            && x.motion.distance_mm == y.motion.distance_mm
+                            && pull_free(y.part, &there, &x.motion)
+                            && pull_free(x.part, &here, &y.motion))
+                };
+                if !same_actions(specs, &other, &swap, &vars, n_vars, &motions) {
+                    return Err(BuildError::Asymmetric(c));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn expand(&mut self, key: &Key) -> Result<(), BuildError> {
+        let id = self.keys[key];
+        let specs = self.specs(key)?;
+        if !self.sym.classes.is_empty() {
+            self.verify(key, &specs)?;
+        }
+        for spec in specs {
+            self.register(id, spec)?;
+        }
+        let give_up = self.actions.len();
+        self.actions.push(Action {
+            id: give_up,
+            state: id,
+            kind: ActionKind::GiveUp,
+            part: None,
+            tool: None,
+            time_s: 0.0,
+            motion: None,
+            outcomes: vec![Outcome {
+                result: ActionResult::GaveUp,
+                next: self.failure,
+                reward: 0.0,
+                cases: vec![Case {
+                    vars: vec![],
+                    table: "1".into(),
+                    p: 1.0,
+                }],
+                relabel: Default::default(),
+            }],
+        });
+        self.states[id].actions.push(give_up);
+        Ok(())
+    }
+
+    fn remove(
+        &mut self,
+        key: &Key,
+        present: &[bool],
+        i: usize,
+        tool_index: usize,
+    ) -> Result<Option<Spec>, BuildError> {
+        let memo_key = (i, present.to_vec());
+        let (free, pull) = match self.free_memo.get(&memo_key) {
+            Some(f) => f.clone(),
+            None => {
+                let f = self.eol.free_table(i, present).map_err(|count| {
+                    BuildError::TooManyVariables {
+                        part: self.model.parts[i].name.clone(),
+                        count,
+                    }
+                })?;
+                let pull = if f.never() {
+                    None
+                } else {
+                    self.eol.pull_direction(i, present, &f)
+                };
+                self.free_memo.insert(memo_key, (f.clone(), pull));
+                (f, pull)
+            }
+        };
+        let tool = &self.model.tools[tool_index];
+        let missing = self.eol.missing_var(i);
+        // preq with delta = 0: an action that can never change the state is left out.
+        if (free.never() || tool.p_success == 0.0) && missing.is_none() {
+            return Ok(None);
+        }
+        // No direction to pull along under any assignment: nothing to attempt.
+        let Some(pull) = pull else {
+            return Ok(None);
+        };
+        // A screw comes out along its own axis when that way is free: the motion the
+        // screwdriver makes, and the same for every twin screw.
+        let pull = if tool.motion == dsm_frontend::model::Motion::Unscrew {
+            self.axis_pull(i, present).unwrap_or(pull)
+        } else {
+            pull
+        };
+        let d = self.eol.analysis.directions.get(pull);
+        let distance = tool.pull_distance_mm.unwrap_or(0.0);
+        let time = match tool.time {
+            ActionTime::Fixed { seconds } => seconds,
+            ActionTime::FromSpeed { speed_mm_s } => distance / speed_mm_s,
+            ActionTime::FromToolpath { feed_mm_s } => distance / feed_mm_s,
+        };
+        let change = self.change(key, tool_index);
+        let place = self.system.t_place_s;
+        // Cases over the free variables plus, last, i's own `missing` variable.
+        let mut vars = free.vars.clone();
+        if let Some(m) = missing {
+            vars.push(m);
+        }
+        let width = free.vars.len();
+        let table = |f: &dyn Fn(bool, bool) -> bool| -> String {
+            let rows: Vec<bool> = (0..1usize << vars.len())
+                .map(|k| {
+                    let is_free = free.table[k & ((1 << width) - 1)];
+                    let absent = missing.is_some() && k >> width & 1 == 1;
+                    f(is_free, absent)
+                })
+                .collect();
+            table_string(&rows)
+        };
+        let case = |t: String, p: f64| Case {
+            vars: vars.clone(),
+            table: t,
+            p,
+        };
+        let movable = table(&|f, a| f && !a);
+        let stuck = table(&|f, a| !f && !a);
+        let mut removed = key.removed.clone();
+        removed[i] = true;
+        let moved_key = Key {
+            removed: removed.clone(),
+            destroyed: key.destroyed.clone(),
+            tool: Some(tool_index),
+        };
+        let stay_key = Key {
+            removed: key.removed.clone(),
+            destroyed: key.destroyed.clone(),
+            tool: Some(tool_index),
+        };
+        let mut outcomes = vec![];
+        let p = tool.p_success;
+        if movable.contains('1') && p > 0.0 {
+            outcomes.push((
+                ActionResult::Moved,
+                Next::Key(moved_key.clone()),
+                -(time + change + place),
+                vec![case(movable.clone(), p)],
+            ));
+        }
+        let mut fail = vec![];
+        if movable.contains('1') && p < 1.0 {
+            fail.push(case(movable, 1.0 - p));
+        }
+        if stuck.contains('1') {
+            fail.push(case(stuck, 1.0));
+        }
+        if !fail.is_empty() {
+            outcomes.push((
+                ActionResult::NotMoved,
+                Next::Key(stay_key),
+                -(time + change),
+                fail,
+            ));
+        }
+        if missing.is_some() {
+            let absent = table(&|_, a| a);
+            // A missing target is lost: the goal cannot be reached any more.
+            let next = if self.targets.contains(&i) {
+                Next::Failure
+            } else {
+                Next::Key(moved_key)
+            };
+            outcomes.push((
+                ActionResult::Absent,
+                next,
+                -(time + change),
+                vec![case(absent, 1.0)],
+            ));
+        }
+        Ok(Some(Spec {
+            kind: ActionKind::Remove,
+            part: i,
+            tool: tool_index,
+            time_s: time,
+            motion: MotionParams {
+                pull: round3(d),
+                distance_mm: distance,
+                approach: round3(-d),
+            },
+            outcomes,
+        }))
+    }
+
+    fn destroy(
+        &mut self,
+        key: &Key,
+        present: &[bool],
+        i: usize,
+        tool_index: usize,
+    ) -> Option<Spec> {
+        let product = self.model.product.as_ref();
+        let protected =
+            product.is_some_and(|p| p.targets.iter().chain(&p.keep).any(|r| r.index == i));
+        if protected {
+            return None;
+        }
+        let a = self.eol.analysis;
+        // Cutting a part out is worth considering only when it frees a part that is stuck
+        // in place now (nominally): otherwise removing it whole is at least as good.
+        let mut without = present.to_vec();
+        without[i] = false;
+        let freed: Vec<usize> = (0..present.len())
+            .filter(|&j| j != i && present[j])
+            .filter(|&j| !a.removable(j, present).any() && a.removable(j, &without).any())
+            .collect();
+        if freed.is_empty() {
+            return None;
+        }
+        // The mill must reach the part: along some axis, only parts touching it are in the way.
+        let touching = |j: usize| a.contacts.contains(&(i.min(j), i.max(j)));
+        // Of those, along the part's own axis first (a lid is faced from above or below: the
+        // same whichever twin screws remain), then a principal axis, then the fewest parts
+        // in the way (milling through them too).
+        let own_axes = self.solids.get(i).map_or(&[][..], |s| s.axes.as_slice());
+        let on_axis = |k: usize| {
+            let d = a.directions.get(k);
+            !own_axes
+                .iter()
+                .any(|x| x.normalize().dot(&d).abs() > 1.0f64.to_radians().cos())
+        };
+        let approach = (0..a.directions.len())
+            .filter_map(|k| {
+                let blockers: Vec<usize> = a
+                    .blockers(i, k)
+                    .into_iter()
+                    .filter(|&j| present[j])
+                    .collect();
+                blockers.iter().all(|&j| touching(j)).then_some((
+                    on_axis(k),
+                    a.directions.origins[k] as u8,
+                    blockers.len(),
+                    k,
+                ))
+            })
+            .min()
+            .map(|(_, _, _, k)| k);
+        let k = approach?;
+        let tool = &self.model.tools[tool_index];
+        let d = a.directions.get(k);
+        let time = match tool.time {
+            ActionTime::Fixed { seconds } => seconds,
+            ActionTime::FromToolpath { feed_mm_s }
+            | ActionTime::FromSpeed {
+                speed_mm_s: feed_mm_s,
+            } => toolpath_mm(self.solids, &freed, &d) / feed_mm_s,
+        };
+        let mut removed = key.removed.clone();
+        removed[i] = true;
+        let mut destroyed = key.destroyed.clone();
+        destroyed[i] = true;
+        let next = Next::Key(Key {
+            removed,
+            destroyed,
+            tool: Some(tool_index),
+        });
+        let reward = -(time
+            + self.change(key, tool_index)
+            + self.system.t_place_s
+            + self.model.parts[i].value_s);
+        Some(Spec {
+            kind: ActionKind::Destroy,
+            part: i,
+            tool: tool_index,
+            time_s: time,
+            motion: MotionParams {
+                pull: round3(d),
+                distance_mm: 0.0,
+                approach: round3(-d),
+            },
+            outcomes: vec![(
+                ActionResult::Destroyed,
+                next,
+                reward,
+                vec![Case {
+                    vars: vec![],
+                    table: "1".into(),
+                    p: 1.0,
+                }],
+            )],
+        })
+    }
+}
+
+fn round3(v: V3) -> [f64; 3] {
+    [v.x, v.y, v.z].map(|c| {
+        let r = (c * 1e6).round() / 1e6;
+        if r == 0.0 { 0.0 } else { r }
+    })
+}
+
+/// The milling toolpath: the outline of what the cut must free (the parts that cannot leave
+/// now but can once `i` is gone), projected along the approach `d` onto the milled part:
+/// the perimeter of the projection's convex hull.
+fn toolpath_mm(solids: &[Solid], freed: &[usize], d: &V3) -> f64 {
+    let parts = freed;
+    let u = d
+        .cross(&if d.x.abs() < 0.9 { V3::x() } else { V3::y() })
+        .normalize();
+    let w = d.cross(&u);
+    let points: Vec<(f64, f64)> = parts
+        .iter()
+        .flat_map(|&j| {
+            solids[j]
+                .mesh
+                .vertices
+                .iter()
+                .map(|p| (p.dot(&u), p.dot(&w)))
+        })
+        .collect();
+    hull_perimeter(points)
+}
+
+/// Perimeter of the convex hull of 2-D points (Andrew's monotone chain).
+fn hull_perimeter(mut p: Vec<(f64, f64)>) -> f64 {
+    p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    p.dedup();
+    if p.len() < 2 {
+        return 0.0;
+    }
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    let mut hull: Vec<(f64, f64)> = vec![];
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
+        for &q in iter {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+    }
+    (0..hull.len())
+        .map(|k| {
+            let (a, b) = (hull[k], hull[(k + 1) % hull.len()]);
+            ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::hull_perimeter;
+
+    #[test]
+    fn hull_perimeter_of_a_square_with_inner_points() {
+        let pts = vec![
+            (0.0, 0.0),
+            (2.0, 0.0),
+            (2.0, 2.0),
+            (0.0, 2.0),
+            (1.0, 1.0),
+            (0.5, 1.5),
+        ];
+        assert!((hull_perimeter(pts) - 8.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,277 @@
+//! EOL operators f_c on the nominal relation psi^0 (the paper's Table I), and whether a
+//! part is free given the parts present and an assignment of the hidden variables.
+//!
+//! - `stuck(i)`: psi_ij = 0 for every j, and psi_ji = 0 for every j touching i (a part
+//!   rusted or glued to its neighbours holds them as they hold it); `stuck(i, with: j)`
+//!   both ways for that pair only.
+//! - `loosened(i, add: D)`: psi_ij |= D; `damaged(i, free: D)`: psi_ij = D; `deformed(i,
+//!   d_theta, d_phi)`: psi_ij(theta, phi) = psi^0_ij(theta + d_theta, phi + d_phi); each for
+//!   every j, or `with: j` only. Directions map to the nearest of the direction set.
+//! - `missing(i)`: i is absent: it blocks nothing, and an attempt on it finds nothing.
+//!
+//! Several conditions on one pair apply in declaration order.
+
+use dsm_frontend::model::{Effect, Model};
+use dsm_geometry::mesh::V3;
+use dsm_geometry::psi::{Analysis, Bits};
+
+/// What one condition does to the relations it touches.
+enum Op {
+    Block,
+    Add(Bits),
+    Replace(Bits),
+    /// psi'(k) = psi(map[k]).
+    Remap(Vec<usize>),
+}
+
+struct Rule {
+    var: usize,
+    part: usize,
+    with: Option<usize>,
+    op: Op,
+    missing: bool,
+}
+
+/// The conditions of a model, compiled against a direction set.
+pub struct Eol<'a> {
+    pub analysis: &'a Analysis,
+    rules: Vec<Rule>,
+    contacts: Vec<Vec<bool>>,
+}
+
+/// A part's freedom as a function of the hidden variables that matter for it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FreeTable {
+    /// Hidden variable indices, ascending.
+    pub vars: Vec<usize>,
+    /// Entry k: free when `vars[b]` is true exactly for the set bits b of k.
+    pub table: Vec<bool>,
+}
+
+impl FreeTable {
+    pub fn never(&self) -> bool {
+        !self.table.iter().any(|&t| t)
+    }
+}
+
+/// More variables than this on one part's freedom would make its table huge.
+pub const MAX_VARS_PER_PART: usize = 16;
+
+fn nearest(a: &Analysis, v: &V3) -> usize {
+    (0..a.directions.len())
+        .max_by(|&x, &y| {
+            a.directions
+                .get(x)
+                .dot(v)
+                .total_cmp(&a.directions.get(y).dot(v))
+                .then(y.cmp(&x))
+        })
+        .unwrap_or(0)
+}
+
+fn bits_of(a: &Analysis, dirs: &[[f64; 3]]) -> Bits {
+    let mut b = Bits::new(a.directions.len(), false);
+    for d in dirs {
+        b.set(nearest(a, &V3::from(*d)), true);
+    }
+    b
+}
+
+fn rotated(a: &Analysis, d_theta: f64, d_phi: f64) -> Vec<usize> {
+    (0..a.directions.len())
+        .map(|k| {
+            let (t, p) = a.directions.spherical(k);
+            let (t, p) = ((t + d_theta).to_radians(), (p + d_phi).to_radians());
+            nearest(a, &V3::new(t.sin() * p.cos(), t.sin() * p.sin(), t.cos()))
+        })
+        .collect()
+}
+
+impl<'a> Eol<'a> {
+    pub fn new(model: &Model, analysis: &'a Analysis) -> Eol<'a> {
+        let n = analysis.len();
+        let mut contacts = vec![vec![false; n]; n];
+        for &(i, j) in &analysis.contacts {
+            contacts[i][j] = true;
+            contacts[j][i] = true;
+        }
+        let rules = model
+            .conditions
+            .iter()
+            .enumerate()
+            .map(|(var, c)| {
+                let (part, with, op, missing) = match &c.effect {
+                    Effect::Stuck { part, with } => {
+                        (part.index, with.as_ref().map(|w| w.index), Op::Block, false)
+                    }
+                    Effect::Loosened { part, with, add } => (
+                        part.index,
+                        with.as_ref().map(|w| w.index),
+                        Op::Add(bits_of(analysis, add)),
+                        false,
+                    ),
+                    Effect::Damaged { part, with, free } => (
+                        part.index,
+                        with.as_ref().map(|w| w.index),
+                        Op::Replace(bits_of(analysis, free)),
+                        false,
+                    ),
+                    Effect::Deformed {
+                        part,
+                        with,
+                        d_theta_deg,
+                        d_phi_deg,
+                    } => (
+                        part.index,
+                        with.as_ref().map(|w| w.index),
+                        Op::Remap(rotated(analysis, *d_theta_deg, *d_phi_deg)),
+                        false,
+                    ),
+                    Effect::Missing { part } => (part.index, None, Op::Block, true),
+                };
+                Rule {
+                    var,
+                    part,
+                    with,
+                    op,
+                    missing,
+                }
+            })
+            .collect();
+        Eol {
+            analysis,
+            rules,
+            contacts,
+        }
+    }
+
+    /// The hidden variable saying `part` is missing, if one is declared.
+    pub fn missing_var(&self, part: usize) -> Option<usize> {
+        self.rules
+            .iter()
+            .find(|r| r.missing && r.part == part)
+            .map(|r| r.var)
+    }
+
+    /// Whether rule r changes psi_ij.
+    fn acts_on(&self, r: &Rule, i: usize, j: usize) -> bool {
+        if r.missing {
+            return false;
+        }
+        let direct = r.part == i && r.with.is_none_or(|w| w == j);
+        // A stuck part holds its neighbours (or its named partner) as they hold it.
+        let reverse = matches!(r.op, Op::Block)
+            && r.part == j
+            && r.with.map_or(self.contacts[i][j], |w| w == i);
+        direct || reverse
+    }
+
+    /// psi_ij under the active rules.
+    fn relation(&self, i: usize, j: usize, active: &[bool]) -> Bits {
+        let mut b = self.analysis.pair(i, j).clone();
+        for r in self
+            .rules
+            .iter()
+            .filter(|r| active[r.var] && self.acts_on(r, i, j))
+        {
+            let reverse = r.part != i;
+            b = match (&r.op, reverse) {
+                (Op::Block, _) => Bits::new(self.analysis.directions.len(), false),
+                (Op::Add(add), false) => {
+                    let mut x = b.clone();
+                    x.0.iter_mut().zip(&add.0).for_each(|(w, a)| *w |= a);
+                    x
+                }
+                (Op::Replace(free), false) => free.clone(),
+                (Op::Remap(map), false) => {
+                    let mut x = Bits::new(map.len(), false);
+                    for (k, &m) in map.iter().enumerate() {
+                        x.set(k, b.get(m));
+                    }
+                    x
+                }
+                (_, true) => b,
+            };
+        }
+        b
+    }
+
+    /// Whether part `i` can leave, as a truth table over the hidden variables that matter,
+    /// given which parts are `present` (i's own `missing` variable is not included).
+    pub fn free_table(&self, i: usize, present: &[bool]) -> Result<FreeTable, usize> {
+        let n = self.analysis.len();
+        let full = Bits::new(self.analysis.directions.len(), true);
+        let others: Vec<usize> = (0..n).filter(|&j| j != i && present[j]).collect();
+        let mut vars: Vec<usize> = self
+            .rules
+            .iter()
+            .filter(|r| {
+                if r.missing {
+                    r.part != i && present[r.part] && *self.analysis.pair(i, r.part) != full
+                } else {
+                    others.iter().any(|&j| self.acts_on(r, i, j))
+                }
+            })
+            .map(|r| r.var)
+            .collect();
+        vars.sort_unstable();
+        vars.dedup();
+        let mut active = vec![false; self.rules.len()];
+        let free_under = |active: &[bool]| {
+            let mut free = full.clone();
+            for &j in &others {
+                let absent = self.missing_var(j).is_some_and(|v| active[v]);
+                if !absent {
+                    free.and(&self.relation(i, j, active));
+                }
+            }
+            free.any()
+        };
+        // Conditions that only ever hold parts tighter (stuck) cannot free a part that the
+        // nominal geometry blocks: then none of them matters, however many there are.
+        let only_blocking = vars.iter().all(|&v| {
+            self.rules
+                .iter()
+                .filter(|r| r.var == v)
+                .all(|r| !r.missing && matches!(r.op, Op::Block))
+        });
+        if only_blocking && !free_under(&active) {
+            return Ok(FreeTable {
+                vars: vec![],
+                table: vec![false],
+            });
+        }
+        if vars.len() > MAX_VARS_PER_PART {
+            return Err(vars.len());
+        }
+        let table = (0..1usize << vars.len())
+            .map(|k| {
+                for (b, &v) in vars.iter().enumerate() {
+                    active[v] = k >> b & 1 == 1;
+                }
+                free_under(&active)
+            })
+            .collect();
+        Ok(FreeTable { vars, table })
+    }
+
+    /// A free direction of `i` for pulling: under the nominal model when it is free there,
+    /// otherwise under the first assignment that frees it.
+    pub fn pull_direction(&self, i: usize, present: &[bool], t: &FreeTable) -> Option<usize> {
+        if let Some(k) = self.analysis.best_pull(i, present) {
+            return Some(k);
+        }
+        let k = t.table.iter().position(|&f| f)?;
+        let mut active = vec![false; self.rules.len()];
+        for (b, &v) in t.vars.iter().enumerate() {
+            active[v] = k >> b & 1 == 1;
+        }
+        let mut free = Bits::new(self.analysis.directions.len(), true);
+        for j in (0..self.analysis.len()).filter(|&j| j != i && present[j]) {
+            if !self.missing_var(j).is_some_and(|v| active[v]) {
+                free.and(&self.relation(i, j, &active));
+            }
+        }
+        free.ones().next()
+    }
+}

@@ -1,0 +1,383 @@
+//! `dsmc lsp`: the language server (stdio). Open documents are checked as the user types
+//! (parse, resolve, the model checks; geometry stays out of the keystroke loop), and the
+//! server answers hover, definition, references, completion, outline and formatting from
+//! `dsm_frontend::ide`. It never exits on a broken document: every request gets an answer.
+
+use dsm_frontend::diagnostic::{Diagnostic, Severity};
+use dsm_frontend::ide::Analysis;
+use dsm_frontend::source::{FileId, World};
+use lsp_server::{Connection, ErrorCode, Message, Notification, Request, Response};
+use lsp_types as lt;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::str::FromStr;
+
+/// `file:///a%20b/c.dsm` -> `/a b/c.dsm`.
+fn path_of(uri: &lt::Uri) -> Option<PathBuf> {
+    let s = uri.as_str().strip_prefix("file://")?;
+    let mut out = Vec::with_capacity(s.len());
+    let b = s.as_bytes();
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let Ok(x) = u8::from_str_radix(&s[i + 1..i + 3], 16) {
+                out.push(x);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    Some(PathBuf::from(String::from_utf8_lossy(&out).into_owned()))
+}
+
+fn uri_of(path: &Path) -> Option<lt::Uri> {
+    let mut s = String::from("file://");
+    for c in path.to_string_lossy().chars() {
+        match c {
+            ' ' => s.push_str("%20"),
+            '#' => s.push_str("%23"),
+            '?' => s.push_str("%3F"),
+            '%' => s.push_str("%25"),
+            c => s.push(c),
+        }
+    }
+    lt::Uri::from_str(&s).ok()
+}
+
+/// Byte offset -> LSP position (UTF-16 columns).
+fn position(text: &str, offset: u32) -> lt::Position {
+    let mut offset = (offset as usize).min(text.len());
+    while !text.is_char_boundary(offset) {
+        offset -= 1;
+    }
+    let before = &text[..offset];
+    let line = before.matches('\n').count() as u32;
+    let start = before.rfind('\n').map_or(0, |i| i + 1);
+    let character = before[start..].encode_utf16().count() as u32;
+    lt::Position { line, character }
+}
+
+/// LSP position -> byte offset (clamped to the text).
+fn offset(text: &str, p: lt::Position) -> u32 {
+    let mut line_start = 0usize;
+    for _ in 0..p.line {
+        match text[line_start..].find('\n') {
+            Some(i) => line_start += i + 1,
+            None => return text.len() as u32,
+        }
+    }
+    let line_end = text[line_start..]
+        .find('\n')
+        .map_or(text.len(), |i| line_start + i);
+    let mut units = 0u32;
+    for (i, c) in text[line_start..line_end].char_indices() {
+        if units >= p.character {
+            return (line_start + i) as u32;
+        }
+        units += c.len_utf16() as u32;
+    }
+    line_end as u32
+}
+
+fn range(text: &str, span: dsm_grammar::Span) -> lt::Range {
+    lt::Range {
+        start: position(text, span.start),
+        end: position(text, span.end),
+    }
+}
+
+/// The server's state: one World holding the open buffers over the disk, so that files
+/// that did not change (imports, meshes, STEP assemblies) are read and parsed once.
+struct Server {
+    world: World,
+}
+
+impl Server {
+    fn analysis(&self, root: &Path) -> Analysis {
+        Analysis::new(root, &self.world)
+    }
+
+    fn location(
+        &self,
+        a: &Analysis,
+        file: FileId,
+        span: dsm_grammar::Span,
+    ) -> Option<lt::Location> {
+        let f = a.db.get(file);
+        Some(lt::Location {
+            uri: uri_of(&f.path)?,
+            range: range(&f.text, span),
+        })
+    }
+
+    /// The diagnostics of one document, as LSP wants them.
+    fn diagnostics(&self, path: &Path) -> Vec<lt::Diagnostic> {
+        let a = self.analysis(path);
+        let file = a.file(path);
+        a.diagnostics()
+            .iter()
+            .map(|d: &Diagnostic| {
+                // Problems in an imported file show at the top of the importer, named.
+                let (r, mut message) = match &d.primary {
+                    Some(l) if Some(l.loc.file) == file => (
+                        range(&a.db.get(l.loc.file).text, l.loc.span),
+                        d.message.clone(),
+                    ),
+                    Some(l) => (
+                        lt::Range::default(),
+                        format!("{}: {}", a.db.display_path(l.loc.file), d.message),
+                    ),
+                    None => (lt::Range::default(), d.message.clone()),
+                };
+                if let Some(h) = &d.hint {
+                    message = format!("{message}\nhint: {h}");
+                }
+                lt::Diagnostic {
+                    range: r,
+                    severity: Some(match d.severity {
+                        Severity::Error => lt::DiagnosticSeverity::ERROR,
+                        Severity::Warning => lt::DiagnosticSeverity::WARNING,
+                    }),
+                    code: Some(lt::NumberOrString::String(d.code.to_string())),
+                    source: Some("dsmc".into()),
+                    message,
+                    ..Default::default()
+                }
+            })
+            .collect()
+    }
+
+    fn publish(&self, conn: &Connection, uri: lt::Uri) {
+        let Some(path) = path_of(&uri) else { return };
+        let params = lt::PublishDiagnosticsParams {
+            uri,
+            diagnostics: self.diagnostics(&path),
+            version: None,
+        };
+        let _ = conn.sender.send(Message::Notification(Notification::new(
+            "textDocument/publishDiagnostics".into(),
+            params,
+        )));
+    }
+
+    fn notify(&mut self, conn: &Connection, n: Notification) {
+        match n.method.as_str() {
+            "textDocument/didOpen" => {
+                if let Ok(p) = serde_json::from_value::<lt::DidOpenTextDocumentParams>(n.params) {
+                    if let Some(path) = path_of(&p.text_document.uri) {
+                        self.world.set_buffer(path, p.text_document.text);
+                    }
+                    self.publish(conn, p.text_document.uri);
+                }
+            }
+            "textDocument/didChange" => {
+                if let Ok(p) = serde_json::from_value::<lt::DidChangeTextDocumentParams>(n.params) {
+                    if let (Some(path), Some(change)) = (
+                        path_of(&p.text_document.uri),
+                        p.content_changes.into_iter().last(),
+                    ) {
+                        self.world.set_buffer(path, change.text);
+                    }
+                    self.publish(conn, p.text_document.uri);
+                }
+            }
+            "textDocument/didSave" => {
+                if let Ok(p) = serde_json::from_value::<lt::DidSaveTextDocumentParams>(n.params) {
+                    self.publish(conn, p.text_document.uri);
+                }
+            }
+            "textDocument/didClose" => {
+                if let Ok(p) = serde_json::from_value::<lt::DidCloseTextDocumentParams>(n.params) {
+                    if let Some(path) = path_of(&p.text_document.uri) {
+                        self.world.close_buffer(&path);
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The document and byte offset a positional request is about.
+    fn at(&self, doc: &lt::TextDocumentPositionParams) -> Option<(Analysis, FileId, u32)> {
+        let path = path_of(&doc.text_document.uri)?;
+        let a = self.analysis(&path);
+        let file = a.file(&path)?;
+        let off = offset(&a.db.get(file).text, doc.position);
+        Some((a, file, off))
+    }
+
+    fn request(&self, req: Request) -> Response {
+        let id = req.id.clone();
+        let ok = |v: serde_json::Value| Response::new_ok(id.clone(), v);
+        let bad = |e: serde_json::Error| {
+            Response::new_err(id.clone(), ErrorCode::InvalidParams as i32, e.to_string())
+        };
+        let json = |v: Option<serde_json::Value>| ok(v.unwrap_or(serde_json::Value::Null));
+        match req.method.as_str() {
+            "textDocument/hover" => match serde_json::from_value::<lt::HoverParams>(req.params) {
+                Ok(p) => json(
+                    self.at(&p.text_document_position_params)
+                        .and_then(|(a, f, o)| {
+                            let text = a.hover(f, o)?;
+                            serde_json::to_value(lt::Hover {
+                                contents: lt::HoverContents::Markup(lt::MarkupContent {
+                                    kind: lt::MarkupKind::Markdown,
+                                    value: text,
+                                }),
+                                range: None,
+                            })
+                            .ok()
+                        }),
+                ),
+                Err(e) => bad(e),
+            },
+            "textDocument/definition" => {
+                match serde_json::from_value::<lt::GotoDefinitionParams>(req.params) {
+                    Ok(p) => json(self.at(&p.text_document_position_params).and_then(
+                        |(a, f, o)| {
+                            let s = a.definition(f, o)?;
+                            serde_json::to_value(self.location(&a, s.file, s.name_span)?).ok()
+                        },
+                    )),
+                    Err(e) => bad(e),
+                }
+            }
+            "textDocument/references" => {
+                match serde_json::from_value::<lt::ReferenceParams>(req.params) {
+                    Ok(p) => json(self.at(&p.text_document_position).map(|(a, f, o)| {
+                        let locs: Vec<lt::Location> = a
+                            .references(f, o, p.context.include_declaration)
+                            .iter()
+                            .filter_map(|r| self.location(&a, r.file, r.span))
+                            .collect();
+                        serde_json::to_value(locs).unwrap_or_default()
+                    })),
+                    Err(e) => bad(e),
+                }
+            }
+            "textDocument/completion" => {
+                match serde_json::from_value::<lt::CompletionParams>(req.params) {
+                    Ok(p) => json(self.at(&p.text_document_position).map(|(a, _, _)| {
+                        let items: Vec<lt::CompletionItem> = a
+                            .completions()
+                            .into_iter()
+                            .map(|(label, what)| lt::CompletionItem {
+                                kind: Some(if what == "keyword" {
+                                    lt::CompletionItemKind::KEYWORD
+                                } else {
+                                    lt::CompletionItemKind::REFERENCE
+                                }),
+                                detail: Some(what),
+                                label,
+                                ..Default::default()
+                            })
+                            .collect();
+                        serde_json::to_value(items).unwrap_or_default()
+                    })),
+                    Err(e) => bad(e),
+                }
+            }
+            "textDocument/documentSymbol" => {
+                match serde_json::from_value::<lt::DocumentSymbolParams>(req.params) {
+                    Ok(p) => json(path_of(&p.text_document.uri).map(|path| {
+                        let a = self.analysis(&path);
+                        let file = a.file(&path);
+                        let text = file.map(|f| a.db.get(f).text.clone()).unwrap_or_default();
+                        #[allow(deprecated)]
+                        let symbols: Vec<lt::DocumentSymbol> = a
+                            .symbols()
+                            .into_iter()
+                            .filter(|s| Some(s.file) == file)
+                            .map(|s| lt::DocumentSymbol {
+                                name: s.name,
+                                detail: Some(s.kind.keyword().into()),
+                                kind: match s.kind {
+                                    dsm_grammar::ast::DeclKind::Part => lt::SymbolKind::OBJECT,
+                                    dsm_grammar::ast::DeclKind::Tool => lt::SymbolKind::FUNCTION,
+                                    dsm_grammar::ast::DeclKind::Condition => lt::SymbolKind::EVENT,
+                                    dsm_grammar::ast::DeclKind::Product => lt::SymbolKind::MODULE,
+                                    _ => lt::SymbolKind::STRUCT,
+                                },
+                                tags: None,
+                                deprecated: None,
+                                range: range(&text, s.span),
+                                selection_range: range(&text, s.name_span),
+                                children: None,
+                            })
+                            .collect();
+                        serde_json::to_value(symbols).unwrap_or_default()
+                    })),
+                    Err(e) => bad(e),
+                }
+            }
+            "textDocument/formatting" => {
+                match serde_json::from_value::<lt::DocumentFormattingParams>(req.params) {
+                    Ok(p) => json(path_of(&p.text_document.uri).and_then(|path| {
+                        let text = self.world.buffer(&path)?;
+                        // A document that does not parse is left alone (its errors are shown).
+                        let ast = dsm_grammar::parse(text).ok()?;
+                        let formatted = dsm_grammar::format::format(&ast, text);
+                        let edit = lt::TextEdit {
+                            range: lt::Range {
+                                start: lt::Position::default(),
+                                end: position(text, text.len() as u32),
+                            },
+                            new_text: formatted,
+                        };
+                        serde_json::to_value(vec![edit]).ok()
+                    })),
+                    Err(e) => bad(e),
+                }
+            }
+            other => Response::new_err(
+                id.clone(),
+                ErrorCode::MethodNotFound as i32,
+                format!("dsmc lsp does not handle `{other}`"),
+            ),
+        }
+    }
+}
+
+fn capabilities() -> lt::ServerCapabilities {
+    lt::ServerCapabilities {
+        text_document_sync: Some(lt::TextDocumentSyncCapability::Kind(
+            lt::TextDocumentSyncKind::FULL,
+        )),
+        hover_provider: Some(lt::HoverProviderCapability::Simple(true)),
+        definition_provider: Some(lt::OneOf::Left(true)),
+        references_provider: Some(lt::OneOf::Left(true)),
+        completion_provider: Some(lt::CompletionOptions::default()),
+        document_symbol_provider: Some(lt::OneOf::Left(true)),
+        document_formatting_provider: Some(lt::OneOf::Left(true)),
+        ..Default::default()
+    }
+}
+
+pub fn lsp() -> ExitCode {
+    let (conn, io) = Connection::stdio();
+    let caps = serde_json::to_value(capabilities()).unwrap_or_default();
+    if let Err(e) = conn.initialize(caps) {
+        eprintln!("error: dsmc lsp: {e}");
+        return ExitCode::from(1);
+    }
+    let mut server = Server {
+        world: dsm_pipeline::disk_world(),
+    };
+    for msg in &conn.receiver {
+        match msg {
+            Message::Request(req) => {
+                if conn.handle_shutdown(&req).unwrap_or(true) {
+                    break;
+                }
+                let _ = conn.sender.send(Message::Response(server.request(req)));
+            }
+            Message::Notification(n) => server.notify(&conn, n),
+            Message::Response(_) => {}
+        }
+    }
+    drop(conn);
+    let _ = io.join();
+    ExitCode::SUCCESS
+}

@@ -1,0 +1,680 @@
+//! The `dsmc` binary as users and scripts run it: exit codes, output formats, file safety.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn dsmc(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dsmc"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("dsmc runs")
+}
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dsmc-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn check_accepts_every_example() {
+    for ex in ["cells", "motor_one_lid", "motor_two_lids", "angle_grinder"] {
+        let out = dsmc(&["check", &format!("examples/{ex}.dsm")], &workspace());
+        assert_eq!(out.status.code(), Some(0), "{ex}: {}", text(&out.stderr));
+        assert!(text(&out.stderr).contains("ok"), "{ex}");
+    }
+}
+
+#[test]
+fn check_reports_errors_with_location_and_exit_1() {
+    let out = dsmc(&["check", "tests/bad/unknown_name.dsm"], &workspace());
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    assert!(err.contains("tests/bad/unknown_name.dsm:4:13"), "{err}");
+    assert!(err.contains("did you mean `rotor`?"), "{err}");
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    assert_eq!(dsmc(&["check"], &workspace()).status.code(), Some(2));
+    assert_eq!(dsmc(&["frobnicate"], &workspace()).status.code(), Some(2));
+    assert_eq!(
+        dsmc(&["check", "x.dsm", "--format", "xml"], &workspace())
+            .status
+            .code(),
+        Some(2)
+    );
+}
+
+#[test]
+fn missing_root_file_is_a_clear_error() {
+    let out = dsmc(&["check", "no/such/file.dsm"], &workspace());
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("cannot read `no/such/file.dsm`: no such file"));
+}
+
+#[test]
+fn json_diagnostics_for_editors() {
+    let out = dsmc(
+        &["check", "tests/bad/wrong_unit.dsm", "--format", "json"],
+        &workspace(),
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert_eq!(v["errors"], 2);
+    let first = &v["diagnostics"][0];
+    assert_eq!(first["code"], "wrong-unit");
+    assert_eq!(first["file"], "tests/bad/wrong_unit.dsm");
+    assert_eq!(
+        (first["line"].as_u64(), first["column"].as_u64()),
+        (Some(3), Some(16))
+    );
+    let ok = dsmc(
+        &["check", "examples/cells.dsm", "--format", "json"],
+        &workspace(),
+    );
+    let v: serde_json::Value = serde_json::from_slice(&ok.stdout).expect("JSON on stdout");
+    assert_eq!(
+        (
+            v["errors"].as_u64(),
+            v["diagnostics"].as_array().map(Vec::len)
+        ),
+        (Some(0), Some(0))
+    );
+}
+
+#[test]
+fn fmt_rewrites_and_check_mode_reports() {
+    let dir = scratch("fmt");
+    let file = dir.join("messy.dsm");
+    std::fs::write(&file, "part a { shape: box(size:[1,2,3]mm) }\n").expect("write");
+    let out = dsmc(&["fmt", "--check", "messy.dsm"], &dir);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("not formatted"));
+    assert_eq!(dsmc(&["fmt", "messy.dsm"], &dir).status.code(), Some(0));
+    let formatted = std::fs::read_to_string(&file).expect("read");
+    assert_eq!(formatted, "part a {\n  shape: box(size: [1, 2, 3] mm)\n}\n");
+    assert_eq!(
+        dsmc(&["fmt", "--check", "messy.dsm"], &dir).status.code(),
+        Some(0)
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(&dir).expect("dir").collect();
+    assert_eq!(leftovers.len(), 1, "no temporary file may remain");
+}
+
+#[test]
+fn fmt_never_touches_a_file_with_syntax_errors() {
+    let dir = scratch("fmt-bad");
+    let file = dir.join("broken.dsm");
+    let original = "part a {\n  shape box(size: [1, 2, 3] mm)\n}\n";
+    std::fs::write(&file, original).expect("write");
+    let out = dsmc(&["fmt", "broken.dsm"], &dir);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        text(&out.stderr).contains("broken.dsm:2:9"),
+        "{}",
+        text(&out.stderr)
+    );
+    assert_eq!(std::fs::read_to_string(&file).expect("read"), original);
+}
+
+#[test]
+fn broken_inputs_through_the_binary_never_panic() {
+    let dir = scratch("broken");
+    let inputs = [
+        "",
+        "{",
+        "part",
+        "part a {",
+        "part a { shape: box(",
+        "\u{0}\u{1}",
+        "product p { targets: [a, ] }",
+        "import \"broken.dsm\"",
+        "part a { at: [1e999, 0, 0] mm }",
+        "tool t { motion: pull separates: [] time: 1 s }",
+    ];
+    for (i, input) in inputs.iter().enumerate() {
+        std::fs::write(dir.join("broken.dsm"), input).expect("write");
+        let out = dsmc(&["check", "broken.dsm"], &dir);
+        let err = text(&out.stderr);
+        assert!(matches!(out.status.code(), Some(0 | 1)), "input {i}: {err}");
+        assert!(!err.contains("panicked"), "input {i} panicked: {err}");
+    }
+}
+
+#[test]
+fn analyze_prints_the_documented_json() {
+    let out = dsmc(
+        &[
+            "analyze",
+            "tests/good/meshes/peg_block.obj",
+            "--directions",
+            "8",
+            "--json",
+        ],
+        &workspace(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    for key in [
+        "directions",
+        "parts",
+        "pairs",
+        "liaisons",
+        "interferences",
+        "tolerance_mm",
+    ] {
+        assert!(v.get(key).is_some(), "missing `{key}`");
+    }
+    assert_eq!(
+        v["directions"][4],
+        serde_json::json!([0.0, 0.0, 1.0]),
+        "axes first: +z at index 4"
+    );
+    let names: Vec<&str> = v["parts"]
+        .as_array()
+        .expect("parts")
+        .iter()
+        .filter_map(|p| p["name"].as_str())
+        .collect();
+    assert_eq!(names, ["block", "peg"], "OBJ objects are parts, by name");
+    let peg = &v["parts"][1];
+    assert!(
+        peg["free_axes"]
+            .as_array()
+            .expect("axes")
+            .contains(&serde_json::json!("+z"))
+    );
+    assert!(
+        !peg["free_axes"]
+            .as_array()
+            .expect("axes")
+            .contains(&serde_json::json!("-z")),
+        "the peg cannot sink into the block"
+    );
+    assert_eq!(peg["blocked_by"]["-z"], serde_json::json!(["block"]));
+    assert_eq!(v["liaisons"], serde_json::json!([["block", "peg"]]));
+    insta::assert_snapshot!(text(&out.stdout));
+}
+
+#[test]
+fn analyze_reports_bad_meshes_by_name() {
+    let dir = scratch("badmesh");
+    std::fs::write(
+        dir.join("broken.stl"),
+        "solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0\n",
+    )
+    .expect("write");
+    std::fs::write(dir.join("notes.txt"), "hello").expect("write");
+    let out = dsmc(&["analyze", "broken.stl", "notes.txt", "missing.obj"], &dir);
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    for needle in ["broken.stl", "notes.txt", "missing.obj"] {
+        assert!(err.contains(needle), "{needle} not named in:\n{err}");
+    }
+    assert!(!err.contains("panicked"));
+    assert_eq!(
+        dsmc(&["analyze"], &dir).status.code(),
+        Some(2),
+        "no input is a usage error"
+    );
+    assert_eq!(
+        dsmc(&["analyze", "x.stl", "--units", "furlong"], &dir)
+            .status
+            .code(),
+        Some(2)
+    );
+}
+
+#[test]
+fn psi_draws_the_map_and_caches_the_analysis() {
+    let base = scratch("psi");
+    let dir = base.join("tests/good");
+    let src = workspace().join("tests/good");
+    std::fs::create_dir_all(dir.join("meshes")).expect("dir");
+    for f in [
+        "every_feature.dsm",
+        "meshes/peg_block.obj",
+        "meshes/cube.stl",
+    ] {
+        std::fs::copy(src.join(f), dir.join(f)).expect("copy");
+    }
+    // The spec imports ../../examples/cells.dsm: give it one at that place.
+    let cells = base.join("examples");
+    std::fs::create_dir_all(&cells).expect("dir");
+    std::fs::copy(
+        workspace().join("examples/cells.dsm"),
+        cells.join("cells.dsm"),
+    )
+    .expect("copy");
+    let args = [
+        "psi",
+        "every_feature.dsm",
+        "peg",
+        "block",
+        "--svg",
+        "map.svg",
+        "--directions",
+        "64",
+    ];
+    let first = dsmc(&args, &dir);
+    assert_eq!(first.status.code(), Some(0), "{}", text(&first.stderr));
+    let svg = std::fs::read_to_string(dir.join("map.svg")).expect("svg written");
+    assert!(
+        svg.starts_with("<svg") && svg.contains("theta"),
+        "an SVG map"
+    );
+    let cached: Vec<_> = std::fs::read_dir(dir.join(".dsm-cache"))
+        .expect("cache folder")
+        .collect();
+    assert_eq!(cached.len(), 1, "one cache entry");
+    let second = dsmc(&args, &dir);
+    assert_eq!(
+        text(&first.stdout),
+        text(&second.stdout),
+        "the cached result is the same"
+    );
+    // A damaged cache entry is recomputed, not trusted.
+    let entry = cached[0].as_ref().expect("entry").path();
+    std::fs::write(&entry, "{ not json").expect("damage");
+    let third = dsmc(&args, &dir);
+    assert_eq!(text(&first.stdout), text(&third.stdout));
+    let unknown = dsmc(&["psi", "every_feature.dsm", "peg", "nothing"], &dir);
+    assert_eq!(unknown.status.code(), Some(2));
+    assert!(text(&unknown.stderr).contains("no part `nothing`"));
+}
+
+#[test]
+fn compile_writes_the_graph_and_summarises_it() {
+    let dir = scratch("compile");
+    let out = dir.join("m2.graph.json");
+    let args = [
+        "compile",
+        "examples/motor_two_lids.dsm",
+        "--system",
+        "A",
+        "--directions",
+        "256",
+        "--no-cache",
+        "--json",
+        "-o",
+    ];
+    let run = Command::new(env!("CARGO_BIN_EXE_dsmc"))
+        .args(args)
+        .arg(&out)
+        .current_dir(workspace())
+        .output()
+        .expect("runs");
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON summary");
+    for key in ["parts", "hidden_variables", "actions", "states", "edges"] {
+        assert!(
+            summary[key].as_u64().is_some_and(|n| n > 0),
+            "`{key}` in {summary}"
+        );
+    }
+    assert_eq!(summary["hidden_variables"], 5);
+    let graph = std::fs::read_to_string(&out).expect("graph written");
+    let g = dsm_runtime::graph::Graph::from_json(&graph).expect("a valid graph");
+    assert_eq!(
+        (g.product.as_str(), g.system.as_str()),
+        ("motor_two_lids", "A")
+    );
+    assert!(
+        g.sources
+            .iter()
+            .any(|s| s.path.ends_with("motor_two_lids.dsm"))
+            && g.sources.iter().any(|s| s.path.ends_with(".stl"))
+    );
+    for (format, needle) in [
+        ("text", "s2 [start]"),
+        ("dot", "digraph"),
+        ("pomdp", "values: reward"),
+    ] {
+        let e = Command::new(env!("CARGO_BIN_EXE_dsmc"))
+            .args(["export", "--format", format, "--scenario", "III"])
+            .arg(&out)
+            .output()
+            .expect("runs");
+        assert_eq!(e.status.code(), Some(0), "{format}: {}", text(&e.stderr));
+        assert!(text(&e.stdout).contains(needle), "{format}");
+    }
+}
+
+#[test]
+fn compile_and_export_errors_say_what_to_do() {
+    let unknown = dsmc(
+        &[
+            "compile",
+            "examples/motor_two_lids.dsm",
+            "--system",
+            "Z",
+            "--directions",
+            "16",
+        ],
+        &workspace(),
+    );
+    assert_eq!(unknown.status.code(), Some(1));
+    assert!(
+        text(&unknown.stderr).contains("no system named `Z`")
+            && text(&unknown.stderr).contains("A, B"),
+        "{}",
+        text(&unknown.stderr)
+    );
+    let dir = scratch("export");
+    std::fs::write(
+        dir.join("old.json"),
+        "{\"format\": \"dsm-graph\", \"version\": 0}",
+    )
+    .expect("write");
+    let old = dsmc(&["export", "old.json", "--format", "dot"], &dir);
+    assert_eq!(old.status.code(), Some(1));
+    assert!(
+        text(&old.stderr).contains("recompile"),
+        "{}",
+        text(&old.stderr)
+    );
+    std::fs::write(dir.join("g.json"), "[1, 2").expect("write");
+    assert_eq!(
+        dsmc(&["export", "g.json", "--format", "text"], &dir)
+            .status
+            .code(),
+        Some(1)
+    );
+}
+
+#[test]
+fn a_file_imported_under_two_spellings_is_read_once() {
+    let dir = scratch("spellings");
+    std::fs::create_dir_all(dir.join("sub")).expect("dir");
+    std::fs::copy(
+        workspace().join("examples/cells.dsm"),
+        dir.join("cells.dsm"),
+    )
+    .expect("copy");
+    std::fs::write(
+        dir.join("a.dsm"),
+        "import \"cells.dsm\"\nimport \"sub/b.dsm\"\n",
+    )
+    .expect("write");
+    std::fs::write(dir.join("sub/b.dsm"), "import \"../sub/../cells.dsm\"\n").expect("write");
+    let out = dsmc(&["check", "a.dsm"], &dir);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+}
+
+#[test]
+fn meshes_with_impossible_coordinates_are_errors_not_panics() {
+    let dir = scratch("nan");
+    let tri = |v: [[f32; 3]; 3]| -> Vec<u8> {
+        let mut b = vec![0u8; 80];
+        b.extend(1u32.to_le_bytes());
+        b.extend([0f32; 3].iter().flat_map(|f| f.to_le_bytes()));
+        b.extend(v.iter().flatten().flat_map(|f| f.to_le_bytes()));
+        b.extend([0u8; 2]);
+        b
+    };
+    std::fs::write(
+        dir.join("nan.stl"),
+        tri([[0.0, 0.0, 0.0], [1.0, f32::NAN, 0.0], [0.0, 1.0, 0.0]]),
+    )
+    .expect("write");
+    std::fs::write(
+        dir.join("ok.stl"),
+        tri([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]]),
+    )
+    .expect("write");
+    let out = dsmc(&["analyze", "nan.stl", "ok.stl", "--directions", "8"], &dir);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("not a finite number"),
+        "{}",
+        text(&out.stderr)
+    );
+    std::fs::write(dir.join("big.dsm"), "product p { targets: [a] }\ntool g { motion: pull separates: any time: 1 s }\npart a { shape: box(size: [1e300, 1, 1] mm) }\npart b { shape: box(size: [1, 1, 1] mm) }\n").expect("write");
+    let out = dsmc(
+        &["psi", "big.dsm", "a", "--directions", "8", "--no-cache"],
+        &dir,
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    assert!(!text(&out.stderr).contains("panicked"));
+    assert!(
+        text(&out.stderr).contains("invalid-geometry"),
+        "{}",
+        text(&out.stderr)
+    );
+}
+
+#[test]
+fn solve_reports_the_documented_fields() {
+    let out = dsmc(
+        &[
+            "solve",
+            "../shared/pomdp-bench/tiger.95.POMDP",
+            "--planner",
+            "pbvi",
+            "--json",
+        ],
+        &workspace(),
+    );
+    if out.status.code() == Some(1) && text(&out.stderr).contains("cannot read") {
+        panic!(
+            "test data missing: ../shared/pomdp-bench (the shared/ folder beside the repository)"
+        );
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let (lower, upper) = (
+        v["lower"].as_f64().expect("lower"),
+        v["upper"].as_f64().expect("upper"),
+    );
+    assert!(
+        lower <= 19.3714 + 1e-3 && upper >= 19.3714 - 1e-3 && 19.3714 - lower < 0.05,
+        "{v}"
+    );
+    let run = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--system",
+            "A",
+            "--scenario",
+            "IV",
+            "--planner",
+            "exact",
+            "--directions",
+            "256",
+            "--json",
+        ],
+        &workspace(),
+    );
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON");
+    for key in [
+        "planner",
+        "expected_time",
+        "std_time",
+        "success_probability",
+        "value",
+    ] {
+        assert!(v.get(key).is_some(), "missing `{key}`");
+    }
+    let bad = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--system",
+            "A",
+            "--scenario",
+            "VII",
+            "--directions",
+            "256",
+        ],
+        &workspace(),
+    );
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(text(&bad.stderr).contains("no scenario `VII`"));
+}
+
+#[test]
+fn experiment_writes_its_files_and_assign_chooses_systems() {
+    let out = scratch("experiment");
+    let run = dsmc(
+        &[
+            "experiment",
+            "examples/motor_one_lid.dsm",
+            "--systems",
+            "B",
+            "--scenarios",
+            "I,V",
+            "--planners",
+            "deterministic,exact",
+            "--episodes",
+            "50",
+            "--directions",
+            "256",
+            "--out",
+            &out.display().to_string(),
+        ],
+        &workspace(),
+    );
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    assert!(
+        text(&run.stdout).contains("| B | V | exact |"),
+        "{}",
+        text(&run.stdout)
+    );
+    let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
+    assert_eq!(csv.lines().count(), 5, "{csv}");
+    assert!(std::fs::read_to_string(out.join("time-B.svg")).is_ok_and(|s| s.starts_with("<svg")));
+    let bad = dsmc(
+        &[
+            "experiment",
+            "examples/motor_one_lid.dsm",
+            "--planners",
+            "magic",
+        ],
+        &workspace(),
+    );
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(text(&bad.stderr).contains("no planner `magic`"));
+
+    let mix = out.join("mix.txt");
+    std::fs::write(&mix, "motor_one_lid 3\nmotor_two_lids x\n").expect("mix");
+    let bad_mix = dsmc(
+        &[
+            "assign",
+            "examples/motor_one_lid.dsm",
+            "--systems",
+            "A,B",
+            "--directions",
+            "256",
+            "--mix",
+            &mix.display().to_string(),
+        ],
+        &workspace(),
+    );
+    assert_eq!(bad_mix.status.code(), Some(1));
+    assert!(
+        text(&bad_mix.stderr).contains("mix.txt:2: `x` is not a non-negative weight"),
+        "{}",
+        text(&bad_mix.stderr)
+    );
+    let assign = dsmc(
+        &[
+            "assign",
+            "examples/motor_one_lid.dsm",
+            "--systems",
+            "A,B",
+            "--scenario",
+            "V",
+            "--directions",
+            "256",
+        ],
+        &workspace(),
+    );
+    assert_eq!(assign.status.code(), Some(0), "{}", text(&assign.stderr));
+    let table = text(&assign.stdout);
+    assert!(
+        table.contains("| motor_one_lid | B |")
+            && table.contains("successful disassemblies per hour"),
+        "{table}"
+    );
+}
+
+#[test]
+fn analyze_reads_step_assemblies_and_says_what_is_wrong_with_bad_ones() {
+    let dir = scratch("step");
+    let bad = dir.join("broken.step");
+    std::fs::write(&bad, "ISO-10303-21;\nthis is not STEP\n").expect("write");
+    let run = dsmc(&["analyze", &bad.display().to_string()], &workspace());
+    assert_eq!(run.status.code(), Some(1));
+    let err = text(&run.stderr);
+    assert!(
+        err.contains("broken") && err.contains("not a readable STEP file"),
+        "{err}"
+    );
+    let as1 = workspace().join("../shared/assemblies/as1_step_ap214/as1-oc-214.stp");
+    let run = dsmc(
+        &[
+            "analyze",
+            &as1.display().to_string(),
+            "--directions",
+            "128",
+            "--tolerance",
+            "0.3",
+            "--json",
+        ],
+        &workspace(),
+    );
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON");
+    let parts = v["parts"].as_array().expect("parts");
+    assert_eq!(parts.len(), 18);
+    assert!(parts.iter().any(|p| p["name"] == "bolt_6"), "{v}");
+}
+
+#[test]
+fn solve_with_symmetry_matches_the_plain_graph() {
+    let args = |sym: bool| {
+        let mut a = vec![
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--scenario",
+            "IV",
+            "--directions",
+            "256",
+            "--json",
+        ];
+        if sym {
+            a.push("--symmetry");
+        }
+        let out = dsmc(&a, &workspace());
+        assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).expect("JSON")
+    };
+    let (plain, sym) = (args(false), args(true));
+    assert_eq!(plain["expected_time"], sym["expected_time"]);
+    let refused = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--symmetry",
+            "--planner",
+            "qlearning",
+            "--directions",
+            "256",
+        ],
+        &workspace(),
+    );
+    assert_eq!(refused.status.code(), Some(1));
+    assert!(text(&refused.stderr).contains("without --symmetry"));
+}

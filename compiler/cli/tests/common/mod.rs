@@ -1,0 +1,86 @@
+//! Compiling the example products in tests, with paths relative to the workspace.
+#![allow(dead_code)]
+
+use dsm_builder::build::GraphOptions;
+use dsm_frontend::source::FsProvider;
+use dsm_geometry::psi::Options;
+use dsm_runtime::graph::Graph;
+use std::path::Path;
+
+const GEOMETRY: Options = Options {
+    sampled: 512,
+    tolerance_mm: 0.1,
+};
+
+pub fn compile(product: &str, system: &str) -> Graph {
+    compile_with(product, system, GraphOptions::default()).expect("compiles")
+}
+
+pub fn compile_with(product: &str, system: &str, opts: GraphOptions) -> Result<Graph, String> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../examples/{product}.dsm"));
+    // Paths relative to the workspace, so hashes and names do not depend on the clone.
+    let rel = Path::new("examples").join(format!("{product}.dsm"));
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let provider = Rooted(root);
+    let checked = dsm_frontend::check(&rel, &provider);
+    let model = checked
+        .model
+        .unwrap_or_else(|| panic!("{} checks", path.display()));
+    dsm_pipeline::compile(
+        &model,
+        &checked.db,
+        &provider,
+        Some(system),
+        &dsm_pipeline::CompileOptions {
+            geometry: GEOMETRY,
+            graph: opts,
+            cache_dir: None,
+        },
+    )
+    .map(|(g, _, _)| g)
+    .map_err(|e| {
+        e.iter()
+            .map(|e| e.diagnostic().message)
+            .collect::<Vec<_>>()
+            .join("; ")
+    })
+}
+
+pub struct Rooted(std::path::PathBuf);
+
+impl dsm_frontend::source::Provider for Rooted {
+    fn read(&self, path: &Path) -> std::io::Result<String> {
+        FsProvider.read(&self.0.join(path))
+    }
+    fn exists(&self, path: &Path) -> bool {
+        self.0.join(path).is_file()
+    }
+    fn read_bytes(&self, path: &Path) -> std::io::Result<Vec<u8>> {
+        FsProvider.read_bytes(&self.0.join(path))
+    }
+}
+
+/// A policy's expectation computed by playing every hidden assignment through the runtime
+/// (exact when outcomes are deterministic): (time, total reward, success probability).
+pub fn played_expectation(
+    exec: &dsm_runtime::policy::Executor<'_>,
+    priors: &[f64],
+) -> (f64, f64, f64) {
+    let n = priors.len();
+    let (mut time, mut reward, mut success) = (0.0, 0.0, 0.0);
+    for h in 0..1usize << n {
+        let t: Vec<bool> = (0..n).map(|v| h >> v & 1 == 1).collect();
+        let w: f64 = t
+            .iter()
+            .zip(priors)
+            .map(|(&x, &q)| if x { q } else { 1.0 - q })
+            .product();
+        if w > 0.0 {
+            let ep = dsm_runtime::simulate::episode(exec, 1, 0, Some(&t));
+            time += w * ep.time_s;
+            reward += w * ep.reward;
+            success += w * f64::from(u8::from(ep.success));
+        }
+    }
+    (time, reward, success)
+}

@@ -1,0 +1,248 @@
+//! `dsmc lsp` driven over real stdio as an editor would: initialize, open, change (into a
+//! broken document and back), hover, definition, references, outline, completion,
+//! formatting. The answers are insta snapshots with the workspace path replaced.
+
+use serde_json::{Value, json};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::path::Path;
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+
+struct Client {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    next_id: u64,
+    root: String,
+}
+
+impl Client {
+    fn start() -> Client {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_dsmc"))
+            .arg("lsp")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("dsmc lsp starts");
+        let root = std::fs::canonicalize(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."))
+            .expect("workspace")
+            .display()
+            .to_string();
+        Client {
+            stdin: child.stdin.take().expect("stdin"),
+            stdout: BufReader::new(child.stdout.take().expect("stdout")),
+            child,
+            next_id: 1,
+            root,
+        }
+    }
+
+    fn send(&mut self, v: &Value) {
+        let body = serde_json::to_string(v).expect("json");
+        write!(self.stdin, "Content-Length: {}\r\n\r\n{body}", body.len()).expect("writes");
+        self.stdin.flush().expect("flush");
+    }
+
+    fn read(&mut self) -> Value {
+        let mut len = 0usize;
+        loop {
+            let mut line = String::new();
+            assert!(
+                self.stdout.read_line(&mut line).expect("reads") > 0,
+                "server closed"
+            );
+            let line = line.trim_end();
+            if line.is_empty() {
+                break;
+            }
+            if let Some(n) = line.strip_prefix("Content-Length: ") {
+                len = n.parse().expect("length");
+            }
+        }
+        let mut buf = vec![0; len];
+        self.stdout.read_exact(&mut buf).expect("body");
+        serde_json::from_slice(&buf).expect("a JSON message")
+    }
+
+    fn request(&mut self, method: &str, params: Value) -> Value {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.send(&json!({"jsonrpc": "2.0", "id": id, "method": method, "params": params}));
+        loop {
+            let m = self.read();
+            if m["id"] == json!(id) {
+                return m;
+            }
+        }
+    }
+
+    fn notify(&mut self, method: &str, params: Value) {
+        self.send(&json!({"jsonrpc": "2.0", "method": method, "params": params}));
+    }
+
+    /// The next diagnostics the server publishes.
+    fn diagnostics(&mut self) -> Value {
+        loop {
+            let m = self.read();
+            if m["method"] == "textDocument/publishDiagnostics" {
+                return m["params"].clone();
+            }
+        }
+    }
+
+    fn uri(&self, rel: &str) -> String {
+        format!("file://{}/{rel}", self.root)
+    }
+
+    /// Snapshot text: the workspace path made relative.
+    fn show(&self, v: &Value) -> String {
+        serde_json::to_string_pretty(v)
+            .expect("json")
+            .replace(&format!("file://{}", self.root), "file://$WORKSPACE")
+            .replace(&self.root, "$WORKSPACE")
+    }
+}
+
+/// The LSP position of the `nth` occurrence of `needle` (plus `shift` characters).
+fn pos(text: &str, needle: &str, nth: usize, shift: usize) -> Value {
+    let at = text
+        .match_indices(needle)
+        .nth(nth)
+        .unwrap_or_else(|| panic!("`{needle}` in the text"))
+        .0
+        + shift;
+    let line = text[..at].matches('\n').count();
+    let col = at - text[..at].rfind('\n').map_or(0, |i| i + 1);
+    json!({"line": line, "character": col})
+}
+
+#[test]
+fn the_language_server_answers_an_editor() {
+    let mut c = Client::start();
+    let init = c.request(
+        "initialize",
+        json!({"capabilities": {}, "processId": null, "rootUri": null}),
+    );
+    insta::assert_snapshot!("capabilities", c.show(&init["result"]["capabilities"]));
+    c.notify("initialized", json!({}));
+
+    let rel = "examples/motor_one_lid.dsm";
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(rel),
+    )
+    .expect("example");
+    let uri = c.uri(rel);
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": text}}),
+    );
+    let clean = c.diagnostics();
+    assert_eq!(clean["diagnostics"], json!([]), "{clean}");
+
+    let doc = json!({"uri": uri});
+    let hover = c.request(
+        "textDocument/hover",
+        json!({"textDocument": doc, "position": pos(&text, "targets: [rotor]", 0, 11)}),
+    );
+    insta::assert_snapshot!("hover_rotor", c.show(&hover["result"]));
+    let def = c.request(
+        "textDocument/definition",
+        json!({"textDocument": doc, "position": pos(&text, "stuck(screw1)", 0, 7)}),
+    );
+    insta::assert_snapshot!("definition_screw1", c.show(&def["result"]));
+    // A name declared in the imported cells.dsm: definition across files.
+    let def_b = c.request(
+        "textDocument/definition",
+        json!({"textDocument": doc, "position": pos(&text, "system: B", 0, 8)}),
+    );
+    insta::assert_snapshot!("definition_system_b", c.show(&def_b["result"]));
+    let refs = c.request(
+        "textDocument/references",
+        json!({"textDocument": doc, "position": pos(&text, "part screw2", 0, 6), "context": {"includeDeclaration": true}}),
+    );
+    insta::assert_snapshot!("references_screw2", c.show(&refs["result"]));
+    let outline = c.request("textDocument/documentSymbol", json!({"textDocument": doc}));
+    let names: Vec<&str> = outline["result"]
+        .as_array()
+        .expect("symbols")
+        .iter()
+        .filter_map(|s| s["name"].as_str())
+        .collect();
+    insta::assert_snapshot!("outline", names.join("\n"));
+    let completion = c.request(
+        "textDocument/completion",
+        json!({"textDocument": doc, "position": pos(&text, "targets: [rotor]", 0, 10)}),
+    );
+    let labels: Vec<String> = completion["result"]
+        .as_array()
+        .expect("items")
+        .iter()
+        .map(|i| {
+            format!(
+                "{} ({})",
+                i["label"].as_str().unwrap_or(""),
+                i["detail"].as_str().unwrap_or("")
+            )
+        })
+        .collect();
+    assert!(
+        labels.contains(&"rotor (part)".to_string())
+            && labels.contains(&"gripper (tool)".to_string()),
+        "{labels:?}"
+    );
+    assert!(labels.contains(&"condition (keyword)".to_string()));
+
+    // Typing: a misspelt target, then a half-written declaration.
+    let broken = text.replacen("targets: [rotor]", "targets: [rotr]", 1);
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": uri, "version": 2}, "contentChanges": [{"text": broken}]}),
+    );
+    let d = c.diagnostics();
+    insta::assert_snapshot!("diagnostics_misspelt", c.show(&d));
+    let half = format!("{text}\npart bolt {{\n  mesh: \n");
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": uri, "version": 3}, "contentChanges": [{"text": half}]}),
+    );
+    let d = c.diagnostics();
+    insta::assert_snapshot!("diagnostics_half_written", c.show(&d));
+    // Still answering: hover on a broken document, and formatting leaves it alone.
+    let hover = c.request(
+        "textDocument/hover",
+        json!({"textDocument": doc, "position": pos(&half, "targets: [rotor]", 0, 11)}),
+    );
+    assert!(hover.get("result").is_some(), "{hover}");
+    let fmt = c.request(
+        "textDocument/formatting",
+        json!({"textDocument": doc, "options": {"tabSize": 2, "insertSpaces": true}}),
+    );
+    assert_eq!(fmt["result"], Value::Null, "{fmt}");
+    // Back to a messy but valid document: formatting gives the canonical text.
+    let messy = text.replacen("value: 600 s", "value:   600 s", 1);
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": uri, "version": 4}, "contentChanges": [{"text": messy}]}),
+    );
+    let _ = c.diagnostics();
+    let fmt = c.request(
+        "textDocument/formatting",
+        json!({"textDocument": doc, "options": {"tabSize": 2, "insertSpaces": true}}),
+    );
+    assert_eq!(
+        fmt["result"][0]["newText"],
+        json!(text),
+        "formatting restores the canonical text"
+    );
+    let unknown = c.request("workspace/symbol", json!({"query": "x"}));
+    assert!(
+        unknown["error"]["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("does not handle"))
+    );
+
+    let _ = c.request("shutdown", Value::Null);
+    c.notify("exit", Value::Null);
+    assert!(c.child.wait().expect("exits").success());
+}

@@ -1,0 +1,418 @@
+//! The runtime on the paper's products: the hardware rollouts of Sec. VII replayed in
+//! simulation with the ground truth fixed, and `dsmc simulate` / `dsmc run` driven as a user
+//! or a robot cell would (stdio, TCP, the Python client, a crash and a resume).
+
+mod common;
+
+use common::compile;
+use dsm_runtime::policy::PolicyFile;
+use dsm_runtime::simulate;
+use dsm_runtime::solve::planner::{self, Deterministic, Exact, Planner, QLearning};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn solved(product: &str, system: &str, scenario: &str, p: &dyn Planner) -> PolicyFile {
+    planner::solve(p, &compile(product, system), Some(scenario)).expect("solves")
+}
+
+fn truth(file: &PolicyFile, holds: &[&str]) -> Vec<bool> {
+    let t: Vec<bool> = file
+        .graph
+        .hidden
+        .iter()
+        .map(|h| holds.contains(&h.name.as_str()))
+        .collect();
+    assert_eq!(t.iter().filter(|&&x| x).count(), holds.len(), "{holds:?}");
+    t
+}
+
+fn rollout(file: &PolicyFile, holds: &[&str]) -> Vec<String> {
+    let ep = simulate::episode(&file.executor(), 1, 0, Some(&truth(file, holds)));
+    assert!(ep.success, "{:?}", ep.steps);
+    ep.steps
+        .iter()
+        .map(|(k, z)| format!("{} -> {}", k.label(&file.graph), z.name()))
+        .collect()
+}
+
+#[test]
+fn the_motor_with_a_stuck_screw_mills_the_lid_after_the_failed_attempt() {
+    // Sec. VII, first rollout: the policy tries the screw, the pose check sees it did not
+    // move, and the policy switches to milling the lid instead of trying the other screws.
+    let file = solved("motor_one_lid", "B", "II", &Exact);
+    let steps = rollout(&file, &["screw1_stuck"]);
+    assert_eq!(
+        steps[..2],
+        [
+            "remove screw1 (screwdriver) -> not_moved",
+            "destroy lid (mill) -> destroyed"
+        ]
+    );
+    assert!(steps[2..].iter().all(|s| !s.contains("screw")), "{steps:?}");
+    // With every screw sound the same policy unscrews all four.
+    let sound = rollout(&file, &[]);
+    assert_eq!(
+        sound.iter().filter(|s| s.contains("screwdriver")).count(),
+        4
+    );
+}
+
+#[test]
+fn the_angle_grinder_never_unscrews_the_screw_the_camera_found_missing() {
+    // Sec. VII, second rollout: the inspection finds screw 2 missing; no planner tries it.
+    for p in [
+        &Exact as &dyn Planner,
+        &Deterministic,
+        &QLearning(Default::default()),
+    ] {
+        let file = solved("angle_grinder", "A", "III", p);
+        let steps = rollout(&file, &["screw2_missing"]);
+        assert!(
+            steps.iter().all(|s| !s.contains("screw2")),
+            "{}: {steps:?}",
+            p.name()
+        );
+        // The other three hold the cover and must come out first.
+        for s in ["screw1", "screw3", "screw4"] {
+            assert!(
+                steps
+                    .iter()
+                    .any(|x| x.starts_with(&format!("remove {s} (screwdriver)"))),
+                "{}: {steps:?}",
+                p.name()
+            );
+        }
+    }
+}
+
+#[test]
+fn executing_under_every_truth_reproduces_each_planners_evaluation_exactly() {
+    // Outcomes and observations are deterministic on these products, so an episode is
+    // decided by the hidden truth: the prior-weighted sum over all truths must equal what
+    // the planner reported, or the runtime does not execute the policy that was evaluated.
+    for (product, system, scenario) in [
+        ("motor_one_lid", "B", "III"),
+        ("motor_two_lids", "A", "IV"),
+        ("angle_grinder", "A", "V"),
+    ] {
+        let g = compile(product, system);
+        for p in [
+            &Exact as &dyn Planner,
+            &Deterministic,
+            &QLearning(Default::default()),
+        ] {
+            let file = planner::solve(p, &g, Some(scenario)).expect("solves");
+            let exec = file.executor();
+            let (time, reward, success) = common::played_expectation(&exec, &file.priors);
+            let e = file.evaluation;
+            let what = format!("{product} {} {scenario}", p.name());
+            let misses = exec.misses.load(std::sync::atomic::Ordering::Relaxed);
+            assert_eq!(misses, 0, "{what}: beliefs the exact rule did not cover");
+            assert!(
+                (time - e.expected_time).abs() < 1e-6,
+                "{what}: {time} vs {e:?}"
+            );
+            assert!(
+                (reward - e.total_reward).abs() < 1e-6,
+                "{what}: {reward} vs {e:?}"
+            );
+            assert!((success - e.success_probability).abs() < 1e-9, "{what}");
+        }
+    }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dsm-run-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch");
+    let p = dir.join(name);
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
+fn policy_file(name: &str, product: &str, system: &str, scenario: &str) -> PathBuf {
+    let path = scratch(name);
+    let file = solved(product, system, scenario, &Exact);
+    std::fs::write(&path, file.to_json()).expect("policy written");
+    path
+}
+
+fn dsmc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dsmc"))
+}
+
+#[test]
+fn simulate_prints_the_documented_json_and_refuses_unknown_conditions() {
+    let policy = policy_file("sim.policy.json", "motor_one_lid", "B", "III");
+    let out = dsmc()
+        .args(["simulate", "--episodes", "300", "--seed", "5", "--json"])
+        .arg(&policy)
+        .output()
+        .expect("runs");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    for key in [
+        "episodes",
+        "mean_time",
+        "std_time",
+        "success_rate",
+        "destroyed_value",
+        "first_actions",
+        "p50",
+        "p90",
+    ] {
+        assert!(!v[key].is_null(), "`{key}` in {v}");
+    }
+    assert_eq!(v["episodes"], 300);
+    assert_eq!(v["first_actions"]["destroy lid (mill)"], 300);
+    let bad = dsmc()
+        .args(["simulate", "--truth", "screw9_stuck"])
+        .arg(&policy)
+        .output()
+        .expect("runs");
+    assert_eq!(bad.status.code(), Some(2));
+    let msg = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        msg.contains("no hidden condition `screw9_stuck`") && msg.contains("screw1_stuck"),
+        "{msg}"
+    );
+}
+
+/// Reads protocol lines until one of type `kind`, answering nothing.
+fn until(reader: &mut impl BufRead, kind: &str) -> serde_json::Value {
+    loop {
+        let mut line = String::new();
+        assert!(
+            reader.read_line(&mut line).expect("reads") > 0,
+            "ended before `{kind}`"
+        );
+        let v: serde_json::Value = serde_json::from_str(&line).expect("a JSON line");
+        if v["type"] == kind {
+            return v;
+        }
+    }
+}
+
+fn answer(w: &mut impl Write, step: &serde_json::Value, result: &str) {
+    writeln!(
+        w,
+        "{{\"type\":\"observation\",\"step\":{step},\"result\":\"{result}\"}}"
+    )
+    .expect("writes");
+    w.flush().expect("flush");
+}
+
+#[test]
+fn a_killed_run_resumes_from_its_journal_without_losing_a_step() {
+    let policy = policy_file("crash.policy.json", "motor_one_lid", "B", "II");
+    let journal = scratch("crash.journal");
+    let mut child = dsmc()
+        .args(["run", "--stdio", "--journal"])
+        .arg(&journal)
+        .arg(&policy)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("starts");
+    let mut stdin = child.stdin.take().expect("stdin");
+    let mut stdout = BufReader::new(child.stdout.take().expect("stdout"));
+    let first = until(&mut stdout, "action");
+    assert_eq!(first["label"], "remove screw1 (screwdriver)");
+    answer(&mut stdin, &first["step"], "not_moved");
+    // The next request proves the report was journalled; then the power goes.
+    let second = until(&mut stdout, "action");
+    assert_eq!(second["label"], "destroy lid (mill)");
+    child.kill().expect("killed");
+    let _ = child.wait();
+
+    let mut again = dsmc()
+        .args(["run", "--stdio", "--resume"])
+        .arg(&journal)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("resumes");
+    let mut stdin = again.stdin.take().expect("stdin");
+    let mut stdout = BufReader::new(again.stdout.take().expect("stdout"));
+    let resumed = until(&mut stdout, "action");
+    assert_eq!(
+        (resumed["step"].clone(), resumed["label"].clone()),
+        (second["step"].clone(), second["label"].clone())
+    );
+    writeln!(stdin, "{{\"type\":\"belief\"}}").expect("writes");
+    let belief = until(&mut stdout, "belief");
+    assert_eq!(belief["variables"][0]["name"], "screw1_stuck");
+    assert_eq!(belief["variables"][0]["probability"], 1.0);
+    let done = finish(resumed, &mut stdout, &mut stdin);
+    assert_eq!(done["success"], true);
+    assert_eq!(done["steps"][0]["what"], "remove screw1 (screwdriver)");
+    assert!(again.wait().expect("exits").success());
+}
+
+/// Answers every action from `first` on as a cell where everything comes off (milled
+/// parts destroyed) until the run is done; returns the `done` message.
+fn finish(first: serde_json::Value, r: &mut impl BufRead, w: &mut impl Write) -> serde_json::Value {
+    let mut msg = first;
+    loop {
+        let result = if msg["kind"] == "destroy" {
+            "destroyed"
+        } else {
+            "moved"
+        };
+        answer(w, &msg["step"], result);
+        let mut line = String::new();
+        r.read_line(&mut line).expect("reads");
+        let v: serde_json::Value = serde_json::from_str(&line).expect("JSON");
+        if v["type"] == "done" {
+            return v;
+        }
+        msg = v;
+    }
+}
+
+/// `dsmc run --listen` on a free loopback port, and the address it announced.
+fn listening(policy: &Path) -> (std::process::Child, String) {
+    let mut server = dsmc()
+        .args(["run", "--listen", "127.0.0.1:0"])
+        .arg(policy)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    let mut err = BufReader::new(server.stderr.take().expect("stderr"));
+    let mut line = String::new();
+    err.read_line(&mut line).expect("reads");
+    let addr = line
+        .trim()
+        .strip_prefix("listening on ")
+        .unwrap_or_else(|| panic!("announces its address: {line}"))
+        .to_string();
+    (server, addr)
+}
+
+fn python() -> Option<&'static str> {
+    ["python3", "python"].into_iter().find(|p| {
+        Command::new(p)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    })
+}
+
+#[test]
+fn the_python_client_drives_a_run_over_tcp() {
+    let Some(py) = python() else {
+        eprintln!("skipped: no python3 on PATH (the client in examples/ needs it)");
+        return;
+    };
+    let policy = policy_file("tcp.policy.json", "motor_one_lid", "B", "II");
+    let (mut server, addr) = listening(&policy);
+    let client = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/cell_client.py");
+    let out = Command::new(py)
+        .arg(client)
+        .arg(&addr)
+        .args(["--stuck", "screw1", "--quiet"])
+        .output()
+        .expect("client runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("client summary");
+    assert_eq!(v["success"], true);
+    assert_eq!(v["steps"][1], "destroy lid (mill)");
+    assert!(server.wait().expect("exits").success());
+}
+
+#[test]
+fn listen_refuses_a_network_address_unless_allowed() {
+    let policy = policy_file("remote.policy.json", "motor_one_lid", "B", "I");
+    let out = dsmc()
+        .args(["run", "--listen", "0.0.0.0:0"])
+        .arg(&policy)
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--allow-remote"));
+}
+
+#[test]
+fn the_tcp_listener_answers_bad_messages_and_serves_a_reconnecting_controller() {
+    use std::net::TcpStream;
+    let policy = policy_file("tcp2.policy.json", "motor_one_lid", "B", "II");
+    let (mut server, addr) = listening(&policy);
+    let connect = || {
+        let s = TcpStream::connect(&addr).expect("connects");
+        (BufReader::new(s.try_clone().expect("clone")), s)
+    };
+    // First controller: bad lines, one good answer, then it drops the connection.
+    let (mut r, mut w) = connect();
+    let first = until(&mut r, "action");
+    for bad in [
+        "{oops",
+        "{\"type\":\"fly\"}",
+        "{\"type\":\"observation\",\"step\":0,\"result\":\"up\"}",
+    ] {
+        writeln!(w, "{bad}").expect("writes");
+        let e = until(&mut r, "error");
+        assert!(e["message"].as_str().is_some_and(|m| !m.is_empty()), "{e}");
+    }
+    answer(&mut w, &first["step"], "not_moved");
+    let second = until(&mut r, "action");
+    drop((r, w));
+    // The next controller gets the pending request again and finishes the run.
+    let (mut r, mut w) = connect();
+    let again = until(&mut r, "action");
+    assert_eq!(again["step"], second["step"]);
+    let done = finish(again, &mut r, &mut w);
+    assert_eq!(done["success"], true);
+    assert!(server.wait().expect("exits").success());
+}
+
+#[test]
+fn a_person_at_the_terminal_sees_each_action_and_the_belief() {
+    let policy = policy_file("tty.policy.json", "motor_one_lid", "B", "II");
+    let svg = scratch("tty.svg");
+    let mut child = dsmc()
+        .args(["run", "--interactive", "--timeline"])
+        .arg(&svg)
+        .arg(&policy)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(b"huh\nn\nd\nm\n")
+        .expect("answers");
+    let out = child.wait_with_output().expect("ends");
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("step 0: remove screw1 (screwdriver), pull (0.000, 0.000, 1.000)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("? answers:"),
+        "an unknown answer is explained: {text}"
+    );
+    assert!(text.contains("P(screw1_stuck) = 1.000"), "{text}");
+    assert!(text.contains("step 1: destroy lid (mill)"), "{text}");
+    assert!(text.contains("expected remaining"), "{text}");
+    assert!(text.trim_end().ends_with("destroyed [lid]"), "{text}");
+    let drawing = std::fs::read_to_string(&svg).expect("timeline written");
+    assert!(
+        drawing.starts_with("<svg") && drawing.matches("<rect").count() == 3,
+        "{drawing}"
+    );
+}

@@ -1,0 +1,69 @@
+//! From CAD to psi: meshes in one frame, the direction set, and the free-direction relation
+//! between every pair of parts, with the facts later stages derive from it.
+
+pub mod assemble;
+pub mod cache;
+pub mod directions;
+pub mod facts;
+pub mod features;
+pub mod mesh;
+pub mod plot;
+pub mod psi;
+pub mod report;
+pub mod step;
+pub mod synthetic;
+
+use dsm_frontend::error::CheckError;
+use dsm_frontend::model::Model;
+use dsm_frontend::source::Provider;
+use std::path::Path;
+
+/// psi for a checked product: the analysis (from the cache when nothing changed), the
+/// geometric warnings, and the solids it was computed on. Errors are unreadable meshes.
+pub fn analyze_model(
+    model: &Model,
+    provider: &dyn Provider,
+    opts: psi::Options,
+    cache_dir: Option<&Path>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<(psi::Analysis, Vec<CheckError>, Vec<psi::Solid>), Vec<CheckError>> {
+    let (solids, mut problems) = assemble::solids(model, provider);
+    if problems.iter().any(CheckError::is_error) {
+        return Err(problems);
+    }
+    let locs: Vec<_> = model.parts.iter().map(|p| Some(p.geometry_at)).collect();
+    problems.extend(assemble::thin_parts(&solids, &locs, opts.tolerance_mm));
+    let key = cache::key(&solids, &opts);
+    let cached = cache_dir
+        .and_then(|d| cache::load(d, key))
+        .filter(|a| a.is_consistent(&solids));
+    let analysis = match cached {
+        Some(a) => a,
+        None => {
+            let a = psi::analyze(&solids, opts, progress).map_err(|reason| {
+                vec![CheckError::BadMesh {
+                    at: None,
+                    part: String::new(),
+                    path: Default::default(),
+                    reason,
+                }]
+            })?;
+            if let Some(d) = cache_dir {
+                // A cache that cannot be written only costs time next run.
+                let _ = cache::store(d, key, &a);
+            }
+            a
+        }
+    };
+    for i in &analysis.interferences {
+        problems.push(CheckError::Interpenetration {
+            at: Some(model.parts[i.a].geometry_at),
+            other: Some(model.parts[i.b].geometry_at),
+            a: analysis.names[i.a].clone(),
+            b: analysis.names[i.b].clone(),
+            depth_mm: i.depth_mm,
+            tolerance_mm: analysis.tolerance_mm,
+        });
+    }
+    Ok((analysis, problems, solids))
+}

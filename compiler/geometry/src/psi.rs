@@ -1,0 +1,603 @@
+//! The free-direction relation psi_ij(d) of the paper (Sec. IV.1): 1 when part i can
+//! translate along d to infinity without colliding with part j.
+//!
+//! Method: the moving part is eroded by the contact tolerance (every face moved inwards by
+//! `tolerance`, see `Mesh::eroded`) and shape-cast with parry against the fixed part along d.
+//! Touching faces then block motion into each other (the eroded part meets the face after
+//! `tolerance`) but not along or away from each other, and coaxial fits whose tessellation
+//! interferes by less than the tolerance come out free along their axis. Triangle-triangle
+//! casts are exact continuous collision, so edge-edge contacts need no surface sampling.
+//! Parts that still overlap after erosion, or sit inside each other's solid, are
+//! interpenetrating: blocked in every direction, and reported with their depth.
+
+use crate::directions::{Directions, Origin};
+use crate::mesh::{Mesh, V3};
+use parry3d::math::{Isometry, Point, Vector};
+use parry3d::query::{PointQuery, RayCast, ShapeCastOptions};
+use parry3d::shape::{TriMesh, TriMeshFlags};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// A part ready for analysis: its mesh in the product frame (mm) and the axes of its
+/// cylindrical features.
+#[derive(Clone, Debug)]
+pub struct Solid {
+    pub name: String,
+    pub mesh: Mesh,
+    pub axes: Vec<V3>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Options {
+    /// Fibonacci directions on top of the axes and the derived ones.
+    pub sampled: usize,
+    /// Contact tolerance in mm: gaps and interferences below it count as touching.
+    pub tolerance_mm: f64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            sampled: 2048,
+            tolerance_mm: 0.1,
+        }
+    }
+}
+
+/// A set of directions, one bit each.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Bits(pub Vec<u64>);
+
+impl Bits {
+    pub fn new(n: usize, value: bool) -> Bits {
+        let mut b = Bits(vec![if value { u64::MAX } else { 0 }; n.div_ceil(64)]);
+        b.trim(n);
+        b
+    }
+    fn trim(&mut self, n: usize) {
+        if !n.is_multiple_of(64) {
+            if let Some(last) = self.0.last_mut() {
+                *last &= (1u64 << (n % 64)) - 1;
+            }
+        }
+    }
+    pub fn get(&self, k: usize) -> bool {
+        self.0[k / 64] >> (k % 64) & 1 == 1
+    }
+    pub fn set(&mut self, k: usize, v: bool) {
+        if v {
+            self.0[k / 64] |= 1 << (k % 64);
+        } else {
+            self.0[k / 64] &= !(1 << (k % 64));
+        }
+    }
+    pub fn and(&mut self, o: &Bits) {
+        self.0.iter_mut().zip(&o.0).for_each(|(a, b)| *a &= b);
+    }
+    pub fn any(&self) -> bool {
+        self.0.iter().any(|w| *w != 0)
+    }
+    pub fn count(&self) -> usize {
+        self.0.iter().map(|w| w.count_ones() as usize).sum()
+    }
+    pub fn ones(&self) -> impl Iterator<Item = usize> + '_ {
+        self.0.iter().enumerate().flat_map(|(w, bits)| {
+            (0..64)
+                .filter(move |b| bits >> b & 1 == 1)
+                .map(move |b| w * 64 + b)
+        })
+    }
+}
+
+/// Two parts overlapping by more than the tolerance.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Interference {
+    pub a: usize,
+    pub b: usize,
+    /// Deepest vertex of one part inside the other's solid, mm (0 when only surfaces cross).
+    pub depth_mm: f64,
+}
+
+/// The result of analysing an assembly.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Analysis {
+    pub names: Vec<String>,
+    pub directions: Directions,
+    pub tolerance_mm: f64,
+    /// psi[i * n + j]: the directions along which i is free against j (all for i == j).
+    pub psi: Vec<Bits>,
+    /// The liaison graph: pairs (i < j) in contact or interpenetrating.
+    pub contacts: Vec<(usize, usize)>,
+    pub interferences: Vec<Interference>,
+}
+
+struct Prepared {
+    /// Outward-facing, as the contact samples need.
+    mesh: Mesh,
+    moving: TriMesh,
+    fixed: TriMesh,
+    /// Bounding spheres (centre, radius) of the fixed and the moving (eroded) shape: a sweep
+    /// that misses them misses the part.
+    sphere: (V3, f64),
+    moving_sphere: (V3, f64),
+    /// The moving shape's box; erosion of a part thinner than the tolerance can poke out of
+    /// the original, so the shortcuts bound what is actually cast.
+    moving_lo: V3,
+    moving_hi: V3,
+    /// Vertices of the moving and the fixed shape, in an order that spreads over the part.
+    moving_points: Vec<Point<f32>>,
+    fixed_points: Vec<Point<f32>>,
+    closed: bool,
+    lo: V3,
+    hi: V3,
+}
+
+fn to_parry(m: &Mesh, oriented: bool) -> Option<TriMesh> {
+    let vertices = m
+        .vertices
+        .iter()
+        .map(|v| Point::new(v.x as f32, v.y as f32, v.z as f32))
+        .collect();
+    let flags = if oriented {
+        TriMeshFlags::ORIENTED | TriMeshFlags::HALF_EDGE_TOPOLOGY
+    } else {
+        TriMeshFlags::empty()
+    };
+    TriMesh::with_flags(vertices, m.triangles.clone(), flags)
+        .or_else(|_| {
+            TriMesh::with_flags(
+                m.vertices
+                    .iter()
+                    .map(|v| Point::new(v.x as f32, v.y as f32, v.z as f32))
+                    .collect(),
+                m.triangles.clone(),
+                TriMeshFlags::empty(),
+            )
+        })
+        .ok()
+}
+
+fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
+    let closed = s.mesh.topology().is_closed();
+    // Inside-out meshes would grow under erosion; the signed volume tells, closed or nearly.
+    let mesh = if s.mesh.volume() < 0.0 {
+        s.mesh.clone().flipped()
+    } else {
+        s.mesh.clone()
+    };
+    let (lo, hi) = mesh.aabb();
+    let eroded = mesh.eroded(tolerance);
+    let (moving_lo, moving_hi) = eroded.aabb();
+    Some(Prepared {
+        moving: to_parry(&eroded, false)?,
+        fixed: to_parry(&mesh, closed)?,
+        sphere: bounding_sphere(&mesh),
+        moving_sphere: bounding_sphere(&eroded),
+        moving_lo,
+        moving_hi,
+        moving_points: spread(&eroded),
+        fixed_points: spread(&mesh),
+        mesh,
+        closed,
+        lo,
+        hi,
+    })
+}
+
+/// The vertices in a strided order, so the first few already cover the whole part.
+fn spread(m: &Mesh) -> Vec<Point<f32>> {
+    let n = m.vertices.len();
+    let stride = (n as f64).sqrt().ceil().max(1.0) as usize;
+    (0..stride)
+        .flat_map(|s| (s..n).step_by(stride))
+        .map(|i| p(&m.vertices[i]))
+        .collect()
+}
+
+fn p(v: &V3) -> Point<f32> {
+    Point::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+/// Computes psi for every ordered pair of `solids` on a direction set derived from them.
+/// `progress` is called once per ordered pair done. Results do not depend on thread count.
+pub fn analyze(
+    solids: &[Solid],
+    opts: Options,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Analysis, String> {
+    analyze_with(solids, opts, progress, true)
+}
+
+/// The same analysis with every shortcut off: each direction decided by a full shape cast.
+/// Slow; it exists so tests can check that the shortcuts never change an answer.
+pub fn analyze_unaccelerated(solids: &[Solid], opts: Options) -> Result<Analysis, String> {
+    analyze_with(solids, opts, &|| {}, false)
+}
+
+fn analyze_with(
+    solids: &[Solid],
+    opts: Options,
+    progress: &(dyn Fn() + Sync),
+    shortcuts: bool,
+) -> Result<Analysis, String> {
+    let tol = opts.tolerance_mm;
+    let prepared: Vec<Prepared> = solids
+        .par_iter()
+        .map(|s| {
+            prepare(s, tol).ok_or_else(|| format!("part `{}`: its mesh cannot be indexed", s.name))
+        })
+        .collect::<Result<_, _>>()?;
+    let n = solids.len();
+    let near = |i: usize, j: usize| {
+        let (a, b) = (&prepared[i], &prepared[j]);
+        (0..3).all(|k| a.lo[k] <= b.hi[k] + 2.0 * tol && b.lo[k] <= a.hi[k] + 2.0 * tol)
+    };
+    let pairs: Vec<(usize, usize)> = (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .filter(|&(i, j)| near(i, j))
+        .collect();
+    let touch: Vec<Touch> = pairs
+        .par_iter()
+        .map(|&(i, j)| touching(solids, &prepared, i, j, tol))
+        .collect();
+
+    let mut derived: Vec<(V3, Origin)> = solids
+        .iter()
+        .flat_map(|s| s.axes.iter().map(|a| (*a, Origin::Feature)))
+        .collect();
+    derived.extend(
+        touch
+            .iter()
+            .flat_map(|t| t.normals.iter().map(|n| (*n, Origin::Contact))),
+    );
+    let directions = Directions::build(&derived, opts.sampled);
+
+    let mut samples: std::collections::BTreeMap<(usize, usize), Vec<Sample>> = Default::default();
+    for (&(i, j), t) in pairs.iter().zip(&touch) {
+        samples.insert((i, j), t.samples[0].clone());
+        samples.insert((j, i), t.samples[1].clone());
+    }
+    let mut blocked_all = vec![false; n * n];
+    let mut contacts = vec![];
+    let mut interferences = vec![];
+    for (&(i, j), t) in pairs.iter().zip(&touch) {
+        if t.contact || t.interference.is_some() {
+            contacts.push((i, j));
+        }
+        if let Some(depth_mm) = t.interference {
+            interferences.push(Interference {
+                a: i,
+                b: j,
+                depth_mm,
+            });
+            blocked_all[i * n + j] = true;
+            blocked_all[j * n + i] = true;
+        }
+    }
+    let (lo, hi) = prepared.iter().fold(
+        (V3::repeat(f64::INFINITY), V3::repeat(f64::NEG_INFINITY)),
+        |(lo, hi), q| (lo.inf(&q.lo), hi.sup(&q.hi)),
+    );
+    let reach = (hi - lo).norm() * 2.0 + 10.0 * tol + 1.0;
+    let ordered: Vec<(usize, usize)> = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).collect();
+    let psi = ordered
+        .par_iter()
+        .map(|&(i, j)| {
+            let bits = if i == j {
+                Bits::new(directions.len(), true)
+            } else if blocked_all[i * n + j] {
+                Bits::new(directions.len(), false)
+            } else {
+                let samples = samples.get(&(i, j)).map_or(&[][..], Vec::as_slice);
+                free_set(
+                    &Pair {
+                        a: &prepared[i],
+                        b: &prepared[j],
+                        samples,
+                        shortcuts,
+                    },
+                    &directions,
+                    reach,
+                    tol,
+                )
+            };
+            progress();
+            bits
+        })
+        .collect();
+    Ok(Analysis {
+        names: solids.iter().map(|s| s.name.clone()).collect(),
+        directions,
+        tolerance_mm: tol,
+        psi,
+        contacts,
+        interferences,
+    })
+}
+
+/// An ordered pair to decide: `a` moves (eroded), `b` stays.
+struct Pair<'a> {
+    a: &'a Prepared,
+    b: &'a Prepared,
+    samples: &'a [Sample],
+    /// Off, every direction goes to the exact cast (for validation).
+    shortcuts: bool,
+}
+
+/// The directions along which `a` can leave without hitting `b`.
+fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
+    let (a, b) = (pair.a, pair.b);
+    let mut bits = Bits::new(dirs.len(), true);
+    let id = Isometry::identity();
+    let opts = cast_options(reach);
+    for k in 0..dirs.len() {
+        let d = dirs.get(k);
+        let vel = Vector::new(d.x as f32, d.y as f32, d.z as f32);
+        let verdict = if pair.shortcuts {
+            quick_verdict(pair, &d, &vel, reach, tol)
+        } else {
+            None
+        };
+        let free = verdict.unwrap_or_else(|| {
+            let hit = parry3d::query::cast_shapes(
+                &id,
+                &vel,
+                &a.moving,
+                &id,
+                &Vector::zeros(),
+                &b.fixed,
+                opts,
+            );
+            // An unsupported query cannot happen for two meshes; count it as blocked to be safe.
+            matches!(hit, Ok(None))
+        });
+        bits.set(k, free);
+    }
+    bits
+}
+
+fn cast_options(reach: f64) -> ShapeCastOptions {
+    ShapeCastOptions {
+        max_time_of_impact: reach as f32,
+        target_distance: 0.0,
+        stop_at_penetration: true,
+        compute_impact_geometry_on_penetration: false,
+    }
+}
+
+/// The cheap tests, each sound on its own, most decisive first: `Some(free)` when one of
+/// them decides the direction, `None` when only the exact cast can.
+fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f64) -> Option<bool> {
+    let (a, b) = (pair.a, pair.b);
+    let id = Isometry::identity();
+    if !swept_boxes_meet(a, b, d) {
+        return Some(true);
+    }
+    // Straight into a face the parts share.
+    if pair.samples.iter().any(|s| d.dot(&s.normal) < -s.min_cos) {
+        return Some(false);
+    }
+    // Bounding spheres that never meet: the parts cannot either. (Convex hulls would prune
+    // more, but parry's convex-convex queries miss containment; spheres are exact.)
+    if !swept_spheres_meet(a.moving_sphere, b.sphere, d) {
+        return Some(true);
+    }
+    // A vertex of one part running into the other's surface; rays are cheap and usually
+    // find it within the first few (spread) vertices.
+    // Surface hits only (`solid: false`), and not at the origin: a ray starting on or
+    // "inside" an open mesh proves nothing; the exact cast decides those.
+    let ray_hits = |from: &[Point<f32>], dir: Vector<f32>, target: &TriMesh| {
+        from.iter().any(|o| {
+            target
+                .cast_ray(&id, &parry3d::query::Ray::new(*o, dir), reach as f32, false)
+                .is_some_and(|t| t > 1e-4)
+        })
+    };
+    if ray_hits(&a.moving_points, *vel, &b.fixed) || ray_hits(&b.fixed_points, -*vel, &a.moving) {
+        return Some(false);
+    }
+    // Into a contact after a short step: a static overlap test is far cheaper than a cast.
+    let step = (3.0 * tol) as f32;
+    let moved = Isometry::translation(vel.x * step, vel.y * step, vel.z * step);
+    if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.fixed).unwrap_or(true) {
+        return Some(false);
+    }
+    None
+}
+
+fn bounding_sphere(m: &Mesh) -> (V3, f64) {
+    let (lo, hi) = m.aabb();
+    let c = (lo + hi) / 2.0;
+    let r = m
+        .vertices
+        .iter()
+        .map(|v| (v - c).norm())
+        .fold(0.0, f64::max);
+    (c, r)
+}
+
+/// Whether sphere a, moving along unit d from its place, ever touches sphere b.
+fn swept_spheres_meet(a: (V3, f64), b: (V3, f64), d: &V3) -> bool {
+    let w = b.0 - a.0;
+    let along = w.dot(d);
+    // The closest approach of the centres: at t = along when ahead, else now.
+    let closest = if along > 0.0 {
+        (w - d * along).norm()
+    } else {
+        w.norm()
+    };
+    closest <= a.1 + b.1
+}
+
+/// Whether a's bounding box, swept along d, meets b's (a cheap test before casting).
+fn swept_boxes_meet(a: &Prepared, b: &Prepared, d: &V3) -> bool {
+    // The ray from a's centre against b's box grown by a's half extents.
+    let c = (a.moving_lo + a.moving_hi) / 2.0;
+    let h = (a.moving_hi - a.moving_lo) / 2.0;
+    let (lo, hi) = (b.lo - h, b.hi + h);
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for k in 0..3 {
+        if d[k].abs() < 1e-15 {
+            if c[k] < lo[k] || c[k] > hi[k] {
+                return false;
+            }
+        } else {
+            let (mut ta, mut tb) = ((lo[k] - c[k]) / d[k], (hi[k] - c[k]) / d[k]);
+            if ta > tb {
+                std::mem::swap(&mut ta, &mut tb);
+            }
+            t0 = t0.max(ta);
+            t1 = t1.min(tb);
+            if t0 > t1 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// Contact faces within this angle form one contact normal.
+const GROUP_COS: f64 = 0.9994; // 2 degrees
+/// A contact normal must carry this share of the pair's contact area.
+const MIN_CONTACT_SHARE: f64 = 0.1;
+const MAX_CONTACT_NORMALS: usize = 8;
+
+struct Touch {
+    contact: bool,
+    interference: Option<f64>,
+    normals: Vec<V3>,
+    /// Face contacts of (i moving against j, j moving against i).
+    samples: [Vec<Sample>; 2],
+}
+
+/// A face of the fixed part that a face of the moving part rests on: moving into it with
+/// `d . normal < -min_cos` collides for certain, because the contact point is still over
+/// the face when it has crossed the tolerance gap.
+#[derive(Clone, Debug)]
+struct Sample {
+    /// Outward normal of the fixed face, towards the moving part.
+    normal: V3,
+    min_cos: f64,
+}
+
+/// Contact, interpenetration and contact normals of a nearby pair.
+fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -> Touch {
+    let id = Isometry::identity();
+    let overlaps = |a: usize, b: usize| {
+        parry3d::query::intersection_test(&id, &prep[a].moving, &id, &prep[b].fixed).unwrap_or(true)
+    };
+    let depth = |a: usize, b: usize| -> f64 {
+        if !prep[b].closed {
+            return 0.0;
+        }
+        solids[a]
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| {
+                // `contains_point` uses the pseudo-normals; a boundary projection gives the depth.
+                if !prep[b].fixed.contains_point(&id, &p(v)) {
+                    return 0.0;
+                }
+                let proj = prep[b].fixed.project_point(&id, &p(v), false);
+                (proj.point - p(v)).norm() as f64
+            })
+            .fold(0.0, f64::max)
+    };
+    let deepest = depth(i, j).max(depth(j, i));
+    let interference = (overlaps(i, j) || overlaps(j, i) || deepest > tol).then_some(deepest);
+    let mut normals = vec![];
+    let mut contact = false;
+    let mut samples: [Vec<Sample>; 2] = [vec![], vec![]];
+    for (side, (a, b)) in [(i, j), (j, i)].into_iter().enumerate() {
+        let m = &prep[a].mesh;
+        // Contact faces grouped by normal, with their area.
+        let mut groups: Vec<(V3, f64)> = vec![];
+        for t in &m.triangles {
+            let [x, y, z] = t.map(|k| m.vertices[k as usize]);
+            let near = [x, y, z, (x + y + z) / 3.0].iter().any(|q| {
+                let proj = prep[b].fixed.project_point(&id, &p(q), false);
+                ((proj.point - p(q)).norm() as f64) < 2.0 * tol
+            });
+            if !near {
+                continue;
+            }
+            contact = true;
+            let area = (y - x).cross(&(z - x)).norm() / 2.0;
+            let n = m.normal(*t);
+            if n == V3::zeros() {
+                continue;
+            }
+            // Face samples trust both meshes' normals to point outwards: closed meshes only.
+            let oriented = prep[a].closed && prep[b].closed;
+            if let Some(s) =
+                face_sample(&prep[b], &((x + y + z) / 3.0), &n, tol).filter(|_| oriented)
+            {
+                add_sample(&mut samples[side], s);
+            }
+            match groups.iter_mut().find(|(g, _)| g.dot(&n) > GROUP_COS) {
+                Some((_, total)) => *total += area,
+                None => groups.push((n, area)),
+            }
+        }
+        // Planar contacts matter; the many small facets of a tessellated cylinder do not
+        // (its axis comes from the feature detection instead).
+        let total: f64 = groups.iter().map(|g| g.1).sum();
+        groups.retain(|g| g.1 >= MIN_CONTACT_SHARE * total);
+        groups.sort_by(|x, y| y.1.total_cmp(&x.1));
+        normals.extend(groups.into_iter().take(MAX_CONTACT_NORMALS).map(|g| g.0));
+    }
+    Touch {
+        contact,
+        interference,
+        normals,
+        samples,
+    }
+}
+
+/// The contact of the moving face at `point` (normal `n`) with the fixed face it lies on,
+/// if that face is opposed to it and the point projects well inside it.
+fn face_sample(fixed: &Prepared, point: &V3, n: &V3, tol: f64) -> Option<Sample> {
+    let (proj, feature) = fixed.fixed.project_local_point_and_get_feature(&p(point));
+    let parry3d::shape::FeatureId::Face(f) = feature else {
+        return None;
+    };
+    let tri = fixed.mesh.triangles.get(f as usize)?;
+    let normal = fixed.mesh.normal(*tri);
+    if normal.dot(n) > -0.999 {
+        return None;
+    }
+    let q = V3::new(
+        proj.point.x as f64,
+        proj.point.y as f64,
+        proj.point.z as f64,
+    );
+    let gap = (q - point).norm() + tol;
+    let [a, b, c] = tri.map(|k| fixed.mesh.vertices[k as usize]);
+    // In-plane distance from q to the triangle's edges: how far it may slide and still hit.
+    let room = [(a, b), (b, c), (c, a)]
+        .iter()
+        .map(|(u, v)| {
+            let e = (v - u).normalize();
+            let w = q - u;
+            (w - e * w.dot(&e)).norm()
+        })
+        .fold(f64::INFINITY, f64::min);
+    // Moving at cosine c into the face, the point slides about gap / c before it hits.
+    let min_cos = 1.5 * gap / room.max(1e-12);
+    (min_cos < 0.95).then_some(Sample {
+        normal,
+        min_cos: min_cos.max(0.02),
+    })
+}
+
+/// Keeps, per normal, the sample that blocks the widest cone.
+fn add_sample(list: &mut Vec<Sample>, s: Sample) {
+    match list
+        .iter_mut()
+        .find(|x| x.normal.dot(&s.normal) > GROUP_COS)
+    {
+        Some(x) => x.min_cos = x.min_cos.min(s.min_cos),
+        None => list.push(s),
+    }
+}

@@ -1,0 +1,467 @@
+//! psi on geometry whose free directions are known exactly.
+
+use dsm_frontend::model::{Geometry, Placement};
+use dsm_geometry::mesh::{Mesh, V3, rotation};
+use dsm_geometry::psi::{Analysis, Options, Solid, analyze};
+
+const OPTS: Options = Options {
+    sampled: 600,
+    tolerance_mm: 0.1,
+};
+
+fn solid(name: &str, mesh: Mesh) -> Solid {
+    Solid {
+        name: name.into(),
+        mesh,
+        axes: vec![],
+    }
+}
+
+fn prim(g: Geometry, at: [f64; 3]) -> Mesh {
+    Mesh::primitive(&g, 0.01)
+        .expect("primitive")
+        .placed(&Placement {
+            translation_mm: at,
+            rotation_deg: [0.0; 3],
+        })
+}
+
+fn run(solids: &[Solid], opts: Options) -> Analysis {
+    analyze(solids, opts, &|| {}).expect("analysis")
+}
+
+/// Rotates every solid (and its axes) by the same rotation.
+fn rotate(solids: Vec<Solid>, deg: [f64; 3]) -> (Vec<Solid>, nalgebra::Rotation3<f64>) {
+    let p = Placement {
+        translation_mm: [0.0; 3],
+        rotation_deg: deg,
+    };
+    let r = rotation(&p);
+    let out = solids
+        .into_iter()
+        .map(|s| Solid {
+            axes: s.axes.iter().map(|a| r * a).collect(),
+            mesh: s.mesh.placed(&p),
+            name: s.name,
+        })
+        .collect();
+    (out, r)
+}
+
+/// The free directions of `i` against `j`, checked against `expected` wherever a direction
+/// is farther than `margin` (radians) from the boundary `on_boundary` reports.
+fn assert_free_set(
+    a: &Analysis,
+    i: usize,
+    j: usize,
+    expected: impl Fn(V3) -> bool,
+    margin: impl Fn(V3) -> bool,
+) {
+    for k in 0..a.directions.len() {
+        let d = a.directions.get(k);
+        if margin(d) {
+            continue;
+        }
+        assert_eq!(
+            a.pair(i, j).get(k),
+            expected(d),
+            "{} vs {} along {d:?} ({:?})",
+            a.names[i],
+            a.names[j],
+            a.directions.origins[k]
+        );
+    }
+}
+
+fn stacked_boxes() -> Vec<Solid> {
+    vec![
+        solid("bottom", Mesh::cuboid([0.0; 3], [10.0, 10.0, 10.0])),
+        solid("top", Mesh::cuboid([0.0, 0.0, 10.0], [10.0, 10.0, 20.0])),
+    ]
+}
+
+#[test]
+fn stacked_boxes_the_top_leaves_through_the_upper_hemisphere() {
+    for (solids, r) in [
+        (stacked_boxes(), nalgebra::Rotation3::identity()),
+        rotate(stacked_boxes(), [31.0, -47.0, 112.0]),
+    ] {
+        let a = run(&solids, OPTS);
+        let up = r * V3::z();
+        // Sliding along the contact face is free; anything into it is blocked.
+        assert_free_set(
+            &a,
+            1,
+            0,
+            |d| d.dot(&up) >= 0.0,
+            |d| d.dot(&up).abs() < 0.02 && d.dot(&up) < 0.0,
+        );
+        assert_free_set(
+            &a,
+            0,
+            1,
+            |d| d.dot(&up) <= 0.0,
+            |d| d.dot(&up).abs() < 0.02 && d.dot(&up) > 0.0,
+        );
+        assert_eq!(a.contacts, [(0, 1)]);
+    }
+    let a = run(&stacked_boxes(), OPTS);
+    for axis in ["+x", "-x", "+y", "-y", "+z"] {
+        let k = a
+            .directions
+            .vectors
+            .iter()
+            .position(|_| true)
+            .and_then(|_| (0..6).find(|&k| a.directions.name(k) == Some(axis)))
+            .expect("axis");
+        assert!(a.pair(1, 0).get(k), "top must be free along {axis}");
+    }
+    assert!(!a.pair(1, 0).get(5), "top cannot move into the bottom box");
+}
+
+/// A block with a round hole of radius r, depth `depth` from the top (z = 10); `through`
+/// removes the bottom. The peg fills the hole with zero clearance and sticks out.
+fn peg_in_hole(through: bool, peg_radius: f64) -> Vec<Solid> {
+    let wall = prim(
+        Geometry::Tube {
+            outer_radius_mm: 15.0,
+            inner_radius_mm: 5.0,
+            length_mm: 10.0,
+        },
+        [0.0, 0.0, 5.0],
+    );
+    let block = if through {
+        wall
+    } else {
+        Mesh::concat([
+            wall,
+            prim(
+                Geometry::Cylinder {
+                    radius_mm: 15.0,
+                    length_mm: 4.0,
+                },
+                [0.0, 0.0, -2.0],
+            ),
+        ])
+    };
+    let peg = prim(
+        Geometry::Cylinder {
+            radius_mm: peg_radius,
+            length_mm: 14.0,
+        },
+        [0.0, 0.0, 7.0],
+    );
+    vec![
+        solid("block", block),
+        Solid {
+            name: "peg".into(),
+            mesh: peg,
+            axes: vec![V3::z()],
+        },
+    ]
+}
+
+fn within(d: V3, axis: V3, deg: f64) -> bool {
+    d.dot(&axis) > deg.to_radians().cos()
+}
+
+#[test]
+fn peg_in_a_blind_hole_leaves_along_its_axis_only() {
+    for (solids, r) in [
+        (peg_in_hole(false, 5.0), nalgebra::Rotation3::identity()),
+        rotate(peg_in_hole(false, 5.0), [12.0, 70.0, -33.0]),
+    ] {
+        let a = run(&solids, OPTS);
+        let axis = r * V3::z();
+        let free: Vec<V3> = a.pair(1, 0).ones().map(|k| a.directions.get(k)).collect();
+        assert!(
+            free.iter().all(|d| within(*d, axis, 1.0)),
+            "free beyond the axis: {free:?}"
+        );
+        assert!(
+            free.iter().any(|d| within(*d, axis, 1e-6)),
+            "the axis itself must be free"
+        );
+        // The block, against the peg, leaves along -axis only.
+        let back: Vec<V3> = a.pair(0, 1).ones().map(|k| a.directions.get(k)).collect();
+        assert!(
+            back.iter().all(|d| within(*d, -axis, 1.0)) && !back.is_empty(),
+            "{back:?}"
+        );
+        assert!(a.interferences.is_empty(), "{:?}", a.interferences);
+    }
+}
+
+#[test]
+fn peg_in_a_through_hole_leaves_both_ways() {
+    let a = run(&peg_in_hole(true, 5.0), OPTS);
+    let free: Vec<V3> = a.pair(1, 0).ones().map(|k| a.directions.get(k)).collect();
+    assert!(
+        free.iter()
+            .all(|d| within(*d, V3::z(), 1.0) || within(*d, -V3::z(), 1.0)),
+        "{free:?}"
+    );
+    assert!(a.pair(1, 0).get(4) && a.pair(1, 0).get(5), "+z and -z free");
+}
+
+#[test]
+fn interference_below_the_tolerance_is_absorbed_and_above_it_reported() {
+    // A peg 0.05 mm too large for its hole: tessellated CAD's fake interference.
+    let a = run(&peg_in_hole(true, 5.05), OPTS);
+    assert!(a.interferences.is_empty(), "{:?}", a.interferences);
+    assert!(
+        a.pair(1, 0).get(4) && a.pair(1, 0).get(5),
+        "the fit is free along its axis"
+    );
+    let strict = run(
+        &peg_in_hole(true, 5.05),
+        Options {
+            tolerance_mm: 0.02,
+            ..OPTS
+        },
+    );
+    assert_eq!(strict.interferences.len(), 1);
+    let depth = strict.interferences[0].depth_mm;
+    assert!((0.04..0.07).contains(&depth), "depth {depth}");
+    assert!(
+        !strict.pair(1, 0).any(),
+        "interpenetrating parts are blocked every way"
+    );
+}
+
+/// A lid on a housing, held by four screws whose shanks pass through holes in the lid
+/// and whose heads sit on it.
+fn lid_with_screws() -> Vec<Solid> {
+    let housing = Mesh::cuboid([0.0, 0.0, 0.0], [40.0, 40.0, 10.0]);
+    // The lid, 40 x 40 x 2 on top, with 2 x 2 square holes centred at (5, 5) etc., as a grid of boxes.
+    let cuts = [0.0, 4.0, 6.0, 34.0, 36.0, 40.0];
+    let hole = |x: usize, y: usize| (x == 1 || x == 3) && (y == 1 || y == 3);
+    let mut cells = vec![];
+    for x in 0..5 {
+        for y in 0..5 {
+            if !hole(x, y) {
+                cells.push(Mesh::cuboid(
+                    [cuts[x], cuts[y], 10.0],
+                    [cuts[x + 1], cuts[y + 1], 12.0],
+                ));
+            }
+        }
+    }
+    let mut solids = vec![solid("housing", housing), solid("lid", Mesh::concat(cells))];
+    for (k, (x, y)) in [(5.0, 5.0), (35.0, 5.0), (5.0, 35.0), (35.0, 35.0)]
+        .into_iter()
+        .enumerate()
+    {
+        let shank = Mesh::cuboid([x - 1.0, y - 1.0, 10.0], [x + 1.0, y + 1.0, 12.0]);
+        let head = Mesh::cuboid([x - 2.0, y - 2.0, 12.0], [x + 2.0, y + 2.0, 13.0]);
+        solids.push(solid(
+            &format!("screw{}", k + 1),
+            Mesh::concat([shank, head]),
+        ));
+    }
+    solids
+}
+
+#[test]
+fn a_lid_is_blocked_until_its_screws_are_out() {
+    let a = run(&lid_with_screws(), OPTS);
+    let all = vec![true; a.len()];
+    let lid = a.index("lid").expect("lid");
+    assert!(
+        !a.removable(lid, &all).any(),
+        "the lid cannot leave while screwed"
+    );
+    for s in 1..=4 {
+        let screw = a.index(&format!("screw{s}")).expect("screw");
+        let free = a.removable(screw, &all);
+        assert!(free.get(4), "screw{s} leaves along +z");
+        assert!(
+            free.ones()
+                .all(|k| within(a.directions.get(k), V3::z(), 1.0)),
+            "screw{s} only along its axis"
+        );
+        assert_eq!(a.best_pull(screw, &all), Some(4));
+    }
+    let present: Vec<bool> = a.names.iter().map(|n| !n.starts_with("screw")).collect();
+    let free = a.removable(lid, &present);
+    assert!(
+        free.get(4) && free.get(0),
+        "without screws the lid lifts and slides"
+    );
+    assert!(!free.get(5), "but not into the housing");
+    assert_eq!(
+        a.best_pull(lid, &present),
+        Some(4),
+        "pull straight up, the most clearance"
+    );
+    // The heads block the lid along +z.
+    assert_eq!(
+        a.blockers(lid, 4)
+            .iter()
+            .map(|&j| a.names[j].as_str())
+            .collect::<Vec<_>>(),
+        ["screw1", "screw2", "screw3", "screw4"]
+    );
+}
+
+#[test]
+fn an_l_in_the_corner_of_another_leaves_through_a_quarter_sphere() {
+    // 20 mm deep in y, so the tolerance band around the boundary stays thin (tol / depth).
+    let l1 = Mesh::concat([
+        Mesh::cuboid([0.0, 0.0, 0.0], [10.0, 20.0, 30.0]),
+        Mesh::cuboid([10.0, 0.0, 20.0], [30.0, 20.0, 30.0]),
+    ]);
+    let l2 = Mesh::concat([
+        Mesh::cuboid([10.0, 0.0, 0.0], [30.0, 20.0, 10.0]),
+        Mesh::cuboid([10.0, 0.0, 10.0], [20.0, 20.0, 20.0]),
+    ]);
+    for (solids, r) in [
+        (
+            vec![solid("gamma", l1.clone()), solid("ell", l2.clone())],
+            nalgebra::Rotation3::identity(),
+        ),
+        rotate(
+            vec![solid("gamma", l1), solid("ell", l2)],
+            [-20.0, 15.0, 40.0],
+        ),
+    ] {
+        let a = run(&solids, OPTS);
+        let (x, z) = (r * V3::x(), r * V3::z());
+        let edge = |d: V3| d.dot(&x).abs() < 0.05 || d.dot(&z).abs() < 0.05;
+        assert_free_set(&a, 1, 0, |d| d.dot(&x) >= 0.0 && d.dot(&z) <= 0.0, edge);
+        // psi_ij(d) = psi_ji(-d): the relation is antisymmetric in direction.
+        assert_free_set(&a, 0, 1, |d| d.dot(&x) <= 0.0 && d.dot(&z) >= 0.0, edge);
+    }
+}
+
+#[test]
+fn a_part_enclosed_in_a_box_is_never_free() {
+    let walls = [
+        ([0.0, 0.0, 0.0], [10.0, 10.0, 1.0]),
+        ([0.0, 0.0, 9.0], [10.0, 10.0, 10.0]),
+        ([0.0, 0.0, 1.0], [1.0, 10.0, 9.0]),
+        ([9.0, 0.0, 1.0], [10.0, 10.0, 9.0]),
+        ([1.0, 0.0, 1.0], [9.0, 1.0, 9.0]),
+        ([1.0, 9.0, 1.0], [9.0, 10.0, 9.0]),
+    ];
+    let shell = Mesh::concat(walls.map(|(lo, hi)| Mesh::cuboid(lo, hi)));
+    let a = run(
+        &[
+            solid("box", shell),
+            solid("inside", Mesh::cuboid([3.0; 3], [6.0; 3])),
+        ],
+        OPTS,
+    );
+    assert!(!a.pair(1, 0).any(), "an enclosed part has no way out");
+    assert!(!a.pair(0, 1).any(), "nor does the box, through its content");
+}
+
+#[test]
+fn a_part_inside_another_solid_is_an_interference() {
+    let a = run(
+        &[
+            solid("block", Mesh::cuboid([0.0; 3], [10.0; 3])),
+            solid("inner", Mesh::cuboid([4.0; 3], [6.0; 3])),
+        ],
+        OPTS,
+    );
+    assert_eq!(a.interferences.len(), 1);
+    assert!(
+        (a.interferences[0].depth_mm - 4.0).abs() < 1e-3,
+        "{:?}",
+        a.interferences
+    );
+    assert!(!a.pair(1, 0).any());
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let solids = lid_with_screws();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool")
+        .install(|| run(&solids, OPTS));
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("pool")
+        .install(|| run(&solids, OPTS));
+    assert_eq!(one.psi, two.psi);
+    assert_eq!(one.directions.vectors, two.directions.vectors);
+}
+
+#[test]
+fn the_shortcuts_never_change_an_answer() {
+    use dsm_geometry::psi::analyze_unaccelerated;
+    let opts = Options {
+        sampled: 48,
+        tolerance_mm: 0.1,
+    };
+    for solids in [lid_with_screws(), peg_in_hole(false, 5.0), stacked_boxes()] {
+        assert_eq!(
+            run(&solids, opts).psi,
+            analyze_unaccelerated(&solids, opts).expect("analysis").psi
+        );
+    }
+    for product in ["motor_one_lid", "motor_two_lids", "angle_grinder"] {
+        let (solids, _) = dsm_geometry::assemble::solids(
+            &example_model(product),
+            &dsm_frontend::source::FsProvider,
+        );
+        assert_eq!(
+            run(&solids, opts).psi,
+            analyze_unaccelerated(&solids, opts).expect("analysis").psi,
+            "on {product}'s meshes"
+        );
+    }
+}
+
+fn example_model(name: &str) -> dsm_frontend::model::Model {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../examples/{name}.dsm"));
+    let checked = dsm_frontend::check(&path, &dsm_frontend::source::FsProvider);
+    checked
+        .model
+        .unwrap_or_else(|| panic!("{name} checks: {:?}", checked.errors))
+}
+
+#[test]
+fn shortcuts_agree_on_thin_inside_out_and_open_meshes() {
+    use dsm_geometry::psi::analyze_unaccelerated;
+    let opts = Options {
+        sampled: 64,
+        tolerance_mm: 0.1,
+    };
+    let thin = solid("foil", Mesh::cuboid([0.0, 0.0, 10.0], [10.0, 10.0, 10.05]));
+    let inside_out = solid(
+        "flipped",
+        Mesh::cuboid([0.0, 0.0, 10.05], [10.0, 10.0, 12.0]).flipped(),
+    );
+    let mut open = Mesh::cuboid([0.0; 3], [10.0, 10.0, 10.0]).flipped();
+    open.triangles.pop();
+    let solids = vec![solid("open", open), thin, inside_out];
+    assert_eq!(
+        run(&solids, opts).psi,
+        analyze_unaccelerated(&solids, opts).expect("analysis").psi
+    );
+    let warned = dsm_geometry::assemble::thin_parts(&solids, &[None, None, None], 0.1);
+    let names: Vec<String> = warned.iter().map(|w| w.diagnostic().message).collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+    assert!(names[0].contains("`foil`"), "{names:?}");
+}
+
+#[test]
+fn an_open_inside_out_box_is_oriented_before_erosion() {
+    let mut open = Mesh::cuboid([0.0; 3], [10.0, 10.0, 10.0]).flipped();
+    open.triangles.pop();
+    let a = run(
+        &[
+            solid("open", open),
+            solid("top", Mesh::cuboid([0.0, 0.0, 10.0], [10.0, 10.0, 20.0])),
+        ],
+        OPTS,
+    );
+    assert!(a.interferences.is_empty(), "{:?}", a.interferences);
+    assert!(a.pair(1, 0).get(4), "the top box lifts off");
+}

@@ -1,0 +1,183 @@
+//! The stages wired together, as the CLI, the language server, benches and tests call
+//! them: one [`World`] for all IO (with the geometry stage's STEP reader injected into the
+//! front end), then spec -> model -> psi -> graph -> policy.
+//!
+//! Each function here is a thin composition of the stage crates' public functions; no
+//! stage logic lives here.
+
+pub mod experiment;
+
+use dsm_builder::build::{self, GraphOptions};
+use dsm_frontend::error::CheckError;
+use dsm_frontend::model::{Geometry, Model};
+use dsm_frontend::source::{Provider, SourceDb, World};
+use dsm_geometry::psi;
+use dsm_runtime::graph::{Graph, SourceHash};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// The World of the command line: files from the disk, STEP assemblies read by the
+/// geometry stage.
+pub fn disk_world() -> World {
+    World::disk().with_assemblies(Box::new(dsm_geometry::step::StepReader))
+}
+
+/// A World over files in memory (tests, editors' scratch buffers), STEP assemblies read by
+/// the geometry stage.
+pub fn memory_world(files: dsm_frontend::source::MemProvider) -> World {
+    World::memory(files).with_assemblies(Box::new(dsm_geometry::step::StepReader))
+}
+
+/// Time spent per stage, for the compile summary.
+#[derive(Debug, Default)]
+pub struct Timings {
+    pub check: Duration,
+    pub geometry: Duration,
+    pub graph: Duration,
+}
+
+/// How to compile a spec: psi's options, the graph's, and where psi is cached.
+#[derive(Clone, Debug, Default)]
+pub struct CompileOptions {
+    pub geometry: psi::Options,
+    pub graph: GraphOptions,
+    /// The folder psi's cache lives in; `None` computes psi afresh.
+    pub cache_dir: Option<std::path::PathBuf>,
+}
+
+/// A compiled spec: the sources it came from, its model, and the graph on one system.
+pub struct Compiled {
+    pub db: SourceDb,
+    pub model: Model,
+    pub graph: Graph,
+    /// Findings that did not stop compilation (warnings), in source order.
+    pub warnings: Vec<CheckError>,
+    pub timings: Timings,
+}
+
+/// Why a spec did not compile: every finding, warnings included, with the sources they
+/// point into.
+pub struct Failed {
+    pub db: SourceDb,
+    pub errors: Vec<CheckError>,
+}
+
+/// The whole front half of the pipeline: check the spec at `path`, compute psi (cached),
+/// build the graph on `system` (default: the product's own).
+pub fn compile_spec(
+    world: &dyn Provider,
+    path: &Path,
+    system: Option<&str>,
+    options: &CompileOptions,
+) -> Result<Compiled, Failed> {
+    let t = Instant::now();
+    let checked = dsm_frontend::check(path, world);
+    let check_time = t.elapsed();
+    let Some(model) = checked.model else {
+        return Err(Failed {
+            db: checked.db,
+            errors: checked.errors,
+        });
+    };
+    let mut findings = checked.errors;
+    match compile(&model, &checked.db, world, system, options) {
+        Ok((graph, warnings, mut timings)) => {
+            findings.extend(warnings);
+            timings.check = check_time;
+            Ok(Compiled {
+                db: checked.db,
+                model,
+                graph,
+                warnings: findings,
+                timings,
+            })
+        }
+        Err(errors) => {
+            findings.extend(errors);
+            Err(Failed {
+                db: checked.db,
+                errors: findings,
+            })
+        }
+    }
+}
+
+/// The graph of a checked product on one system: geometry (cached), then the graph, with
+/// the hashes of every source and mesh it came from.
+pub fn compile(
+    model: &Model,
+    db: &SourceDb,
+    world: &dyn Provider,
+    system: Option<&str>,
+    options: &CompileOptions,
+) -> Result<(Graph, Vec<CheckError>, Timings), Vec<CheckError>> {
+    let available = || model.systems.iter().map(|s| s.name.clone()).collect();
+    let name = system.map(str::to_string).or_else(|| {
+        model
+            .product
+            .as_ref()?
+            .system
+            .as_ref()
+            .map(|s| s.name.clone())
+    });
+    let Some(system) = name.as_deref().and_then(|n| model.system(n)) else {
+        return Err(vec![CheckError::NoSystem {
+            name,
+            available: available(),
+        }]);
+    };
+    let mut timings = Timings::default();
+    let t = Instant::now();
+    let (analysis, warnings, solids) = dsm_geometry::analyze_model(
+        model,
+        world,
+        options.geometry,
+        options.cache_dir.as_deref(),
+        &|| {},
+    )?;
+    timings.geometry = t.elapsed();
+    let t = Instant::now();
+    let mut graph =
+        build::build(model, system, &analysis, &solids, options.graph).map_err(|e| {
+            vec![CheckError::Graph {
+                message: e.to_string(),
+            }]
+        })?;
+    timings.graph = t.elapsed();
+    graph.sources = source_hashes(model, db, world);
+    Ok((graph, warnings, timings))
+}
+
+fn hash(bytes: &[u8]) -> String {
+    format!("{:016x}", xxhash_rust::xxh3::xxh3_64(bytes))
+}
+
+/// The hashes of every source file and mesh a graph came from, so that a policy can tell
+/// whether it still matches its product.
+fn source_hashes(model: &Model, db: &SourceDb, world: &dyn Provider) -> Vec<SourceHash> {
+    let mut out: Vec<SourceHash> = db
+        .iter()
+        .map(|(id, f)| SourceHash {
+            path: db.display_path(id),
+            xxh3: hash(f.text.as_bytes()),
+        })
+        .collect();
+    let mut meshes: Vec<&Path> = model
+        .parts
+        .iter()
+        .filter_map(|p| match &p.geometry {
+            Geometry::Mesh { path, .. } | Geometry::Step { path, .. } => Some(path.as_path()),
+            _ => None,
+        })
+        .collect();
+    meshes.sort();
+    meshes.dedup();
+    for m in meshes {
+        let bytes = world.read_bytes(m).unwrap_or_default();
+        out.push(SourceHash {
+            path: m.to_string_lossy().replace('\\', "/"),
+            xxh3: hash(&bytes),
+        });
+    }
+    out
+}
