@@ -4,119 +4,14 @@
 //! marginals; only the touched ones are tabulated jointly, per graph state the product may
 //! be in (one state unless the feedback is noisy).
 
-use crate::graph::{Action, ActionKind, ActionResult, Graph, Outcome};
+use crate::model::graph::{Graph, Outcome, Relabel};
+use crate::model::key::ActionKey;
+use crate::model::knowledge::{Knowledge, permute_priors};
+use crate::model::limits::{MAX_FLAT_VARS, MAX_TABLE_VARS};
+use crate::model::observation::Observation;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
-
-/// What the cell reports after an action.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Observation {
-    Moved,
-    NotMoved,
-    /// The part is not there (seen by the feedback, whatever its noise).
-    Absent,
-    /// A destructive tool went through.
-    Destroyed,
-    /// The cell cannot tell (a system without an action-feedback observer).
-    None,
-}
-
-impl Observation {
-    pub const ALL: [Observation; 5] = [
-        Observation::Moved,
-        Observation::NotMoved,
-        Observation::Absent,
-        Observation::Destroyed,
-        Observation::None,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Observation::Moved => "moved",
-            Observation::NotMoved => "not_moved",
-            Observation::Absent => "absent",
-            Observation::Destroyed => "destroyed",
-            Observation::None => "none",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Observation> {
-        Observation::ALL.into_iter().find(|o| o.name() == s)
-    }
-
-    /// P(this report | the action's true result) under the graph's feedback observer.
-    pub fn likelihood(self, g: &Graph, kind: ActionKind, result: ActionResult) -> f64 {
-        use Observation as Z;
-        match (kind, result) {
-            (ActionKind::GiveUp, _) => f64::from(self == Z::None),
-            (_, ActionResult::Destroyed) => f64::from(self == Z::Destroyed),
-            _ => match (&g.observers.feedback, result) {
-                (None, _) => f64::from(self == Z::None),
-                (Some(_), ActionResult::Absent) => f64::from(self == Z::Absent),
-                (Some(f), ActionResult::Moved) => match self {
-                    Z::Moved => 1.0 - f.p_fp,
-                    Z::NotMoved => f.p_fp,
-                    _ => 0.0,
-                },
-                (Some(f), _) => match self {
-                    Z::NotMoved => f.p_tp,
-                    Z::Moved => 1.0 - f.p_tp,
-                    _ => 0.0,
-                },
-            },
-        }
-    }
-}
-
-/// An action independent of the state it is taken in: what the cell is asked to do.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-pub struct ActionKey {
-    pub kind: ActionKind,
-    pub part: Option<usize>,
-    pub tool: Option<usize>,
-}
-
-impl ActionKey {
-    pub fn of(a: &Action) -> ActionKey {
-        ActionKey {
-            kind: a.kind,
-            part: a.part,
-            tool: a.tool,
-        }
-    }
-
-    /// `remove screw1 (screwdriver)`: how actions are named to people.
-    pub fn label(self, g: &Graph) -> String {
-        let part = self.part.map_or("", |p| g.parts[p].name.as_str());
-        let tool = self.tool.map_or("", |t| g.tools[t].as_str());
-        match self.kind {
-            ActionKind::Remove => format!("remove {part} ({tool})"),
-            ActionKind::Destroy => format!("destroy {part} ({tool})"),
-            ActionKind::GiveUp => "give up".into(),
-        }
-    }
-
-    /// What an attempt finds in a state that lacks the action (the belief was wrong about
-    /// the state): the part gone, or blocked.
-    pub fn result_where_missing(self, g: &Graph, s: usize) -> ActionResult {
-        if self.part.is_some_and(|p| g.states[s].removed.contains(&p)) {
-            ActionResult::Absent
-        } else {
-            ActionResult::NotMoved
-        }
-    }
-
-    /// This action among those of graph state `s`.
-    pub fn find(self, g: &Graph, s: usize) -> Option<&Action> {
-        g.states[s]
-            .actions
-            .iter()
-            .map(|&a| &g.actions[a])
-            .find(|a| ActionKey::of(a) == self)
-    }
-}
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum BeliefError {
@@ -141,14 +36,11 @@ impl fmt::Display for BeliefError {
             BeliefError::Unknown(what) => write!(f, "{what}"),
             BeliefError::TooManyVariables(n) => write!(
                 f,
-                "{n} hidden variables touched at once; the filter tabulates at most {MAX_JOINT}"
+                "{n} hidden variables touched at once; the filter tabulates at most {MAX_TABLE_VARS}"
             ),
         }
     }
 }
-
-/// The filter tabulates at most this many touched variables jointly.
-pub const MAX_JOINT: usize = 20;
 
 /// The robot's belief. Weights are probabilities: over every graph state with positive
 /// mass, the weights of the joint assignments of `vars` sum to 1.
@@ -180,12 +72,7 @@ impl Belief {
             .direct
             .get(r)
             .ok_or_else(|| BeliefError::Unknown(format!("no direct-state reading #{r}")))?;
-        let like = |t: bool| match (t, said) {
-            (true, true) => d.p_tp,
-            (true, false) => 1.0 - d.p_tp,
-            (false, true) => d.p_fp,
-            (false, false) => 1.0 - d.p_fp,
-        };
+        let like = |t: bool| d.likelihood(t, said);
         let v = d.variable;
         if let Some(b) = self.vars.iter().position(|&x| x == v) {
             for w in self.mass.values_mut() {
@@ -220,14 +107,14 @@ impl Belief {
             .mass
             .keys()
             .filter_map(|&s| action.find(g, s))
-            .flat_map(crate::solve::knowledge::Knowledge::action_vars)
+            .flat_map(Knowledge::action_vars)
             .collect();
         self.extend(&touched)?;
         let n = g.hidden.len();
         let mut next: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
         let size = 1usize << self.vars.len();
         // The renamings of the outcomes that carry mass (graphs compiled with symmetry).
-        let mut renamings: Vec<&crate::graph::Relabel> = vec![];
+        let mut renamings: Vec<&Relabel> = vec![];
         for (&s, w) in &self.mass {
             let Some(a) = action.find(g, s) else {
                 let result = action.result_where_missing(g, s);
@@ -386,9 +273,10 @@ impl Belief {
     }
 
     /// The probability of every full assignment in state s, indexed by the assignment's
-    /// bits (variable v is bit v): what a flat-model policy reads. `None` beyond 20 variables.
+    /// bits (variable v is bit v): what a flat-model policy reads. `None` beyond
+    /// [`MAX_FLAT_VARS`] variables.
     pub fn flat(&self, s: usize, n: usize) -> Option<Vec<f64>> {
-        if n > MAX_JOINT {
+        if n > MAX_FLAT_VARS {
             return None;
         }
         let w = self.mass.get(&s)?;
@@ -450,7 +338,7 @@ impl Belief {
     /// Renames variables (v is called `map[v]` afterwards): what a symmetric graph's
     /// outcome asks after twin parts were reordered.
     pub fn rename(&mut self, map: &[usize]) {
-        self.base = crate::solve::exact::permute_priors(&self.base, map);
+        self.base = permute_priors(&self.base, map);
         let renamed: Vec<usize> = self.vars.iter().map(|&v| map[v]).collect();
         let mut vars = renamed.clone();
         vars.sort_unstable();
@@ -481,7 +369,7 @@ impl Belief {
         if vars == self.vars {
             return Ok(());
         }
-        if vars.len() > MAX_JOINT {
+        if vars.len() > MAX_TABLE_VARS {
             return Err(BeliefError::TooManyVariables(vars.len()));
         }
         let old: Vec<Option<usize>> = vars

@@ -1,6 +1,6 @@
 //! Exports of a graph for other tools: Graphviz DOT (through petgraph).
 
-use crate::graph::Graph;
+use crate::model::graph::Graph;
 use petgraph::dot::{Config, Dot};
 use petgraph::graph::DiGraph;
 

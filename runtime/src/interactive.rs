@@ -2,7 +2,7 @@
 //! and pull direction; the person types what happened; the belief and the time used are
 //! shown after each step.
 
-use crate::belief::Observation;
+use crate::model::observation::Observation;
 use crate::session::{Request, Session};
 use std::io::{self, BufRead, Write};
 

@@ -1,13 +1,17 @@
 //! The dsm runtime: what ships to a robot cell without the geometry stack.
 //!
-//! It owns the compiled graph format ([`graph`]), its exports ([`export`]) and the
-//! Cassandra `.pomdp` reader and writer ([`pomdp`]); planners, the belief filter and the
-//! execution engine follow (issues 5-6). Its one rule: it never depends on the compiler.
+//! Modules build on each other in one direction, lowest first: [`model`] (the graph
+//! format, action keys, knowledge, observer models, limits); [`pomdp`] (flat models),
+//! [`belief`] (the filter) and [`export`]; [`solve`] (the planning algorithms); [`policy`]
+//! (policy files and their executor); [`simulate`]; [`planner`] (one interface over the
+//! planners, evaluating by simulation where needed); [`session`]; and [`protocol`],
+//! [`interactive`] and [`timeline`] on top. Its one rule: it never depends on the compiler.
 
 pub mod belief;
 pub mod export;
-pub mod graph;
 pub mod interactive;
+pub mod model;
+pub mod planner;
 pub mod policy;
 pub mod pomdp;
 pub mod protocol;

@@ -2,11 +2,17 @@
 //! graph travels inside, so a robot cell needs one file), versioned, and executable step by
 //! step: every planner's rule answers "what next?" from the execution's progress.
 
-use crate::belief::{ActionKey, Belief, Observation};
-use crate::graph::{ActionKind, Graph, GraphError};
+use crate::belief::{Belief, BeliefError};
+use crate::model::graph::{ActionKind, Graph, GraphError, Outcome};
+use crate::model::key::ActionKey;
+use crate::model::knowledge::{Knowledge, permute_priors};
+use crate::model::limits::step_limit;
+use crate::model::observation::Observation;
+use crate::pomdp::flat_label;
 use crate::solve::Evaluation;
-use crate::solve::exact::Decision;
-use crate::solve::knowledge::Knowledge;
+use crate::solve::deterministic::plan;
+use crate::solve::exact::{Decision, Twins};
+use crate::solve::qlearning::QPolicy;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -230,7 +236,7 @@ impl PolicyFile {
             Rule::Pbvi { .. } => {
                 for a in &g.actions {
                     flat_keys
-                        .entry(crate::pomdp::flat_label(g, a))
+                        .entry(flat_label(g, a))
                         .or_insert(ActionKey::of(a));
                 }
             }
@@ -239,13 +245,13 @@ impl PolicyFile {
         Executor {
             file: self,
             exact,
-            q: crate::solve::qlearning::QPolicy {
+            q: QPolicy {
                 q,
                 evaluation: Evaluation::default(),
             },
             flat_keys,
             misses: std::sync::atomic::AtomicUsize::new(0),
-            twins: crate::solve::exact::Twins::of(g),
+            twins: Twins::of(g),
         }
     }
 }
@@ -292,7 +298,7 @@ impl Progress {
             .direct
             .iter()
             .zip(&self.readings)
-            .filter(|(r, _)| r.p_tp == 1.0 && r.p_fp == 0.0)
+            .filter(|(r, _)| r.is_ideal())
             .filter_map(|(r, said)| said.map(|x| (r.variable, x)))
             .collect()
     }
@@ -308,17 +314,11 @@ impl Progress {
 pub struct Executor<'p> {
     pub file: &'p PolicyFile,
     exact: BTreeMap<(usize, usize, Knowledge, Vec<u64>), Option<usize>>,
-    twins: crate::solve::exact::Twins,
-    q: crate::solve::qlearning::QPolicy,
+    twins: Twins,
+    q: QPolicy,
     flat_keys: BTreeMap<String, ActionKey>,
     /// Beliefs the exact rule had no decision for (the baseline decided instead).
     pub misses: std::sync::atomic::AtomicUsize,
-}
-
-/// Plans that run longer than this many steps give up (a policy that loops would
-/// otherwise never end).
-pub fn step_limit(g: &Graph) -> usize {
-    4 * g.parts.len() + 16
 }
 
 impl Executor<'_> {
@@ -339,7 +339,7 @@ impl Executor<'_> {
             .map(|&a| &g.actions[a])
             .find(|a| a.kind == ActionKind::GiveUp)
             .map(ActionKey::of);
-        if progress.steps >= step_limit(g) {
+        if progress.steps >= step_limit(g.parts.len()) {
             return give_up;
         }
         let chosen = match &self.file.rule {
@@ -396,7 +396,7 @@ impl Executor<'_> {
             .with_facts(&progress.facts(g))
             .most_nominal(n)
             .unwrap_or_else(|| vec![false; n]);
-        crate::solve::deterministic::plan(g, s, &assumed)
+        plan(g, s, &assumed)
     }
 
     fn flat_belief(&self, progress: &Progress) -> Vec<f64> {
@@ -418,14 +418,14 @@ impl Executor<'_> {
         progress: &mut Progress,
         action: ActionKey,
         z: Observation,
-    ) -> Result<(), crate::belief::BeliefError> {
+    ) -> Result<(), BeliefError> {
         let g = self.graph();
         let s = progress.state();
         progress.belief.update(g, action, z)?;
         if let Some(a) = s.and_then(|s| action.find(g, s)) {
             if let Some(kk) = progress.knowledge.extended(&Knowledge::action_vars(a)) {
                 let n = g.hidden.len();
-                let seen: Vec<&crate::graph::Outcome> = a
+                let seen: Vec<&Outcome> = a
                     .outcomes
                     .iter()
                     .filter(|o| z.likelihood(g, a.kind, o.result) > 0.0)
@@ -442,10 +442,7 @@ impl Executor<'_> {
                             labels[to] = progress.labels[l];
                         }
                         progress.labels = labels;
-                        progress.priors = crate::solve::exact::permute_priors(
-                            &progress.priors,
-                            &o.relabel.var_map(n),
-                        );
+                        progress.priors = permute_priors(&progress.priors, &o.relabel.var_map(n));
                     }
                     learnt = learnt.relevant(g, o.next);
                 }
@@ -457,12 +454,7 @@ impl Executor<'_> {
     }
 
     /// Takes the start reading of direct-state observer r.
-    pub fn read(
-        &self,
-        progress: &mut Progress,
-        r: usize,
-        said: bool,
-    ) -> Result<(), crate::belief::BeliefError> {
+    pub fn read(&self, progress: &mut Progress, r: usize, said: bool) -> Result<(), BeliefError> {
         progress.belief.read(self.graph(), r, said)?;
         if let Some(x) = progress.readings.get_mut(r) {
             *x = Some(said);

@@ -2,7 +2,9 @@
 //! reader for the models solvers are validated on, and a writer that flattens a dsm graph
 //! for established solvers (SARSOP, pomdp-solve, POMDPs.jl, pomdp_py).
 
-use crate::graph::{ActionKind, Graph};
+use crate::model::graph::{Action, ActionKind, ActionResult, Graph};
+use crate::model::limits::{MAX_FLAT_STATES, MAX_FLAT_VARS};
+use crate::model::observation::Observation;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
@@ -152,7 +154,7 @@ impl std::fmt::Display for ExportError {
             ExportError::UnknownScenario(s) => write!(f, "no scenario `{s}` in the graph"),
             ExportError::TooLarge { hidden, states } => write!(
                 f,
-                "flattening {states} states over {hidden} hidden variables gives more than {MAX_FLAT} flat states; the .pomdp format has no factored states"
+                "flattening {states} states over {hidden} hidden variables gives more than {MAX_FLAT_STATES} flat states; the .pomdp format has no factored states"
             ),
             ExportError::Discount(g) => write!(
                 f,
@@ -163,13 +165,20 @@ impl std::fmt::Display for ExportError {
     }
 }
 
-pub const MAX_FLAT: usize = 500_000;
-
 /// Why a planner or export refuses a graph compiled with symmetry.
 pub const SYMMETRIC: &str = "this graph was compiled with --symmetry (twin parts share states), which only the exact planner and the runtime follow; compile without --symmetry for the deterministic, Q-learning and point-based planners and the flat exports";
 
+/// The observations of the flat model, in order (named with `-` for `_`): a flat model
+/// has no `destroyed` report; destroying and giving up report `none` there.
+const FLAT_OBSERVATIONS: [Observation; 4] = [
+    Observation::Moved,
+    Observation::NotMoved,
+    Observation::Absent,
+    Observation::None,
+];
+
 /// The flat model's name of an action, the same in every state: `remove-screw1-gripper`.
-pub fn flat_label(g: &Graph, a: &crate::graph::Action) -> String {
+pub fn flat_label(g: &Graph, a: &Action) -> String {
     let part = a.part.map_or("", |p| g.parts[p].name.as_str());
     let tool = a.tool.map_or("", |t| g.tools[t].as_str());
     match a.kind {
@@ -199,7 +208,7 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
         .states
         .len()
         .saturating_mul(1usize.checked_shl(m as u32).unwrap_or(usize::MAX));
-    if m > 20 || flat > MAX_FLAT {
+    if m > MAX_FLAT_VARS || flat > MAX_FLAT_STATES {
         return Err(ExportError::TooLarge {
             hidden: m,
             states: g.states.len(),
@@ -213,15 +222,15 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
         .collect();
     // Distinct action labels across states, in first-seen order.
     let mut labels: Vec<String> = vec![];
-    let label = |a: &crate::graph::Action| flat_label(g, a);
+    let label = |a: &Action| flat_label(g, a);
     for a in &g.actions {
         let l = label(a);
         if !labels.contains(&l) {
             labels.push(l);
         }
     }
-    let observations: Vec<String> = ["moved", "not-moved", "absent", "none"]
-        .map(String::from)
+    let observations: Vec<String> = FLAT_OBSERVATIONS
+        .map(|z| z.name().replace('_', "-"))
         .to_vec();
     let worst = g
         .actions
@@ -235,7 +244,7 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
     let mut r = vec![vec![BTreeMap::new(); ns]; na];
     let mut o = vec![vec![vec![0.0; 4]; ns]; na];
     for (n, state) in g.states.iter().enumerate() {
-        let available: BTreeMap<String, &crate::graph::Action> = state
+        let available: BTreeMap<String, &Action> = state
             .actions
             .iter()
             .map(|&a| (label(&g.actions[a]), &g.actions[a]))
@@ -284,21 +293,13 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
                     .iter()
                     .enumerate()
                     .any(|(v, x)| x.kind == "missing" && x.part == part && h >> v & 1 == 1);
-                let (p_tp, p_fp) = g
-                    .observers
-                    .feedback
-                    .as_ref()
-                    .map_or((1.0, 0.0), |f| (f.p_tp, f.p_fp));
-                if g.observers.feedback.is_none() {
-                    row[3] = 1.0;
-                } else if gone && absent {
-                    row[2] = 1.0;
-                } else if gone {
-                    row[0] = 1.0 - p_fp;
-                    row[1] = p_fp;
-                } else {
-                    row[1] = p_tp;
-                    row[0] = 1.0 - p_tp;
+                let result = match (gone, absent) {
+                    (true, true) => ActionResult::Absent,
+                    (true, false) => ActionResult::Moved,
+                    (false, _) => ActionResult::NotMoved,
+                };
+                for (x, z) in row.iter_mut().zip(FLAT_OBSERVATIONS) {
+                    *x = z.likelihood(g, a.kind, result);
                 }
             }
         }

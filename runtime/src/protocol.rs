@@ -2,7 +2,7 @@
 //! (docs/protocol.md). One JSON object per line each way; the runtime speaks first, asks for
 //! one thing at a time, and answers every bad line with an `error` and carries on.
 
-use crate::belief::Observation;
+use crate::model::observation::Observation;
 use crate::session::{Request, Session};
 use serde_json::{Value, json};
 use std::io::{self, BufRead, Write};

@@ -3,9 +3,13 @@
 //! accepted report is appended to a journal and flushed to disk before the session moves on,
 //! so a crash loses no acknowledged step and `resume` rebuilds the exact belief.
 
-use crate::belief::{ActionKey, BeliefError, Observation};
-use crate::graph::{ActionKind, Graph, Terminal};
+use crate::belief::BeliefError;
+use crate::model::graph::{ActionKind, Graph, Terminal};
+use crate::model::key::ActionKey;
+use crate::model::observation::Observation;
 use crate::policy::{Executor, PolicyFile, Progress};
+use crate::simulate::remaining;
+use crate::solve::outcome_time;
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
@@ -406,7 +410,7 @@ impl<'p> Session<'p> {
         a.outcomes
             .iter()
             .filter(|o| z.likelihood(g, a.kind, o.result) > 0.0)
-            .map(|o| crate::solve::outcome_time(g, a.kind, a.part, o.result, o.reward))
+            .map(|o| outcome_time(g, a.kind, a.part, o.result, o.reward))
             .next()
             .unwrap_or(0.0)
     }
@@ -427,7 +431,7 @@ impl<'p> Session<'p> {
         if self.next() == Request::Done {
             return (0.0, f64::from(u8::from(self.report().success)));
         }
-        crate::simulate::remaining(&self.exec, &self.progress, 256, 1)
+        remaining(&self.exec, &self.progress, 256, 1)
     }
 
     pub fn report(&self) -> Report {

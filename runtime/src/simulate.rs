@@ -3,10 +3,12 @@
 //! observer models, the policy run through the same filter and executor as on a robot.
 //! Episode i uses its own seeded generator, so results do not depend on the thread count.
 
-use crate::belief::{ActionKey, Observation};
-use crate::graph::{ActionKind, ActionResult, Graph, Terminal};
-use crate::policy::{Executor, Progress, step_limit};
-use crate::solve::Evaluation;
+use crate::model::graph::{Action, ActionKind, ActionResult, Graph, Outcome, Terminal};
+use crate::model::key::ActionKey;
+use crate::model::limits::step_limit;
+use crate::model::observation::Observation;
+use crate::policy::{Executor, Progress};
+use crate::solve::{DISCOUNT, Evaluation, outcome_time};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -104,13 +106,20 @@ pub fn episode(exec: &Executor<'_>, seed: u64, i: u64, truth: Option<&[bool]>) -
     };
     let mut progress = Progress::new(exec.file);
     for (r, d) in g.observers.direct.iter().enumerate() {
-        let p = if truth[d.variable] { d.p_tp } else { d.p_fp };
+        let p = d.likelihood(truth[d.variable], true);
         let said = rng.f64() < p;
         if exec.read(&mut progress, r, said).is_err() {
             return continue_from(exec, progress, g.start, &truth, &mut rng, 0);
         }
     }
-    continue_from(exec, progress, g.start, &truth, &mut rng, step_limit(g) + 2)
+    continue_from(
+        exec,
+        progress,
+        g.start,
+        &truth,
+        &mut rng,
+        step_limit(g.parts.len()) + 2,
+    )
 }
 
 /// The expected remaining time (and success probability) of the policy from a belief,
@@ -125,7 +134,7 @@ pub fn remaining(
     let g = &exec.file.graph;
     let mut rng = fastrand::Rng::with_seed(mix(seed, progress.steps as u64));
     let (mut time, mut success) = (0.0, 0.0);
-    let limit = step_limit(g).saturating_sub(progress.steps) + 2;
+    let limit = step_limit(g.parts.len()).saturating_sub(progress.steps) + 2;
     for _ in 0..samples.max(1) {
         let (state, truth) = progress.belief.sample(&mut rng, g.hidden.len());
         let ep = continue_from(exec, progress.clone(), state, &truth, &mut rng, limit);
@@ -168,7 +177,7 @@ fn continue_from(
         let (result, reward, time) = match key.find(g, state) {
             Some(a) => {
                 let o = draw(rng, a, &truth);
-                let t = crate::solve::outcome_time(g, a.kind, a.part, o.result, o.reward);
+                let t = outcome_time(g, a.kind, a.part, o.result, o.reward);
                 state = o.next;
                 // The truth is about physical parts; the graph renamed its twins.
                 if !o.relabel.is_identity() {
@@ -197,7 +206,7 @@ fn continue_from(
         ep.time_s += time;
         ep.reward += reward;
         ep.discounted += discount * reward;
-        discount *= crate::solve::DISCOUNT;
+        discount *= DISCOUNT;
         let z = report(rng, g, key.kind, result);
         ep.steps.push((key, z));
         if exec.advance(&mut progress, key, z).is_err() {
@@ -208,11 +217,7 @@ fn continue_from(
     ep
 }
 
-fn draw<'g>(
-    rng: &mut fastrand::Rng,
-    a: &'g crate::graph::Action,
-    truth: &[bool],
-) -> &'g crate::graph::Outcome {
+fn draw<'g>(rng: &mut fastrand::Rng, a: &'g Action, truth: &[bool]) -> &'g Outcome {
     let mut x = rng.f64();
     for o in &a.outcomes {
         let p = o.probability(truth);

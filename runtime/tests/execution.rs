@@ -4,13 +4,15 @@
 mod common;
 
 use common::cap_graph;
-use dsm_runtime::belief::{ActionKey, Belief, BeliefError, Observation};
-use dsm_runtime::graph::{Case, Feedback, Graph};
+use dsm_runtime::belief::{Belief, BeliefError};
+use dsm_runtime::model::graph::{Case, Feedback, Graph};
+use dsm_runtime::model::key::ActionKey;
+use dsm_runtime::model::observation::Observation;
+use dsm_runtime::planner::{self, Deterministic, Exact, Planner, QLearning};
 use dsm_runtime::policy::PolicyFile;
 use dsm_runtime::protocol;
 use dsm_runtime::session::Session;
 use dsm_runtime::simulate;
-use dsm_runtime::solve::planner::{self, Deterministic, Exact, Planner, QLearning};
 
 /// The cap, but unscrewing a sound cap succeeds only with probability 0.9.
 fn flaky_cap() -> Graph {

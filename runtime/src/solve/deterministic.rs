@@ -3,14 +3,12 @@
 //! missing) add the fact and replan. Evaluated exactly: every assignment of the hidden
 //! variables is played out with its prior probability.
 
-use super::knowledge::Knowledge;
 use super::{Evaluation, SolveError, Stats, outcome_time};
-use crate::graph::{Graph, Terminal};
+use crate::model::graph::{ActionKind, Graph, Terminal};
+use crate::model::knowledge::Knowledge;
+use crate::model::limits::{MAX_ENUMERATED_VARS, step_limit};
 use std::cmp::Ordering;
 use std::collections::{BTreeMap, BinaryHeap};
-
-/// Enumerating assignments is exact but exponential; beyond this it is refused.
-pub const MAX_HIDDEN: usize = 18;
 
 pub struct DeterministicPolicy {
     pub evaluation: Evaluation,
@@ -88,8 +86,8 @@ fn play(g: &Graph, state: usize, k: &Knowledge, truth: &[bool], depth: usize) ->
         .actions
         .iter()
         .copied()
-        .find(|&a| g.actions[a].kind == crate::graph::ActionKind::GiveUp);
-    let chosen = if depth >= crate::policy::step_limit(g) {
+        .find(|&a| g.actions[a].kind == ActionKind::GiveUp);
+    let chosen = if depth >= step_limit(g.parts.len()) {
         give_up
     } else {
         plan(g, state, &assumed).or(give_up)
@@ -125,7 +123,7 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<DeterministicPolicy, SolveErro
     if g.has_relabels() {
         return Err(SolveError::Symmetric);
     }
-    if n > MAX_HIDDEN {
+    if n > MAX_ENUMERATED_VARS {
         return Err(SolveError::TooManyVariables(n));
     }
     let mut total = Stats::default();

@@ -3,10 +3,10 @@
 //! so the belief MDP is finite and acyclic (each step removes a part or rules assignments
 //! out) and memoised recursion solves it to optimality.
 
-use super::knowledge::Knowledge;
 use super::{Evaluation, SolveError, Stats, outcome_time, reading_branches};
-use crate::belief::ActionKey;
-use crate::graph::{Graph, Terminal};
+use crate::model::graph::{Graph, Outcome, Terminal};
+use crate::model::key::ActionKey;
+use crate::model::knowledge::{Knowledge, permute_priors};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
@@ -148,19 +148,10 @@ impl Twins {
     }
 }
 
-/// Priors after renaming variables (variable v is called `map[v]`).
-pub fn permute_priors(priors: &[f64], map: &[usize]) -> Vec<f64> {
-    let mut out = priors.to_vec();
-    for (v, &to) in map.iter().enumerate() {
-        out[to] = priors[v];
-    }
-    out
-}
-
 /// Checks that the graph's outcomes are decided by the hidden state alone.
 fn check_deterministic(g: &Graph) -> Result<(), SolveError> {
     if let Some(f) = &g.observers.feedback {
-        if f.p_tp != 1.0 || f.p_fp != 0.0 {
+        if !f.is_ideal() {
             return Err(SolveError::NotDeterministic(format!(
                 "observer `{}` is noisy",
                 f.observer
@@ -284,12 +275,7 @@ impl Solver<'_> {
 
     /// P(outcome), the knowledge after it (renamed as the outcome says) and the priors in
     /// the new naming.
-    fn step(
-        &self,
-        kk: &Knowledge,
-        o: &crate::graph::Outcome,
-        priors: &[f64],
-    ) -> (f64, Knowledge, Vec<f64>) {
+    fn step(&self, kk: &Knowledge, o: &Outcome, priors: &[f64]) -> (f64, Knowledge, Vec<f64>) {
         let (p, after) = kk.observe(o, priors, self.n);
         if o.relabel.is_identity() {
             return (p, after.relevant(self.g, o.next), priors.to_vec());

@@ -3,12 +3,11 @@
 
 pub mod deterministic;
 pub mod exact;
-pub mod knowledge;
 pub mod pbvi;
-pub mod planner;
 pub mod qlearning;
 
-use crate::graph::{ActionKind, ActionResult, Graph};
+use crate::model::graph::{ActionKind, ActionResult, Graph};
+use crate::model::limits::MAX_READINGS;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -146,7 +145,7 @@ pub(crate) fn reading_branches(
     priors: &[f64],
 ) -> Result<Vec<ReadingBranch>, SolveError> {
     let readings = &g.observers.direct;
-    if readings.len() > 16 {
+    if readings.len() > MAX_READINGS {
         return Err(SolveError::TooManyVariables(readings.len()));
     }
     let mut out = vec![];
@@ -156,11 +155,7 @@ pub(crate) fn reading_branches(
         for (b, r) in readings.iter().enumerate() {
             let said = k >> b & 1 == 1;
             let q = post[r.variable];
-            let (like_true, like_false) = if said {
-                (r.p_tp, r.p_fp)
-            } else {
-                (1.0 - r.p_tp, 1.0 - r.p_fp)
-            };
+            let (like_true, like_false) = (r.likelihood(true, said), r.likelihood(false, said));
             let evidence = q * like_true + (1.0 - q) * like_false;
             p *= evidence;
             if evidence > 0.0 {

@@ -4,9 +4,11 @@
 //! Bayesian filter has established (with deterministic observations the filter's most
 //! likely state is exact). Seeded: the same seed gives the same table.
 
-use super::knowledge::Knowledge;
+use super::deterministic::plan;
 use super::{Evaluation, SolveError, Stats, outcome_time};
-use crate::graph::{ActionKind, Graph, Terminal};
+use crate::model::graph::{Action, ActionKind, Graph, Outcome, Terminal};
+use crate::model::knowledge::Knowledge;
+use crate::model::limits::{MAX_ENUMERATED_VARS, step_limit};
 use std::collections::BTreeMap;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -74,9 +76,9 @@ fn sample_truth(rng: &mut fastrand::Rng, priors: &[f64]) -> Vec<bool> {
 /// The outcome the world produces for action `a` under `truth`.
 fn sample_outcome<'g>(
     rng: &mut fastrand::Rng,
-    a: &'g crate::graph::Action,
+    a: &'g Action,
     truth: &[bool],
-) -> Option<&'g crate::graph::Outcome> {
+) -> Option<&'g Outcome> {
     let mut x = rng.f64();
     for o in &a.outcomes {
         let p = o.probability(truth);
@@ -89,12 +91,7 @@ fn sample_outcome<'g>(
 }
 
 /// What the filter knows after seeing outcome `o` of `a` from knowledge `k`.
-fn learn(
-    g: &Graph,
-    k: &Knowledge,
-    a: &crate::graph::Action,
-    o: &crate::graph::Outcome,
-) -> Knowledge {
+fn learn(g: &Graph, k: &Knowledge, a: &Action, o: &Outcome) -> Knowledge {
     let n = g.hidden.len();
     k.extended(&Knowledge::action_vars(a))
         .unwrap_or_else(|| k.clone())
@@ -107,7 +104,7 @@ pub fn solve(g: &Graph, priors: &[f64], cfg: Config) -> Result<QPolicy, SolveErr
     if g.has_relabels() {
         return Err(SolveError::Symmetric);
     }
-    if n > super::deterministic::MAX_HIDDEN {
+    if n > MAX_ENUMERATED_VARS {
         return Err(SolveError::TooManyVariables(n));
     }
     let mut rng = fastrand::Rng::with_seed(cfg.seed);
@@ -118,7 +115,7 @@ pub fn solve(g: &Graph, priors: &[f64], cfg: Config) -> Result<QPolicy, SolveErr
             .map(|a| (a, 0.0, 0))
             .collect()
     };
-    let max_steps = 4 * g.parts.len() + 16;
+    let max_steps = step_limit(g.parts.len());
     for e in 0..cfg.episodes {
         let epsilon = (1.0 - e as f64 / cfg.episodes.max(1) as f64).max(0.05);
         let truth = sample_truth(&mut rng, priors);
@@ -209,7 +206,7 @@ impl QPolicy {
                 let assumed = k
                     .most_nominal(g.hidden.len())
                     .unwrap_or_else(|| vec![false; g.hidden.len()]);
-                super::deterministic::plan(g, s, &assumed).or_else(|| {
+                plan(g, s, &assumed).or_else(|| {
                     g.states[s]
                         .actions
                         .iter()
@@ -242,7 +239,7 @@ impl QPolicy {
             .iter()
             .copied()
             .find(|&a| g.actions[a].kind == ActionKind::GiveUp);
-        let chosen = if depth >= crate::policy::step_limit(g) {
+        let chosen = if depth >= step_limit(g.parts.len()) {
             give_up
         } else {
             self.act(g, s, k)

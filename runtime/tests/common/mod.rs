@@ -15,8 +15,8 @@ pub fn bench(name: &str) -> String {
 }
 
 /// A graph small enough to flatten by hand: one target `cap` that may be stuck.
-pub fn cap_graph() -> dsm_runtime::graph::Graph {
-    use dsm_runtime::graph::*;
+pub fn cap_graph() -> dsm_runtime::model::graph::Graph {
+    use dsm_runtime::model::graph::*;
     let case = |table: &str| Case {
         vars: vec![0],
         table: table.into(),

@@ -1,7 +1,8 @@
 //! What the robot knows about the hidden variables: the assignments still possible, over
 //! the variables it has learnt something about, weighted by independent priors.
 
-use crate::graph::{Action, Graph, Outcome};
+use crate::model::graph::{Action, Graph, Outcome};
+use crate::model::limits::MAX_TABLE_VARS;
 
 /// The feasible assignments of the variables touched so far (ascending), as a table:
 /// entry k has `vars[b]` true exactly for the set bits b of k. Variables whose value is
@@ -14,9 +15,6 @@ pub struct Knowledge {
     /// Settled variables and their values, ascending by variable, none of them in `vars`.
     pub fixed: Vec<(usize, bool)>,
 }
-
-/// Touching more variables than this at once is refused rather than tabulated.
-pub const MAX_TOUCHED: usize = 20;
 
 impl Default for Knowledge {
     fn default() -> Self {
@@ -39,7 +37,7 @@ impl Knowledge {
         vars.extend(extra.iter().copied().filter(|v| !known(v)));
         vars.sort_unstable();
         vars.dedup();
-        if vars.len() > MAX_TOUCHED {
+        if vars.len() > MAX_TABLE_VARS {
             return None;
         }
         let old: Vec<usize> = self
@@ -329,7 +327,7 @@ impl Knowledge {
         g.observers
             .direct
             .iter()
-            .filter(|r| r.p_tp == 1.0 && r.p_fp == 0.0)
+            .filter(|r| r.is_ideal())
             .map(|r| (r.variable, truth[r.variable]))
             .collect()
     }
@@ -351,4 +349,13 @@ impl Knowledge {
             .min_by_key(|&k| (k.count_ones(), k))
             .map(|k| self.assignment(k, n))
     }
+}
+
+/// Priors after renaming variables (variable v is called `map[v]`).
+pub fn permute_priors(priors: &[f64], map: &[usize]) -> Vec<f64> {
+    let mut out = priors.to_vec();
+    for (v, &to) in map.iter().enumerate() {
+        out[to] = priors[v];
+    }
+    out
 }

@@ -1,9 +1,11 @@
 //! One interface over every planner: a graph and a scenario in, a policy file out (the rule
 //! the runtime executes, and what it is worth).
 
-use super::{SolveError, deterministic, exact, pbvi, qlearning};
-use crate::graph::Graph;
+use crate::model::graph::Graph;
 use crate::policy::{Alpha, Branch, FORMAT, PolicyFile, QRow, Rule, VERSION, feasible_string};
+use crate::pomdp::flatten;
+use crate::simulate;
+use crate::solve::{Evaluation, SolveError, deterministic, exact, pbvi, qlearning};
 use std::time::Instant;
 
 pub trait Planner {
@@ -17,7 +19,7 @@ pub trait Planner {
 pub struct Solved {
     pub rule: Rule,
     /// `None`: evaluate by simulation (the planner has no exact evaluation).
-    pub evaluation: Option<super::Evaluation>,
+    pub evaluation: Option<Evaluation>,
     pub lower: Option<f64>,
     pub upper: Option<f64>,
 }
@@ -49,12 +51,12 @@ pub fn solve(
         graph: g.clone(),
     };
     if solved.evaluation.is_none() {
-        let cfg = crate::simulate::Config {
+        let cfg = simulate::Config {
             episodes: SIMULATED_EVALUATION,
             seed: 1,
             truth: None,
         };
-        let summary = crate::simulate::run(&file.executor(), &cfg);
+        let summary = simulate::run(&file.executor(), &cfg);
         file.evaluation = summary.evaluation();
         file.evaluation_method = format!("simulated {} episodes, seed 1", cfg.episodes);
     }
@@ -165,8 +167,7 @@ impl Planner for Pbvi {
         "pbvi"
     }
     fn rule(&self, g: &Graph, _: &[f64], scenario: Option<&str>) -> Result<Solved, SolveError> {
-        let m = crate::pomdp::flatten(g, scenario, self.gamma)
-            .map_err(|e| SolveError::Flat(e.to_string()))?;
+        let m = flatten(g, scenario, self.gamma).map_err(|e| SolveError::Flat(e.to_string()))?;
         let p = pbvi::solve(&m, self.config).map_err(SolveError::Flat)?;
         Ok(Solved {
             rule: Rule::Pbvi {

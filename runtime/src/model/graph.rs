@@ -7,6 +7,7 @@
 //! An outcome's probability under a hidden assignment h is the sum of its cases' `p` whose
 //! truth table holds at h.
 
+use crate::model::limits::MAX_TABLE_VARS;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -344,7 +345,7 @@ impl Graph {
                 .collect();
             vars.sort_unstable();
             vars.dedup();
-            if vars.len() > 20 || vars.iter().any(|&v| v >= self.hidden.len()) {
+            if vars.len() > MAX_TABLE_VARS || vars.iter().any(|&v| v >= self.hidden.len()) {
                 return Err(format!("action {} mentions bad hidden variables", a.id));
             }
             for k in 0..(1usize << vars.len()) {
@@ -401,11 +402,6 @@ impl Graph {
         self.actions
             .iter()
             .any(|a| a.outcomes.iter().any(|o| !o.relabel.is_identity()))
-    }
-
-    /// Human-readable name of an action: `unscrew screw1 (screwdriver)`.
-    pub fn action_label(&self, a: &Action) -> String {
-        crate::belief::ActionKey::of(a).label(self)
     }
 
     /// The removed parts of a state, by name: how states are labelled.
