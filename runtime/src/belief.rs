@@ -11,35 +11,27 @@ use crate::model::limits::{MAX_FLAT_VARS, MAX_TABLE_VARS};
 use crate::model::observation::Observation;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::fmt;
 
-#[derive(Clone, Debug, PartialEq)]
+/// Why the filter refused an observation.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum BeliefError {
     /// No state the product may be in explains the observation.
+    #[error(
+        "observation contradicts the model: `{observation}` after `{action}` is impossible in every state the product may be in (check the report, or the spec's conditions and observer rates)"
+    )]
     Contradiction { action: String, observation: String },
-    /// A hidden variable or observer index outside the graph.
-    Unknown(String),
+    /// A start reading by an index the graph's direct-state observers do not have.
+    #[error("no direct-state reading #{0}")]
+    NoReading(usize),
+    /// The report is explained by outcomes that rename twin parts differently (a graph
+    /// compiled with symmetry, with noisy feedback).
+    #[error(
+        "`{action}` reported `{observation}` leaves twin parts named two ways; graphs compiled with symmetry need an ideal feedback observer"
+    )]
+    AmbiguousRenaming { action: String, observation: String },
     /// More touched variables than a joint table can hold.
+    #[error("{0} hidden variables touched at once; the filter tabulates at most {MAX_TABLE_VARS}")]
     TooManyVariables(usize),
-}
-
-impl fmt::Display for BeliefError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            BeliefError::Contradiction {
-                action,
-                observation,
-            } => write!(
-                f,
-                "observation contradicts the model: `{observation}` after `{action}` is impossible in every state the product may be in (check the report, or the spec's conditions and observer rates)"
-            ),
-            BeliefError::Unknown(what) => write!(f, "{what}"),
-            BeliefError::TooManyVariables(n) => write!(
-                f,
-                "{n} hidden variables touched at once; the filter tabulates at most {MAX_TABLE_VARS}"
-            ),
-        }
-    }
 }
 
 /// The robot's belief. Weights are probabilities: over every graph state with positive
@@ -67,11 +59,7 @@ impl Belief {
     /// Bayes' rule on one start reading of direct-state observer `r`: `said` is whether it
     /// reported the variable true.
     pub fn read(&mut self, g: &Graph, r: usize, said: bool) -> Result<(), BeliefError> {
-        let d = g
-            .observers
-            .direct
-            .get(r)
-            .ok_or_else(|| BeliefError::Unknown(format!("no direct-state reading #{r}")))?;
+        let d = g.observers.direct.get(r).ok_or(BeliefError::NoReading(r))?;
         let like = |t: bool| d.likelihood(t, said);
         let v = d.variable;
         if let Some(b) = self.vars.iter().position(|&x| x == v) {
@@ -152,11 +140,10 @@ impl Belief {
             [r] if r.is_identity() => {}
             [r] => self.rename(&r.var_map(n)),
             _ => {
-                return Err(BeliefError::Unknown(format!(
-                    "`{}` reported `{}` leaves twin parts named two ways; graphs compiled with symmetry need an ideal feedback observer",
-                    action.label(g),
-                    z.name()
-                )));
+                return Err(BeliefError::AmbiguousRenaming {
+                    action: action.label(g),
+                    observation: z.name().into(),
+                });
             }
         }
         self.normalize(|| z.name().to_string())

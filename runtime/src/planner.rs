@@ -167,8 +167,8 @@ impl Planner for Pbvi {
         "pbvi"
     }
     fn rule(&self, g: &Graph, _: &[f64], scenario: Option<&str>) -> Result<Solved, SolveError> {
-        let m = flatten(g, scenario, self.gamma).map_err(|e| SolveError::Flat(e.to_string()))?;
-        let p = pbvi::solve(&m, self.config).map_err(SolveError::Flat)?;
+        let m = flatten(g, scenario, self.gamma)?;
+        let p = pbvi::solve(&m, self.config)?;
         Ok(Solved {
             rule: Rule::Pbvi {
                 discount: m.discount,

@@ -6,7 +6,7 @@ use crate::belief::{Belief, BeliefError};
 use crate::model::graph::{ActionKind, Graph, GraphError, Outcome};
 use crate::model::key::ActionKey;
 use crate::model::knowledge::{Knowledge, permute_priors};
-use crate::model::limits::step_limit;
+use crate::model::limits::{MAX_FLAT_VARS, step_limit};
 use crate::model::observation::Observation;
 use crate::pomdp::flat_label;
 use crate::solve::Evaluation;
@@ -89,31 +89,43 @@ pub struct Alpha {
     pub vector: Vec<f64>,
 }
 
-#[derive(Debug, PartialEq)]
+/// Why a policy file was refused.
+#[derive(Debug, PartialEq, thiserror::Error)]
 pub enum PolicyError {
+    /// Not JSON, or JSON without the policy's fields (serde's message).
+    #[error("not a dsm policy file ({0})")]
     Json(String),
+    #[error(
+        "not a dsm policy file (no \"format\": \"{FORMAT}\"); write one with `dsmc solve ... -o POLICY.json`"
+    )]
     NotAPolicy,
+    #[error(
+        "policy format version {found}, but this dsmc reads version {VERSION}: solve the product again with `dsmc solve`"
+    )]
     Version { found: u32 },
-    Graph(GraphError),
-    Invalid(String),
+    #[error("the policy's graph: {0}")]
+    Graph(#[from] GraphError),
+    #[error("inconsistent policy: {0}")]
+    Invalid(#[from] InvalidPolicy),
 }
 
-impl std::fmt::Display for PolicyError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            PolicyError::Json(e) => write!(f, "not a dsm policy file ({e})"),
-            PolicyError::NotAPolicy => write!(
-                f,
-                "not a dsm policy file (no \"format\": \"{FORMAT}\"); write one with `dsmc solve ... -o POLICY.json`"
-            ),
-            PolicyError::Version { found } => write!(
-                f,
-                "policy format version {found}, but this dsmc reads version {VERSION}: solve the product again with `dsmc solve`"
-            ),
-            PolicyError::Graph(e) => write!(f, "the policy's graph: {e}"),
-            PolicyError::Invalid(e) => write!(f, "inconsistent policy: {e}"),
-        }
-    }
+/// What does not fit together in a policy file whose graph is sound.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum InvalidPolicy {
+    /// `priors` has another length than the graph's hidden variables, or a value outside
+    /// [0, 1].
+    #[error("priors do not match the graph's hidden variables")]
+    Priors,
+    /// An exact decision names a state, branch or action the file does not have.
+    #[error("a decision points outside the graph")]
+    Decision,
+    /// A Q-table row names a state or action the graph does not have.
+    #[error("a Q-table row points outside the graph")]
+    QRow,
+    /// An alpha vector names an action the rule does not list, or has another length than
+    /// the flat model's states.
+    #[error("an alpha vector does not match the flat model")]
+    Alpha,
 }
 
 /// Knowledge from its stored form (`0`/`1` per table entry).
@@ -147,7 +159,7 @@ impl PolicyFile {
             serde_json::from_value(v).map_err(|e| PolicyError::Json(e.to_string()))?;
         p.graph
             .validate()
-            .map_err(|e| PolicyError::Graph(GraphError::Invalid(e)))?;
+            .map_err(|e| PolicyError::Graph(e.into()))?;
         p.validate()?;
         Ok(p)
     }
@@ -160,11 +172,11 @@ impl PolicyFile {
 
     fn validate(&self) -> Result<(), PolicyError> {
         let g = &self.graph;
-        let bad = |what: &str| Err(PolicyError::Invalid(what.to_string()));
+        let bad = |what: InvalidPolicy| Err(PolicyError::Invalid(what));
         if self.priors.len() != g.hidden.len()
             || self.priors.iter().any(|p| !(0.0..=1.0).contains(p))
         {
-            return bad("priors do not match the graph's hidden variables");
+            return bad(InvalidPolicy::Priors);
         }
         let action_ok = |a: usize| a < g.actions.len();
         match &self.rule {
@@ -178,7 +190,7 @@ impl PolicyFile {
                         || d.branch >= branches.len()
                         || d.action.is_some_and(|a| !action_ok(a))
                 }) {
-                    return bad("a decision points outside the graph");
+                    return bad(InvalidPolicy::Decision);
                 }
             }
             Rule::Qlearning { rows, .. } => {
@@ -186,18 +198,20 @@ impl PolicyFile {
                     .iter()
                     .any(|r| r.state >= g.states.len() || r.actions.iter().any(|x| !action_ok(x.0)))
                 {
-                    return bad("a Q-table row points outside the graph");
+                    return bad(InvalidPolicy::QRow);
                 }
             }
             Rule::Pbvi {
                 actions, alphas, ..
             } => {
-                let flat = g.states.len() << g.hidden.len();
+                // Beyond MAX_FLAT_VARS there is no flat model (and the shift could overflow).
+                let flat =
+                    (g.hidden.len() <= MAX_FLAT_VARS).then(|| g.states.len() << g.hidden.len());
                 if alphas
                     .iter()
-                    .any(|a| a.action >= actions.len() || a.vector.len() != flat)
+                    .any(|a| a.action >= actions.len() || Some(a.vector.len()) != flat)
                 {
-                    return bad("an alpha vector does not match the flat model");
+                    return bad(InvalidPolicy::Alpha);
                 }
             }
         }

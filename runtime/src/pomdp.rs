@@ -40,29 +40,28 @@ impl Pomdp {
     }
 
     /// Rows of T and O and the start distribution must each sum to 1.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), PomdpError> {
         let close = |x: f64| (x - 1.0).abs() <= 1e-5;
         if !close(self.start.iter().sum()) {
-            return Err("the start distribution does not sum to 1".into());
+            return Err(PomdpError::Start);
         }
         for a in 0..self.actions.len() {
             for s in 0..self.states.len() {
+                let row = |matrix| PomdpError::Row {
+                    matrix,
+                    action: self.actions[a].clone(),
+                    state: self.states[s].clone(),
+                };
                 if !close(self.t[a][s].values().sum()) {
-                    return Err(format!(
-                        "T row of action {} in state {} does not sum to 1",
-                        self.actions[a], self.states[s]
-                    ));
+                    return Err(row('T'));
                 }
                 if !self.observations.is_empty() && !close(self.o[a][s].iter().sum()) {
-                    return Err(format!(
-                        "O row of action {} in state {} does not sum to 1",
-                        self.actions[a], self.states[s]
-                    ));
+                    return Err(row('O'));
                 }
             }
         }
         if !(0.0..=1.0).contains(&self.discount) {
-            return Err(format!("discount {} is not in [0, 1]", self.discount));
+            return Err(PomdpError::Discount(self.discount));
         }
         Ok(())
     }
@@ -129,6 +128,23 @@ impl Pomdp {
     }
 }
 
+/// Why a flat model is not a POMDP ([`Pomdp::validate`]).
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum PomdpError {
+    #[error("the start distribution does not sum to 1")]
+    Start,
+    /// A row of `T` (over next states) or `O` (over observations) of this action, in this
+    /// state (for `O`: the end state), does not sum to 1.
+    #[error("{matrix} row of action {action} in state {state} does not sum to 1")]
+    Row {
+        matrix: char,
+        action: String,
+        state: String,
+    },
+    #[error("discount {0} is not in [0, 1]")]
+    Discount(f64),
+}
+
 /// A number the format's grammar accepts (no leading '.', no bare exponent).
 fn num(x: f64) -> String {
     let s = format!("{x}");
@@ -136,33 +152,19 @@ fn num(x: f64) -> String {
 }
 
 /// Why a graph cannot be flattened.
-#[derive(Debug, PartialEq)]
+#[derive(Debug, PartialEq, thiserror::Error)]
 pub enum ExportError {
+    #[error("no scenario `{0}` in the graph")]
     UnknownScenario(String),
-    TooLarge {
-        hidden: usize,
-        states: usize,
-    },
+    #[error(
+        "flattening {states} states over {hidden} hidden variables gives more than {MAX_FLAT_STATES} flat states; the .pomdp format has no factored states"
+    )]
+    TooLarge { hidden: usize, states: usize },
+    #[error("discount {0} must lie in (0, 1): point-based solvers need gamma < 1")]
     Discount(f64),
     /// Compiled with symmetry: flat states would need the renamings unfolded.
+    #[error("{SYMMETRIC}")]
     Symmetric,
-}
-
-impl std::fmt::Display for ExportError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            ExportError::UnknownScenario(s) => write!(f, "no scenario `{s}` in the graph"),
-            ExportError::TooLarge { hidden, states } => write!(
-                f,
-                "flattening {states} states over {hidden} hidden variables gives more than {MAX_FLAT_STATES} flat states; the .pomdp format has no factored states"
-            ),
-            ExportError::Discount(g) => write!(
-                f,
-                "discount {g} must lie in (0, 1): point-based solvers need gamma < 1"
-            ),
-            ExportError::Symmetric => write!(f, "{SYMMETRIC}"),
-        }
-    }
 }
 
 /// Why a planner or export refuses a graph compiled with symmetry.
@@ -329,16 +331,37 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
 }
 
 /// Why a .pomdp text was refused: the line and what was wrong.
-#[derive(Debug, PartialEq)]
+#[derive(Debug, PartialEq, thiserror::Error)]
+#[error("line {line}: {kind}")]
 pub struct ParseError {
+    /// 1-based; 0 for a model that parsed but is not a POMDP.
     pub line: usize,
-    pub message: String,
+    pub kind: ParseErrorKind,
 }
 
-impl std::fmt::Display for ParseError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "line {}: {}", self.line, self.message)
-    }
+/// What was wrong on a line of a .pomdp text.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum ParseErrorKind {
+    #[error("unexpected end of file")]
+    UnexpectedEnd,
+    #[error("expected `{expected}`, found `{found}`")]
+    Expected { expected: String, found: String },
+    #[error("`{0}` is not a number")]
+    NotANumber(String),
+    #[error("expected a number, found `{0}`")]
+    ExpectedNumber(String),
+    #[error("`values:` takes reward or cost, not `{0}`")]
+    Values(String),
+    /// A state, action or observation (`what`) the preamble did not declare.
+    #[error("unknown {what} `{name}`")]
+    Unknown { what: &'static str, name: String },
+    #[error("the preamble must declare states and actions")]
+    NoStatesOrActions,
+    #[error("unexpected `{0}`: expected start, T, O or R")]
+    Unexpected(String),
+    /// The entries parsed, but the model is not a POMDP.
+    #[error("{0}")]
+    Invalid(#[from] PomdpError),
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -393,10 +416,10 @@ impl Parser {
             .or(self.toks.last())
             .map_or(0, |t| t.line)
     }
-    fn err<T>(&self, message: impl Into<String>) -> Result<T, ParseError> {
+    fn err<T>(&self, kind: ParseErrorKind) -> Result<T, ParseError> {
         Err(ParseError {
             line: self.line(),
-            message: message.into(),
+            kind,
         })
     }
     fn next(&mut self) -> Result<String, ParseError> {
@@ -405,7 +428,7 @@ impl Parser {
                 self.pos += 1;
                 Ok(t.text.clone())
             }
-            None => self.err("unexpected end of file"),
+            None => self.err(ParseErrorKind::UnexpectedEnd),
         }
     }
     fn expect(&mut self, s: &str) -> Result<(), ParseError> {
@@ -415,7 +438,10 @@ impl Parser {
         } else {
             Err(ParseError {
                 line: self.toks[self.pos - 1].line,
-                message: format!("expected `{s}`, found `{t}`"),
+                kind: ParseErrorKind::Expected {
+                    expected: s.into(),
+                    found: t,
+                },
             })
         }
     }
@@ -427,11 +453,11 @@ impl Parser {
         let t = self.next()?;
         if Self::is_number(&t) {
             t.parse()
-                .or_else(|_| self.err(format!("`{t}` is not a number")))
+                .or_else(|_| self.err(ParseErrorKind::NotANumber(t)))
         } else {
             Err(ParseError {
                 line: self.toks[self.pos - 1].line,
-                message: format!("expected a number, found `{t}`"),
+                kind: ParseErrorKind::ExpectedNumber(t),
             })
         }
     }
@@ -467,7 +493,12 @@ impl Parser {
 }
 
 /// Indices an entry position names: one by name or number, or all for `*`.
-fn resolve(tok: &str, names: &[String], what: &str, line: usize) -> Result<Vec<usize>, ParseError> {
+fn resolve(
+    tok: &str,
+    names: &[String],
+    what: &'static str,
+    line: usize,
+) -> Result<Vec<usize>, ParseError> {
     if tok == "*" {
         return Ok((0..names.len()).collect());
     }
@@ -478,7 +509,10 @@ fn resolve(tok: &str, names: &[String], what: &str, line: usize) -> Result<Vec<u
         Ok(i) if i < names.len() => Ok(vec![i]),
         _ => Err(ParseError {
             line,
-            message: format!("unknown {what} `{tok}`"),
+            kind: ParseErrorKind::Unknown {
+                what,
+                name: tok.into(),
+            },
         }),
     }
 }
@@ -507,7 +541,7 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
                     "reward" => false,
                     "cost" => true,
                     other => {
-                        return p.err(format!("`values:` takes reward or cost, not `{other}`"));
+                        return p.err(ParseErrorKind::Values(other.into()));
                     }
                 };
             }
@@ -531,7 +565,7 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
     }
     let (ns, na, no) = (states.len(), actions.len(), observations.len());
     if ns == 0 || na == 0 {
-        return p.err("the preamble must declare states and actions");
+        return p.err(ParseErrorKind::NoStatesOrActions);
     }
     let mut m = Pomdp {
         discount: discount.unwrap_or(1.0),
@@ -711,7 +745,7 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
                     }
                 }
             }
-            other => return p.err(format!("unexpected `{other}`: expected start, T, O or R")),
+            other => return p.err(ParseErrorKind::Unexpected(other.into())),
         }
     }
     if no == 0 {
@@ -719,8 +753,10 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
             row[0] = 1.0;
         }
     }
-    m.validate()
-        .map_err(|message| ParseError { line: 0, message })?;
+    m.validate().map_err(|e| ParseError {
+        line: 0,
+        kind: e.into(),
+    })?;
     Ok(m)
 }
 

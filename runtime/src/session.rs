@@ -61,21 +61,83 @@ struct Header {
     policy_hash: String,
 }
 
-#[derive(Debug)]
+/// Why the session refused a report or could not keep its journal.
+#[derive(Debug, thiserror::Error)]
 pub enum SessionError {
-    /// A report for something the session did not ask.
-    Unexpected(String),
-    Belief(BeliefError),
-    Journal(String),
+    /// A report (`report`: "a reading" or "an observation") for `step`, while the session
+    /// waits for `pending`.
+    #[error(
+        "{report} for step {step}, but the session waits for {}",
+        waiting_for(pending)
+    )]
+    Unexpected {
+        report: &'static str,
+        step: usize,
+        pending: Request,
+    },
+    #[error("{0}")]
+    Belief(#[from] BeliefError),
+    #[error("journal: {0}")]
+    Journal(#[from] JournalError),
 }
 
-impl std::fmt::Display for SessionError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            SessionError::Unexpected(e) => write!(f, "{e}"),
-            SessionError::Belief(e) => write!(f, "{e}"),
-            SessionError::Journal(e) => write!(f, "journal: {e}"),
-        }
+/// What went wrong with a journal file (`path`).
+#[derive(Debug, thiserror::Error)]
+pub enum JournalError {
+    /// A new journal would overwrite an existing file (or cannot be created).
+    #[error("{}: {source} (to continue an existing journal, use --resume)", path.display())]
+    Create {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// Reading, truncating, writing or syncing the file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// Appending an event to the open journal failed.
+    #[error("{0}")]
+    Write(std::io::Error),
+    /// The first line is not a journal header (serde's message).
+    #[error("{}: not a dsm journal ({source})", path.display())]
+    NotAJournal {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+    #[error("{}: not a dsm journal (no header line)", path.display())]
+    NoHeader { path: PathBuf },
+    #[error("{}: journal version {found}, this dsmc writes {JOURNAL_VERSION}", path.display())]
+    Version { path: PathBuf, found: u32 },
+    /// The journal's policy fingerprint is not that of the policy file given.
+    #[error(
+        "{}: written for another policy than {} (the file changed since)",
+        path.display(),
+        policy.display()
+    )]
+    OtherPolicy { path: PathBuf, policy: PathBuf },
+    /// Line `line` (1-based, the header is line 1) is not an event.
+    #[error("{}: line {line}: {source}", path.display())]
+    BadEvent {
+        path: PathBuf,
+        line: usize,
+        source: serde_json::Error,
+    },
+    /// Line `line` records an event the session refuses on replay.
+    #[error("{}: line {line}: {source}", path.display())]
+    Replay {
+        path: PathBuf,
+        line: usize,
+        source: Box<SessionError>,
+    },
+}
+
+/// What a pending request waits for, in words.
+fn waiting_for(pending: &Request) -> String {
+    match pending {
+        Request::Reading { step, .. } => format!("a reading for step {step}"),
+        Request::Action { step, .. } => format!("an observation for step {step}"),
+        Request::Done => "nothing (the session is over)".into(),
     }
 }
 
@@ -121,8 +183,14 @@ pub fn fingerprint(text: &str) -> String {
     format!("{h:016x}")
 }
 
-fn journal_err(path: &Path, e: impl std::fmt::Display) -> SessionError {
-    SessionError::Journal(format!("{}: {e}", path.display()))
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SessionError + '_ {
+    move |source| {
+        JournalError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+        .into()
+    }
 }
 
 impl<'p> Session<'p> {
@@ -141,11 +209,9 @@ impl<'p> Session<'p> {
                     .write(true)
                     .create_new(true)
                     .open(path)
-                    .map_err(|e| {
-                        journal_err(
-                            path,
-                            format!("{e} (to continue an existing journal, use --resume)"),
-                        )
+                    .map_err(|source| JournalError::Create {
+                        path: path.to_path_buf(),
+                        source,
                     })?;
                 let header = Header {
                     journal: JOURNAL.into(),
@@ -156,7 +222,7 @@ impl<'p> Session<'p> {
                 let line = serde_json::to_string(&header).unwrap_or_default() + "\n";
                 f.write_all(line.as_bytes())
                     .and_then(|()| f.sync_data())
-                    .map_err(|e| journal_err(path, e))?;
+                    .map_err(io_err(path))?;
                 Some(f)
             }
         };
@@ -181,13 +247,16 @@ impl<'p> Session<'p> {
 
     /// The policy a journal was written for (its path as recorded).
     pub fn journal_policy(journal: &Path) -> Result<PathBuf, SessionError> {
-        let f = File::open(journal).map_err(|e| journal_err(journal, e))?;
+        let f = File::open(journal).map_err(io_err(journal))?;
         let mut first = String::new();
         BufReader::new(f)
             .read_line(&mut first)
-            .map_err(|e| journal_err(journal, e))?;
-        let h: Header = serde_json::from_str(&first)
-            .map_err(|e| journal_err(journal, format!("not a dsm journal ({e})")))?;
+            .map_err(io_err(journal))?;
+        let h: Header =
+            serde_json::from_str(&first).map_err(|source| JournalError::NotAJournal {
+                path: journal.to_path_buf(),
+                source,
+            })?;
         Ok(h.policy)
     }
 
@@ -198,30 +267,28 @@ impl<'p> Session<'p> {
         policy_text: &str,
         journal: &Path,
     ) -> Result<Session<'p>, SessionError> {
-        let text = std::fs::read_to_string(journal).map_err(|e| journal_err(journal, e))?;
+        let text = std::fs::read_to_string(journal).map_err(io_err(journal))?;
         let mut lines = text.split_inclusive('\n');
         let header: Header = lines
             .next()
             .and_then(|l| serde_json::from_str(l).ok())
             .filter(|h: &Header| h.journal == JOURNAL)
-            .ok_or_else(|| journal_err(journal, "not a dsm journal (no header line)"))?;
+            .ok_or_else(|| JournalError::NoHeader {
+                path: journal.to_path_buf(),
+            })?;
         if header.version != JOURNAL_VERSION {
-            return Err(journal_err(
-                journal,
-                format!(
-                    "journal version {}, this dsmc writes {JOURNAL_VERSION}",
-                    header.version
-                ),
-            ));
+            return Err(JournalError::Version {
+                path: journal.to_path_buf(),
+                found: header.version,
+            }
+            .into());
         }
         if header.policy_hash != fingerprint(policy_text) {
-            return Err(journal_err(
-                journal,
-                format!(
-                    "written for another policy than {} (the file changed since)",
-                    header.policy.display()
-                ),
-            ));
+            return Err(JournalError::OtherPolicy {
+                path: journal.to_path_buf(),
+                policy: header.policy,
+            }
+            .into());
         }
         let mut s = Session::start(file, None);
         let mut complete = header_len(&text);
@@ -229,24 +296,30 @@ impl<'p> Session<'p> {
             if !line.ends_with('\n') {
                 break;
             }
-            let event: Event = serde_json::from_str(line)
-                .map_err(|e| journal_err(journal, format!("line {}: {e}", n + 2)))?;
-            s.apply(&event)
-                .map_err(|e| journal_err(journal, format!("line {}: {e}", n + 2)))?;
+            let event: Event =
+                serde_json::from_str(line).map_err(|source| JournalError::BadEvent {
+                    path: journal.to_path_buf(),
+                    line: n + 2,
+                    source,
+                })?;
+            s.apply(&event).map_err(|e| JournalError::Replay {
+                path: journal.to_path_buf(),
+                line: n + 2,
+                source: Box::new(e),
+            })?;
             complete += line.len();
         }
         let f = OpenOptions::new()
             .write(true)
             .open(journal)
-            .map_err(|e| journal_err(journal, e))?;
+            .map_err(io_err(journal))?;
         // Drop a torn last line so that new events start on a line of their own.
-        f.set_len(complete as u64)
-            .map_err(|e| journal_err(journal, e))?;
+        f.set_len(complete as u64).map_err(io_err(journal))?;
         let mut f = OpenOptions::new()
             .append(true)
             .open(journal)
-            .map_err(|e| journal_err(journal, e))?;
-        f.flush().map_err(|e| journal_err(journal, e))?;
+            .map_err(io_err(journal))?;
+        f.flush().map_err(io_err(journal))?;
         s.journal = Some(f);
         s.settle()?;
         Ok(s)
@@ -296,7 +369,7 @@ impl<'p> Session<'p> {
                 reading,
                 said,
             }),
-            other => Err(self.unexpected(step, "a reading", &other)),
+            other => Err(self.unexpected(step, "a reading", other)),
         }
     }
 
@@ -307,7 +380,7 @@ impl<'p> Session<'p> {
                 action,
                 observation: z,
             }),
-            other => Err(self.unexpected(step, "an observation", &other)),
+            other => Err(self.unexpected(step, "an observation", other)),
         }
     }
 
@@ -316,15 +389,12 @@ impl<'p> Session<'p> {
         self.record(Event::Abort { step })
     }
 
-    fn unexpected(&self, step: usize, what: &str, pending: &Request) -> SessionError {
-        let asked = match pending {
-            Request::Reading { step, .. } => format!("a reading for step {step}"),
-            Request::Action { step, .. } => format!("an observation for step {step}"),
-            Request::Done => "nothing (the session is over)".into(),
-        };
-        SessionError::Unexpected(format!(
-            "{what} for step {step}, but the session waits for {asked}"
-        ))
+    fn unexpected(&self, step: usize, report: &'static str, pending: Request) -> SessionError {
+        SessionError::Unexpected {
+            report,
+            step,
+            pending,
+        }
     }
 
     /// Applies an event to a copy, journals it, then commits: a failed write changes nothing.
@@ -334,7 +404,7 @@ impl<'p> Session<'p> {
             let line = serde_json::to_string(&event).unwrap_or_default() + "\n";
             f.write_all(line.as_bytes())
                 .and_then(|()| f.sync_data())
-                .map_err(|e| SessionError::Journal(e.to_string()))?;
+                .map_err(JournalError::Write)?;
         }
         self.commit(event, progress, time);
         self.settle()
@@ -380,9 +450,7 @@ impl<'p> Session<'p> {
         let mut p = self.progress.clone();
         match *event {
             Event::Reading { reading, said, .. } => {
-                self.exec
-                    .read(&mut p, reading, said)
-                    .map_err(SessionError::Belief)?;
+                self.exec.read(&mut p, reading, said)?;
                 Ok((p, 0.0))
             }
             Event::Action {
@@ -391,9 +459,7 @@ impl<'p> Session<'p> {
                 ..
             } => {
                 let time = self.outcome_time(action, observation);
-                self.exec
-                    .advance(&mut p, action, observation)
-                    .map_err(SessionError::Belief)?;
+                self.exec.advance(&mut p, action, observation)?;
                 Ok((p, time))
             }
             Event::Abort { .. } => Ok((p, 0.0)),
@@ -512,4 +578,46 @@ impl<'p> Session<'p> {
 
 fn header_len(text: &str) -> usize {
     text.find('\n').map_or(text.len(), |i| i + 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_read_as_before() {
+        let e = SessionError::Unexpected {
+            report: "an observation",
+            step: 4,
+            pending: Request::Action {
+                step: 5,
+                action: ActionKey {
+                    kind: ActionKind::GiveUp,
+                    part: None,
+                    tool: None,
+                },
+            },
+        };
+        assert_eq!(
+            e.to_string(),
+            "an observation for step 4, but the session waits for an observation for step 5"
+        );
+        let e = SessionError::from(JournalError::Version {
+            path: "run.jsonl".into(),
+            found: 7,
+        });
+        assert_eq!(
+            e.to_string(),
+            "journal: run.jsonl: journal version 7, this dsmc writes 1"
+        );
+        let e = SessionError::from(JournalError::Replay {
+            path: "run.jsonl".into(),
+            line: 3,
+            source: Box::new(BeliefError::NoReading(2).into()),
+        });
+        assert_eq!(
+            e.to_string(),
+            "journal: run.jsonl: line 3: no direct-state reading #2"
+        );
+    }
 }

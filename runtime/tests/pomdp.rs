@@ -55,9 +55,9 @@ fn bad_files_get_a_line_number() {
     let e = parse("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nT: 0 : 0 : 5 1\n")
         .expect_err("bad state");
     assert_eq!(e.line, 5);
-    assert!(e.message.contains("unknown state `5`"), "{}", e.message);
+    assert!(e.kind.to_string().contains("unknown state `5`"), "{e}");
     let e = parse("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nT: 0\n0.5 0.5\n0.2 0.2\nO: 0 uniform\n").expect_err("row sum");
-    assert!(e.message.contains("does not sum to 1"), "{}", e.message);
+    assert!(e.to_string().contains("does not sum to 1"), "{e}");
 }
 
 /// The flat model of `cap_graph`, written by hand: states s<node>h<stuck>; start with

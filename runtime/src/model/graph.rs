@@ -9,7 +9,6 @@
 
 use crate::model::limits::MAX_TABLE_VARS;
 use serde::{Deserialize, Serialize};
-use std::fmt;
 
 pub const FORMAT: &str = "dsm-graph";
 /// Version 2 adds symmetry (relabelling outcomes); graphs without it are still written as 1.
@@ -254,33 +253,50 @@ impl Outcome {
 }
 
 /// Why a graph file was refused.
-#[derive(Debug, PartialEq)]
+#[derive(Debug, PartialEq, thiserror::Error)]
 pub enum GraphError {
+    /// Not JSON, or JSON that does not have the graph's fields (serde's message).
+    #[error("not a dsm graph file ({0})")]
     Json(String),
+    #[error("not a dsm graph file (no \"format\": \"{FORMAT}\")")]
     NotAGraph,
+    #[error(
+        "graph format version {found}, but this dsmc reads version {VERSION}: recompile the product with `dsmc compile`"
+    )]
     Version { found: u32 },
-    Invalid(String),
+    #[error("inconsistent graph: {0}")]
+    Invalid(#[from] InvalidGraph),
 }
 
-impl fmt::Display for GraphError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            GraphError::Json(e) => write!(f, "not a dsm graph file ({e})"),
-            GraphError::NotAGraph => {
-                write!(f, "not a dsm graph file (no \"format\": \"{FORMAT}\")")
-            }
-            GraphError::Version { found } => write!(
-                f,
-                "graph format version {found}, but this dsmc reads version {VERSION}: recompile the product with `dsmc compile`"
-            ),
-            GraphError::Invalid(e) => write!(f, "inconsistent graph: {e}"),
-        }
-    }
+/// What [`Graph::validate`] found wrong.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum InvalidGraph {
+    /// The start, goal or failure state is not a state of the graph.
+    #[error("state {state} out of range")]
+    StateOutOfRange { state: usize },
+    /// The action's state or one of its outcomes' next states does not exist.
+    #[error("action {action} points outside the states")]
+    ActionOutsideStates { action: usize },
+    /// An outcome's relabelling is not a permutation of parts or of variables.
+    #[error("action {action} renames parts inconsistently")]
+    BadRelabel { action: usize },
+    /// The action's outcomes mention a variable outside the graph, or more than
+    /// [`MAX_TABLE_VARS`] variables.
+    #[error("action {action} mentions bad hidden variables")]
+    BadHiddenVariables { action: usize },
+    /// Under hidden assignment `assignment` (bit b: the action's b-th variable) the
+    /// action's outcome probabilities sum to `total`, not 1.
+    #[error("action {action}'s outcomes sum to {total} under assignment {assignment}")]
+    OutcomesDoNotSum {
+        action: usize,
+        total: f64,
+        assignment: usize,
+    },
 }
 
 impl Graph {
     /// Reads a graph, refusing other formats and versions with a message that says what to do.
-    pub fn from_json(text: &str) -> std::result::Result<Graph, GraphError> {
+    pub fn from_json(text: &str) -> Result<Graph, GraphError> {
         let v: serde_json::Value =
             serde_json::from_str(text).map_err(|e| GraphError::Json(e.to_string()))?;
         if v.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
@@ -291,7 +307,7 @@ impl Graph {
             return Err(GraphError::Version { found: version });
         }
         let g: Graph = serde_json::from_value(v).map_err(|e| GraphError::Json(e.to_string()))?;
-        g.validate().map_err(GraphError::Invalid)?;
+        g.validate()?;
         Ok(g)
     }
 
@@ -321,22 +337,22 @@ impl Graph {
 
     /// Structural checks, and that every action's outcomes sum to 1 under every assignment
     /// of the variables it mentions.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidGraph> {
         let n = self.states.len();
         for s in [self.start, self.goal, self.failure] {
             if s >= n {
-                return Err(format!("state {s} out of range"));
+                return Err(InvalidGraph::StateOutOfRange { state: s });
             }
         }
         for a in &self.actions {
             if a.state >= n || a.outcomes.iter().any(|o| o.next >= n) {
-                return Err(format!("action {} points outside the states", a.id));
+                return Err(InvalidGraph::ActionOutsideStates { action: a.id });
             }
             if a.outcomes.iter().any(|o| {
                 !is_permutation(&o.relabel.parts, self.parts.len())
                     || !is_permutation(&o.relabel.vars, self.hidden.len())
             }) {
-                return Err(format!("action {} renames parts inconsistently", a.id));
+                return Err(InvalidGraph::BadRelabel { action: a.id });
             }
             let mut vars: Vec<usize> = a
                 .outcomes
@@ -346,7 +362,7 @@ impl Graph {
             vars.sort_unstable();
             vars.dedup();
             if vars.len() > MAX_TABLE_VARS || vars.iter().any(|&v| v >= self.hidden.len()) {
-                return Err(format!("action {} mentions bad hidden variables", a.id));
+                return Err(InvalidGraph::BadHiddenVariables { action: a.id });
             }
             for k in 0..(1usize << vars.len()) {
                 let mut h = vec![false; self.hidden.len()];
@@ -355,10 +371,11 @@ impl Graph {
                 }
                 let total: f64 = a.outcomes.iter().map(|o| o.probability(&h)).sum();
                 if (total - 1.0).abs() > 1e-9 {
-                    return Err(format!(
-                        "action {}'s outcomes sum to {total} under assignment {k}",
-                        a.id
-                    ));
+                    return Err(InvalidGraph::OutcomesDoNotSum {
+                        action: a.id,
+                        total,
+                        assignment: k,
+                    });
                 }
             }
         }
@@ -455,5 +472,18 @@ mod tests {
             Graph::from_json("not json"),
             Err(GraphError::Json(_))
         ));
+        let e = GraphError::from(InvalidGraph::OutcomesDoNotSum {
+            action: 3,
+            total: 0.5,
+            assignment: 2,
+        });
+        assert_eq!(
+            e.to_string(),
+            "inconsistent graph: action 3's outcomes sum to 0.5 under assignment 2"
+        );
+        assert_eq!(
+            GraphError::NotAGraph.to_string(),
+            "not a dsm graph file (no \"format\": \"dsm-graph\")"
+        );
     }
 }

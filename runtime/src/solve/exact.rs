@@ -3,7 +3,7 @@
 //! so the belief MDP is finite and acyclic (each step removes a part or rules assignments
 //! out) and memoised recursion solves it to optimality.
 
-use super::{Evaluation, SolveError, Stats, outcome_time, reading_branches};
+use super::{Evaluation, Nondeterminism, SolveError, Stats, outcome_time, reading_branches};
 use crate::model::graph::{Graph, Outcome, Terminal};
 use crate::model::key::ActionKey;
 use crate::model::knowledge::{Knowledge, permute_priors};
@@ -150,17 +150,14 @@ impl Twins {
 
 /// Checks that the graph's outcomes are decided by the hidden state alone.
 fn check_deterministic(g: &Graph) -> Result<(), SolveError> {
-    if let Some(f) = &g.observers.feedback {
-        if !f.is_ideal() {
-            return Err(SolveError::NotDeterministic(format!(
-                "observer `{}` is noisy",
-                f.observer
+    match &g.observers.feedback {
+        Some(f) if !f.is_ideal() => {
+            return Err(SolveError::NotDeterministic(Nondeterminism::NoisyObserver(
+                f.observer.clone(),
             )));
         }
-    } else {
-        return Err(SolveError::NotDeterministic(
-            "the system has no action-feedback observer".into(),
-        ));
+        Some(_) => {}
+        None => return Err(SolveError::NotDeterministic(Nondeterminism::NoFeedback)),
     }
     for a in &g.actions {
         if a.outcomes
@@ -168,9 +165,8 @@ fn check_deterministic(g: &Graph) -> Result<(), SolveError> {
             .flat_map(|o| &o.cases)
             .any(|c| c.p != 0.0 && c.p != 1.0)
         {
-            return Err(SolveError::NotDeterministic(format!(
-                "`{}` succeeds only sometimes",
-                g.action_label(a)
+            return Err(SolveError::NotDeterministic(Nondeterminism::Chance(
+                g.action_label(a),
             )));
         }
     }

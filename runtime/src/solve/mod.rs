@@ -8,8 +8,8 @@ pub mod qlearning;
 
 use crate::model::graph::{ActionKind, ActionResult, Graph};
 use crate::model::limits::MAX_READINGS;
+use crate::pomdp::{ExportError, SYMMETRIC};
 use serde::{Deserialize, Serialize};
-use std::fmt;
 
 /// What a policy is worth at the start belief.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -75,33 +75,41 @@ impl Stats {
     }
 }
 
-#[derive(Debug, PartialEq)]
+/// Why a planner refused a graph or a model.
+#[derive(Debug, PartialEq, thiserror::Error)]
 pub enum SolveError {
+    #[error("no scenario `{0}` in the graph")]
     UnknownScenario(String),
     /// The exact solver needs outcomes that the hidden state decides.
-    NotDeterministic(String),
+    #[error(
+        "the exact planner needs deterministic outcomes and observations, but {0}; a point-based or online planner handles this case"
+    )]
+    NotDeterministic(Nondeterminism),
+    /// More hidden variables (or start readings) than the planner enumerates.
+    #[error("{0} hidden variables are too many to enumerate")]
     TooManyVariables(usize),
-    /// The flat model could not be built or solved.
-    Flat(String),
+    /// The graph could not be flattened for a point-based planner.
+    #[error("{0}")]
+    Flat(#[from] ExportError),
+    /// Point-based planning needs a discount below 1.
+    #[error("discount {0} must be below 1 for point-based planning")]
+    Discount(f64),
     /// The planner does not follow the renamings of a graph compiled with symmetry.
+    #[error("{SYMMETRIC}")]
     Symmetric,
 }
 
-impl fmt::Display for SolveError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SolveError::UnknownScenario(s) => write!(f, "no scenario `{s}` in the graph"),
-            SolveError::NotDeterministic(why) => write!(
-                f,
-                "the exact planner needs deterministic outcomes and observations, but {why}; a point-based or online planner handles this case"
-            ),
-            SolveError::TooManyVariables(n) => {
-                write!(f, "{n} hidden variables are too many to enumerate")
-            }
-            SolveError::Flat(e) => write!(f, "{e}"),
-            SolveError::Symmetric => write!(f, "{}", crate::pomdp::SYMMETRIC),
-        }
-    }
+/// What makes a graph's outcomes or observations not decided by the hidden state.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum Nondeterminism {
+    /// The action-feedback observer (named) errs with some probability.
+    #[error("observer `{0}` is noisy")]
+    NoisyObserver(String),
+    #[error("the system has no action-feedback observer")]
+    NoFeedback,
+    /// An action (by label) whose outcome is left to chance.
+    #[error("`{0}` succeeds only sometimes")]
+    Chance(String),
 }
 
 /// Every full assignment of the hidden variables with positive prior probability, with that

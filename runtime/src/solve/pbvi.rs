@@ -3,6 +3,7 @@
 //! give a lower bound at the start belief; the fast informed bound (Hauskrecht 2000) gives an
 //! upper bound. Both are reported, so a user sees how far from optimal the policy may be.
 
+use super::SolveError;
 use crate::pomdp::Pomdp;
 
 #[derive(Clone, Copy, Debug)]
@@ -158,12 +159,9 @@ impl Model<'_> {
 
 /// Solves `m` from its start belief. The lower bound is the policy's value (its alpha
 /// vectors are achievable); the upper bound the fast informed bound.
-pub fn solve(m: &Pomdp, cfg: Config) -> Result<PbviPolicy, String> {
+pub fn solve(m: &Pomdp, cfg: Config) -> Result<PbviPolicy, SolveError> {
     if m.discount.is_nan() || m.discount >= 1.0 {
-        return Err(format!(
-            "discount {} must be below 1 for point-based planning",
-            m.discount
-        ));
+        return Err(SolveError::Discount(m.discount));
     }
     let mut backups = 0usize;
     let (na, ns) = (m.actions.len(), m.states.len());
