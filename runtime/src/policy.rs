@@ -2,11 +2,17 @@
 //! graph travels inside, so a robot cell needs one file), versioned, and executable step by
 //! step: every planner's rule answers "what next?" from the execution's progress.
 
-use crate::belief::{ActionKey, Belief, Observation};
-use crate::graph::{ActionKind, Graph, GraphError};
+use crate::belief::{Belief, BeliefError};
+use crate::model::graph::{ActionKind, Graph, GraphError, Outcome};
+use crate::model::key::ActionKey;
+use crate::model::knowledge::{Knowledge, permute_priors};
+use crate::model::limits::{MAX_FLAT_VARS, step_limit};
+use crate::model::observation::Observation;
+use crate::pomdp::flat_label;
 use crate::solve::Evaluation;
-use crate::solve::exact::Decision;
-use crate::solve::knowledge::Knowledge;
+use crate::solve::deterministic::plan;
+use crate::solve::exact::{Decision, Twins};
+use crate::solve::qlearning::QPolicy;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -83,31 +89,43 @@ pub struct Alpha {
     pub vector: Vec<f64>,
 }
 
-#[derive(Debug, PartialEq)]
+/// Why a policy file was refused.
+#[derive(Debug, PartialEq, thiserror::Error)]
 pub enum PolicyError {
+    /// Not JSON, or JSON without the policy's fields (serde's message).
+    #[error("not a dsm policy file ({0})")]
     Json(String),
+    #[error(
+        "not a dsm policy file (no \"format\": \"{FORMAT}\"); write one with `dsmc solve ... -o POLICY.json`"
+    )]
     NotAPolicy,
+    #[error(
+        "policy format version {found}, but this dsmc reads version {VERSION}: solve the product again with `dsmc solve`"
+    )]
     Version { found: u32 },
-    Graph(GraphError),
-    Invalid(String),
+    #[error("the policy's graph: {0}")]
+    Graph(#[from] GraphError),
+    #[error("inconsistent policy: {0}")]
+    Invalid(#[from] InvalidPolicy),
 }
 
-impl std::fmt::Display for PolicyError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            PolicyError::Json(e) => write!(f, "not a dsm policy file ({e})"),
-            PolicyError::NotAPolicy => write!(
-                f,
-                "not a dsm policy file (no \"format\": \"{FORMAT}\"); write one with `dsmc solve ... -o POLICY.json`"
-            ),
-            PolicyError::Version { found } => write!(
-                f,
-                "policy format version {found}, but this dsmc reads version {VERSION}: solve the product again with `dsmc solve`"
-            ),
-            PolicyError::Graph(e) => write!(f, "the policy's graph: {e}"),
-            PolicyError::Invalid(e) => write!(f, "inconsistent policy: {e}"),
-        }
-    }
+/// What does not fit together in a policy file whose graph is sound.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum InvalidPolicy {
+    /// `priors` has another length than the graph's hidden variables, or a value outside
+    /// [0, 1].
+    #[error("priors do not match the graph's hidden variables")]
+    Priors,
+    /// An exact decision names a state, branch or action the file does not have.
+    #[error("a decision points outside the graph")]
+    Decision,
+    /// A Q-table row names a state or action the graph does not have.
+    #[error("a Q-table row points outside the graph")]
+    QRow,
+    /// An alpha vector names an action the rule does not list, or has another length than
+    /// the flat model's states.
+    #[error("an alpha vector does not match the flat model")]
+    Alpha,
 }
 
 /// Knowledge from its stored form (`0`/`1` per table entry).
@@ -141,7 +159,7 @@ impl PolicyFile {
             serde_json::from_value(v).map_err(|e| PolicyError::Json(e.to_string()))?;
         p.graph
             .validate()
-            .map_err(|e| PolicyError::Graph(GraphError::Invalid(e)))?;
+            .map_err(|e| PolicyError::Graph(e.into()))?;
         p.validate()?;
         Ok(p)
     }
@@ -154,11 +172,11 @@ impl PolicyFile {
 
     fn validate(&self) -> Result<(), PolicyError> {
         let g = &self.graph;
-        let bad = |what: &str| Err(PolicyError::Invalid(what.to_string()));
+        let bad = |what: InvalidPolicy| Err(PolicyError::Invalid(what));
         if self.priors.len() != g.hidden.len()
             || self.priors.iter().any(|p| !(0.0..=1.0).contains(p))
         {
-            return bad("priors do not match the graph's hidden variables");
+            return bad(InvalidPolicy::Priors);
         }
         let action_ok = |a: usize| a < g.actions.len();
         match &self.rule {
@@ -172,7 +190,7 @@ impl PolicyFile {
                         || d.branch >= branches.len()
                         || d.action.is_some_and(|a| !action_ok(a))
                 }) {
-                    return bad("a decision points outside the graph");
+                    return bad(InvalidPolicy::Decision);
                 }
             }
             Rule::Qlearning { rows, .. } => {
@@ -180,18 +198,20 @@ impl PolicyFile {
                     .iter()
                     .any(|r| r.state >= g.states.len() || r.actions.iter().any(|x| !action_ok(x.0)))
                 {
-                    return bad("a Q-table row points outside the graph");
+                    return bad(InvalidPolicy::QRow);
                 }
             }
             Rule::Pbvi {
                 actions, alphas, ..
             } => {
-                let flat = g.states.len() << g.hidden.len();
+                // Beyond MAX_FLAT_VARS there is no flat model (and the shift could overflow).
+                let flat =
+                    (g.hidden.len() <= MAX_FLAT_VARS).then(|| g.states.len() << g.hidden.len());
                 if alphas
                     .iter()
-                    .any(|a| a.action >= actions.len() || a.vector.len() != flat)
+                    .any(|a| a.action >= actions.len() || Some(a.vector.len()) != flat)
                 {
-                    return bad("an alpha vector does not match the flat model");
+                    return bad(InvalidPolicy::Alpha);
                 }
             }
         }
@@ -230,7 +250,7 @@ impl PolicyFile {
             Rule::Pbvi { .. } => {
                 for a in &g.actions {
                     flat_keys
-                        .entry(crate::pomdp::flat_label(g, a))
+                        .entry(flat_label(g, a))
                         .or_insert(ActionKey::of(a));
                 }
             }
@@ -239,13 +259,13 @@ impl PolicyFile {
         Executor {
             file: self,
             exact,
-            q: crate::solve::qlearning::QPolicy {
+            q: QPolicy {
                 q,
                 evaluation: Evaluation::default(),
             },
             flat_keys,
             misses: std::sync::atomic::AtomicUsize::new(0),
-            twins: crate::solve::exact::Twins::of(g),
+            twins: Twins::of(g),
         }
     }
 }
@@ -292,7 +312,7 @@ impl Progress {
             .direct
             .iter()
             .zip(&self.readings)
-            .filter(|(r, _)| r.p_tp == 1.0 && r.p_fp == 0.0)
+            .filter(|(r, _)| r.is_ideal())
             .filter_map(|(r, said)| said.map(|x| (r.variable, x)))
             .collect()
     }
@@ -308,17 +328,11 @@ impl Progress {
 pub struct Executor<'p> {
     pub file: &'p PolicyFile,
     exact: BTreeMap<(usize, usize, Knowledge, Vec<u64>), Option<usize>>,
-    twins: crate::solve::exact::Twins,
-    q: crate::solve::qlearning::QPolicy,
+    twins: Twins,
+    q: QPolicy,
     flat_keys: BTreeMap<String, ActionKey>,
     /// Beliefs the exact rule had no decision for (the baseline decided instead).
     pub misses: std::sync::atomic::AtomicUsize,
-}
-
-/// Plans that run longer than this many steps give up (a policy that loops would
-/// otherwise never end).
-pub fn step_limit(g: &Graph) -> usize {
-    4 * g.parts.len() + 16
 }
 
 impl Executor<'_> {
@@ -339,7 +353,7 @@ impl Executor<'_> {
             .map(|&a| &g.actions[a])
             .find(|a| a.kind == ActionKind::GiveUp)
             .map(ActionKey::of);
-        if progress.steps >= step_limit(g) {
+        if progress.steps >= step_limit(g.parts.len()) {
             return give_up;
         }
         let chosen = match &self.file.rule {
@@ -396,7 +410,7 @@ impl Executor<'_> {
             .with_facts(&progress.facts(g))
             .most_nominal(n)
             .unwrap_or_else(|| vec![false; n]);
-        crate::solve::deterministic::plan(g, s, &assumed)
+        plan(g, s, &assumed)
     }
 
     fn flat_belief(&self, progress: &Progress) -> Vec<f64> {
@@ -418,14 +432,14 @@ impl Executor<'_> {
         progress: &mut Progress,
         action: ActionKey,
         z: Observation,
-    ) -> Result<(), crate::belief::BeliefError> {
+    ) -> Result<(), BeliefError> {
         let g = self.graph();
         let s = progress.state();
         progress.belief.update(g, action, z)?;
         if let Some(a) = s.and_then(|s| action.find(g, s)) {
             if let Some(kk) = progress.knowledge.extended(&Knowledge::action_vars(a)) {
                 let n = g.hidden.len();
-                let seen: Vec<&crate::graph::Outcome> = a
+                let seen: Vec<&Outcome> = a
                     .outcomes
                     .iter()
                     .filter(|o| z.likelihood(g, a.kind, o.result) > 0.0)
@@ -442,10 +456,7 @@ impl Executor<'_> {
                             labels[to] = progress.labels[l];
                         }
                         progress.labels = labels;
-                        progress.priors = crate::solve::exact::permute_priors(
-                            &progress.priors,
-                            &o.relabel.var_map(n),
-                        );
+                        progress.priors = permute_priors(&progress.priors, &o.relabel.var_map(n));
                     }
                     learnt = learnt.relevant(g, o.next);
                 }
@@ -457,12 +468,7 @@ impl Executor<'_> {
     }
 
     /// Takes the start reading of direct-state observer r.
-    pub fn read(
-        &self,
-        progress: &mut Progress,
-        r: usize,
-        said: bool,
-    ) -> Result<(), crate::belief::BeliefError> {
+    pub fn read(&self, progress: &mut Progress, r: usize, said: bool) -> Result<(), BeliefError> {
         progress.belief.read(self.graph(), r, said)?;
         if let Some(x) = progress.readings.get_mut(r) {
             *x = Some(said);
