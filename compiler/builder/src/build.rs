@@ -6,7 +6,7 @@ use crate::symmetry::Symmetry;
 use dsm_frontend::model::{ActionTime, Model, ObserverMode, System};
 use dsm_geometry::mesh::V3;
 use dsm_geometry::psi::{Analysis, Solid};
-use dsm_runtime::graph::*;
+use dsm_runtime::model::graph::*;
 use std::collections::{BTreeMap, VecDeque};
 
 #[derive(Clone, Copy, Debug)]

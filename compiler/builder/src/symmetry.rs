@@ -7,7 +7,7 @@
 
 use dsm_frontend::model::{Effect, Model, System};
 use dsm_geometry::psi::Solid;
-use dsm_runtime::graph::Relabel;
+use dsm_runtime::model::graph::Relabel;
 use std::collections::BTreeMap;
 
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -3,10 +3,10 @@
 //! allocated during a solve, counted by the binary's allocator.
 
 use dsm_geometry::psi::Options;
-use dsm_runtime::graph::Graph;
+use dsm_runtime::model::graph::Graph;
+use dsm_runtime::planner::{self, Planner};
 use dsm_runtime::policy::{PolicyFile, Progress};
 use dsm_runtime::simulate;
-use dsm_runtime::solve::planner::{self, Planner};
 use dsm_runtime::solve::qlearning;
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -3,8 +3,8 @@
 
 use dsm_geometry::psi::Options;
 use dsm_pipeline::experiment::{self, Capability, Config};
-use dsm_runtime::graph::Graph;
-use dsm_runtime::solve::planner;
+use dsm_runtime::model::graph::Graph;
+use dsm_runtime::planner;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 

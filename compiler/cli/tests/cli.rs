@@ -325,7 +325,7 @@ fn compile_writes_the_graph_and_summarises_it() {
     }
     assert_eq!(summary["hidden_variables"], 5);
     let graph = std::fs::read_to_string(&out).expect("graph written");
-    let g = dsm_runtime::graph::Graph::from_json(&graph).expect("a valid graph");
+    let g = dsm_runtime::model::graph::Graph::from_json(&graph).expect("a valid graph");
     assert_eq!(
         (g.product.as_str(), g.system.as_str()),
         ("motor_two_lids", "A")

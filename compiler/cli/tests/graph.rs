@@ -5,7 +5,7 @@ mod common;
 
 use common::{compile, compile_with};
 use dsm_builder::build::GraphOptions;
-use dsm_runtime::graph::{ActionKind, ActionResult, Graph};
+use dsm_runtime::model::graph::{ActionKind, ActionResult, Graph};
 
 fn state_with(g: &Graph, removed: &[&str]) -> usize {
     let mut want: Vec<usize> = removed
@@ -25,7 +25,7 @@ fn action_at<'g>(
     g: &'g Graph,
     state: usize,
     label: &str,
-) -> Option<&'g dsm_runtime::graph::Action> {
+) -> Option<&'g dsm_runtime::model::graph::Action> {
     g.states[state]
         .actions
         .iter()

@@ -3,7 +3,7 @@
 mod common;
 
 use common::compile;
-use dsm_runtime::graph::Graph;
+use dsm_runtime::model::graph::Graph;
 use dsm_runtime::solve::{deterministic, exact};
 
 fn priors(g: &Graph, scenario: &str) -> Vec<f64> {

@@ -6,7 +6,7 @@
 mod common;
 
 use common::compile;
-use dsm_runtime::solve::planner::{self, Exact};
+use dsm_runtime::planner::{self, Exact};
 use std::path::Path;
 use std::process::Command;
 

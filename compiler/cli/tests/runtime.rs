@@ -5,9 +5,9 @@
 mod common;
 
 use common::compile;
+use dsm_runtime::planner::{self, Deterministic, Exact, Planner, QLearning};
 use dsm_runtime::policy::PolicyFile;
 use dsm_runtime::simulate;
-use dsm_runtime::solve::planner::{self, Deterministic, Exact, Planner, QLearning};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -5,10 +5,10 @@ mod common;
 
 use common::compile_with;
 use dsm_builder::build::GraphOptions;
-use dsm_runtime::belief::Observation;
-use dsm_runtime::graph::Graph;
+use dsm_runtime::model::graph::Graph;
+use dsm_runtime::model::observation::Observation;
+use dsm_runtime::planner::{self, Exact};
 use dsm_runtime::session::{Request, Session};
-use dsm_runtime::solve::planner::{self, Exact};
 
 fn symmetric() -> GraphOptions {
     GraphOptions {
@@ -108,7 +108,7 @@ fn a_cell_is_always_told_the_physical_screw() {
         let label = s.physical_label(action);
         let z = if label.contains("screw4") {
             Observation::NotMoved
-        } else if action.kind == dsm_runtime::graph::ActionKind::Destroy {
+        } else if action.kind == dsm_runtime::model::graph::ActionKind::Destroy {
             Observation::Destroyed
         } else {
             Observation::Moved

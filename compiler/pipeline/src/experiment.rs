@@ -3,10 +3,10 @@
 //! assignment the paper closes with. Input: compiled graphs; output: rows, CSV, markdown,
 //! SVG box plots.
 
-use dsm_runtime::graph::Graph;
+use dsm_runtime::model::graph::Graph;
+use dsm_runtime::planner::{self, Planner};
 use dsm_runtime::policy::PolicyFile;
 use dsm_runtime::simulate;
-use dsm_runtime::solve::planner::{self, Planner};
 use dsm_runtime::solve::qlearning;
 use plotters::prelude::*;
 

@@ -12,7 +12,7 @@ use dsm_frontend::error::CheckError;
 use dsm_frontend::model::{Geometry, Model};
 use dsm_frontend::source::{Provider, SourceDb, World};
 use dsm_geometry::psi;
-use dsm_runtime::graph::{Graph, SourceHash};
+use dsm_runtime::model::graph::{Graph, SourceHash};
 use std::path::Path;
 use std::time::{Duration, Instant};
 

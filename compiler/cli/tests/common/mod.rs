@@ -4,7 +4,7 @@
 use dsm_builder::build::GraphOptions;
 use dsm_frontend::source::FsProvider;
 use dsm_geometry::psi::Options;
-use dsm_runtime::graph::Graph;
+use dsm_runtime::model::graph::Graph;
 use std::path::Path;
 
 const GEOMETRY: Options = Options {
