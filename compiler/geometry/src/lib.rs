@@ -40,12 +40,18 @@ pub fn analyze_model(
     let analysis = match cached {
         Some(a) => a,
         None => {
-            let a = psi::analyze(&solids, opts, progress).map_err(|reason| {
+            let a = psi::analyze(&solids, opts, progress).map_err(|e| {
+                let psi::PsiError::Unindexable { index, .. } = &e;
+                let part = &model.parts[*index];
                 vec![CheckError::BadMesh {
-                    at: None,
-                    part: String::new(),
-                    path: Default::default(),
-                    reason,
+                    at: Some(part.geometry_at),
+                    part: part.name.clone(),
+                    path: match &part.geometry {
+                        dsm_frontend::model::Geometry::Mesh { path, .. }
+                        | dsm_frontend::model::Geometry::Step { path, .. } => path.clone(),
+                        _ => Default::default(),
+                    },
+                    reason: e.to_string(),
                 }]
             })?;
             if let Some(d) = cache_dir {

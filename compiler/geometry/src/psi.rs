@@ -198,19 +198,27 @@ fn p(v: &V3) -> Point<f32> {
     Point::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
+/// Why psi could not be computed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PsiError {
+    /// parry refused to build the part's triangle mesh (degenerate after erosion, say).
+    #[error("part `{part}`: its mesh cannot be indexed")]
+    Unindexable { index: usize, part: String },
+}
+
 /// Computes psi for every ordered pair of `solids` on a direction set derived from them.
 /// `progress` is called once per ordered pair done. Results do not depend on thread count.
 pub fn analyze(
     solids: &[Solid],
     opts: Options,
     progress: &(dyn Fn() + Sync),
-) -> Result<Analysis, String> {
+) -> Result<Analysis, PsiError> {
     analyze_with(solids, opts, progress, true)
 }
 
 /// The same analysis with every shortcut off: each direction decided by a full shape cast.
 /// Slow; it exists so tests can check that the shortcuts never change an answer.
-pub fn analyze_unaccelerated(solids: &[Solid], opts: Options) -> Result<Analysis, String> {
+pub fn analyze_unaccelerated(solids: &[Solid], opts: Options) -> Result<Analysis, PsiError> {
     analyze_with(solids, opts, &|| {}, false)
 }
 
@@ -219,12 +227,16 @@ fn analyze_with(
     opts: Options,
     progress: &(dyn Fn() + Sync),
     shortcuts: bool,
-) -> Result<Analysis, String> {
+) -> Result<Analysis, PsiError> {
     let tol = opts.tolerance_mm;
     let prepared: Vec<Prepared> = solids
         .par_iter()
-        .map(|s| {
-            prepare(s, tol).ok_or_else(|| format!("part `{}`: its mesh cannot be indexed", s.name))
+        .enumerate()
+        .map(|(index, s)| {
+            prepare(s, tol).ok_or_else(|| PsiError::Unindexable {
+                index,
+                part: s.name.clone(),
+            })
         })
         .collect::<Result<_, _>>()?;
     let n = solids.len();

@@ -3,6 +3,7 @@
 //! assignment the paper closes with. Input: compiled graphs; output: rows, CSV, markdown,
 //! SVG box plots.
 
+use dsm_geometry::plot::PlotError;
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::planner::{self, Planner};
 use dsm_runtime::policy::PolicyFile;
@@ -201,7 +202,7 @@ const COLOURS: [RGBColor; 5] = [
 ];
 
 /// Box plots of time per scenario, planners side by side (the paper's Fig. 6), one system.
-pub fn plot(rows: &[Row], system: &str) -> Result<String, String> {
+pub fn plot(rows: &[Row], system: &str) -> Result<String, PlotError> {
     let rows: Vec<&Row> = rows.iter().filter(|r| r.system == system).collect();
     let mut scenarios: Vec<&str> = vec![];
     let mut planners: Vec<&str> = vec![];
@@ -225,7 +226,7 @@ pub fn plot(rows: &[Row], system: &str) -> Result<String, String> {
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, (960, 480)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        root.fill(&WHITE).map_err(PlotError::draw)?;
         let labels = scenarios.clone();
         let mut chart = ChartBuilder::on(&root)
             .caption(
@@ -236,7 +237,7 @@ pub fn plot(rows: &[Row], system: &str) -> Result<String, String> {
             .x_label_area_size(36)
             .y_label_area_size(56)
             .build_cartesian_2d(-0.5..width, 0.0f32..top as f32)
-            .map_err(|e| e.to_string())?;
+            .map_err(PlotError::draw)?;
         chart
             .configure_mesh()
             .disable_x_mesh()
@@ -253,7 +254,7 @@ pub fn plot(rows: &[Row], system: &str) -> Result<String, String> {
             })
             .y_desc("time (s)")
             .draw()
-            .map_err(|e| e.to_string())?;
+            .map_err(PlotError::draw)?;
         for (pi, p) in planners.iter().enumerate() {
             let colour = COLOURS[pi % COLOURS.len()];
             let boxes: Vec<Boxplot<_, _>> = rows
@@ -273,7 +274,7 @@ pub fn plot(rows: &[Row], system: &str) -> Result<String, String> {
                 .collect();
             chart
                 .draw_series(boxes)
-                .map_err(|e| e.to_string())?
+                .map_err(PlotError::draw)?
                 .label(p.to_string())
                 .legend(move |(x, y)| {
                     Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled())
@@ -285,8 +286,8 @@ pub fn plot(rows: &[Row], system: &str) -> Result<String, String> {
             .border_style(BLACK)
             .position(SeriesLabelPosition::UpperLeft)
             .draw()
-            .map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
+            .map_err(PlotError::draw)?;
+        root.present().map_err(PlotError::draw)?;
     }
     Ok(out)
 }
