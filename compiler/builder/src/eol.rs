@@ -54,8 +54,11 @@ impl FreeTable {
     }
 }
 
-/// More variables than this on one part's freedom would make its table huge.
+/// More variables than this on one part's freedom would make its table huge (2^n rows).
+/// They become the case variables of the part's actions, which the runtime caps at
+/// `MAX_TABLE_VARS`; the assertion below keeps the two limits ordered.
 pub const MAX_VARS_PER_PART: usize = 16;
+const _: () = assert!(MAX_VARS_PER_PART <= dsm_runtime::model::limits::MAX_TABLE_VARS);
 
 fn nearest(a: &Analysis, v: &V3) -> usize {
     (0..a.directions.len())

@@ -118,7 +118,8 @@ fn declare<'a>(
 
 /// Part names of STEP files, asked of the provider once per check (the provider's reader
 /// is the geometry stage's; the front end never parses CAD itself).
-type StepNames = std::cell::RefCell<BTreeMap<std::path::PathBuf, Result<Vec<String>, String>>>;
+type StepNames = std::cell::RefCell<BTreeMap<std::path::PathBuf, StepResult>>;
+type StepResult = Result<std::sync::Arc<[String]>, crate::source::AssemblyError>;
 
 /// Which assembly provides a part name: the file that said `assembly`, and its path literal.
 type AssemblyParts = BTreeMap<String, (FileId, dsm_grammar::ast::StringLit)>;
@@ -127,16 +128,11 @@ fn step_names(
     steps: &StepNames,
     provider: &dyn Provider,
     path: &std::path::Path,
-) -> Result<Vec<String>, String> {
+) -> StepResult {
     steps
         .borrow_mut()
         .entry(path.to_path_buf())
-        .or_insert_with(|| {
-            provider
-                .assembly_instances(path)
-                .map(|names| names.to_vec())
-                .map_err(|e| e.to_string())
-        })
+        .or_insert_with(|| provider.assembly_instances(path))
         .clone()
 }
 
@@ -177,7 +173,7 @@ fn assemblies(
                     cx.err(CheckError::WrongValue {
                         at,
                         expected: "a STEP assembly with solids".into(),
-                        found: e,
+                        found: e.to_string(),
                         hint: Some(
                             "export AP203, AP214 or AP242 with solids (MANIFOLD_SOLID_BREP)".into(),
                         ),
@@ -194,7 +190,7 @@ fn assemblies(
                 name: k.to_string(),
                 span,
             };
-            for n in names {
+            for n in names.iter() {
                 provided
                     .entry(n.clone())
                     .or_insert((f.file, a.path.clone()));
@@ -264,7 +260,7 @@ fn step_geometry(
             cx.err(CheckError::WrongValue {
                 at,
                 expected: "a STEP assembly with solids".into(),
-                found: e,
+                found: e.to_string(),
                 hint: Some("export AP203, AP214 or AP242 with solids (MANIFOLD_SOLID_BREP)".into()),
             });
             None
