@@ -49,7 +49,12 @@ fn names(meta: &Value) -> BTreeMap<String, String> {
         .as_array()
         .expect("packages")
         .iter()
-        .map(|p| (p["id"].as_str().unwrap_or_default().to_string(), p["name"].as_str().unwrap_or_default().to_string()))
+        .map(|p| {
+            (
+                p["id"].as_str().unwrap_or_default().to_string(),
+                p["name"].as_str().unwrap_or_default().to_string(),
+            )
+        })
         .collect()
 }
 
@@ -131,7 +136,8 @@ fn members(meta: &Value) -> BTreeMap<String, String> {
 
 #[test]
 fn the_crate_map_in_architecture_md_is_the_workspace() {
-    let doc = std::fs::read_to_string(common::root().join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
+    let doc =
+        std::fs::read_to_string(common::root().join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
     // Rows of the crate table: | `folder/` | `package` | job |
     let documented: BTreeMap<String, String> = doc
         .lines()
@@ -165,7 +171,10 @@ fn modules(src: &Path) -> BTreeMap<String, PathBuf> {
                 .components()
                 .map(|c| c.as_os_str().to_string_lossy().into_owned())
                 .collect();
-            if matches!(parts.last().map(String::as_str), Some("mod" | "lib" | "main")) {
+            if matches!(
+                parts.last().map(String::as_str),
+                Some("mod" | "lib" | "main")
+            ) {
                 parts.pop();
             }
             if rel.starts_with("bin") {
@@ -192,7 +201,11 @@ fn code(text: &str) -> String {
 fn referenced_paths(module: &str, code: &str) -> Vec<Vec<String>> {
     let ident = |c: char| c.is_alphanumeric() || c == '_';
     let parent: Vec<String> = {
-        let mut p: Vec<String> = module.split("::").filter(|s| !s.is_empty()).map(String::from).collect();
+        let mut p: Vec<String> = module
+            .split("::")
+            .filter(|s| !s.is_empty())
+            .map(String::from)
+            .collect();
         p.pop();
         p
     };
@@ -209,7 +222,11 @@ fn referenced_paths(module: &str, code: &str) -> Vec<Vec<String>> {
             out.push(here.iter().cloned().chain([first]).collect());
         }
     }
-    for (prefix, base) in [("crate::", vec![]), ("super::", parent), ("self::", here.clone())] {
+    for (prefix, base) in [
+        ("crate::", vec![]),
+        ("super::", parent),
+        ("self::", here.clone()),
+    ] {
         let mut rest = code;
         while let Some(at) = rest.find(prefix) {
             let before = rest[..at].chars().next_back();
@@ -300,10 +317,10 @@ fn find_cycle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>>
     }
     let mut state = BTreeMap::new();
     for m in graph.keys() {
-        if state.get(m.as_str()).copied().unwrap_or(0) == 0 {
-            if let Some(c) = visit(m, graph, &mut state, &mut vec![]) {
-                return Some(c);
-            }
+        if state.get(m.as_str()).copied().unwrap_or(0) == 0
+            && let Some(c) = visit(m, graph, &mut state, &mut vec![])
+        {
+            return Some(c);
         }
     }
     None
@@ -326,7 +343,11 @@ fn no_module_imports_a_module_that_imports_it() {
                 "{name}: modules import each other in a circle: {}",
                 cycle
                     .iter()
-                    .map(|m| if m.is_empty() { "(crate root)" } else { m.as_str() })
+                    .map(|m| if m.is_empty() {
+                        "(crate root)"
+                    } else {
+                        m.as_str()
+                    })
                     .collect::<Vec<_>>()
                     .join(" -> ")
             );
@@ -340,11 +361,19 @@ fn the_circle_check_finds_circles() {
     let dir = std::env::temp_dir().join(format!("dsm-tidy-{}", std::process::id()));
     let src = dir.join("src");
     std::fs::create_dir_all(src.join("solve")).expect("temp dir");
-    std::fs::write(src.join("lib.rs"), "pub mod a;\npub mod b;\npub mod solve;\n").expect("write");
+    std::fs::write(
+        src.join("lib.rs"),
+        "pub mod a;\npub mod b;\npub mod solve;\n",
+    )
+    .expect("write");
     std::fs::write(src.join("a.rs"), "use crate::b::f;\n").expect("write");
     std::fs::write(src.join("b.rs"), "pub fn f() { crate::a::g() }\n").expect("write");
     std::fs::write(src.join("solve/mod.rs"), "pub mod x;\npub use x::Y;\n").expect("write");
-    std::fs::write(src.join("solve/x.rs"), "use super::Z;\n// crate::a::never\n").expect("write");
+    std::fs::write(
+        src.join("solve/x.rs"),
+        "use super::Z;\n// crate::a::never\n",
+    )
+    .expect("write");
     let graph = import_graph(&src);
     assert_eq!(graph["a"], BTreeSet::from(["b".to_string()]));
     assert_eq!(graph["solve::x"], BTreeSet::from(["solve".to_string()]));

@@ -124,11 +124,7 @@ type StepResult = Result<std::sync::Arc<[String]>, crate::source::AssemblyError>
 /// Which assembly provides a part name: the file that said `assembly`, and its path literal.
 type AssemblyParts = BTreeMap<String, (FileId, dsm_grammar::ast::StringLit)>;
 
-fn step_names(
-    steps: &StepNames,
-    provider: &dyn Provider,
-    path: &std::path::Path,
-) -> StepResult {
+fn step_names(steps: &StepNames, provider: &dyn Provider, path: &std::path::Path) -> StepResult {
     steps
         .borrow_mut()
         .entry(path.to_path_buf())
@@ -202,7 +198,7 @@ fn assemblies(
                     Decl {
                         kind: DeclKind::Part,
                         kind_span: span,
-                        name: key(&n),
+                        name: key(n),
                         props: vec![
                             Property {
                                 key: key("step"),
@@ -211,7 +207,7 @@ fn assemblies(
                             },
                             Property {
                                 key: key("instance"),
-                                value: string(&n),
+                                value: string(n),
                                 span,
                             },
                         ],

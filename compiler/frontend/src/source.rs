@@ -214,6 +214,9 @@ impl Provider for MemProvider {
     }
 }
 
+/// A cached value and the version of the file it came from.
+type Cached<T> = (Version, T);
+
 /// The one IO interface of the toolchain: a base provider (the disk, or memory), buffers
 /// an editor holds open on top of it, an injected [`AssemblyReader`], and a cache of every
 /// file read and every value derived from one, keyed by path and [`Version`]. Repeated
@@ -222,8 +225,8 @@ impl Provider for MemProvider {
 pub struct World {
     base: MemProvider,
     assemblies: Option<Box<dyn AssemblyReader>>,
-    bytes: Mutex<BTreeMap<PathBuf, (Version, Arc<[u8]>)>>,
-    derived: Mutex<BTreeMap<(PathBuf, &'static str), (Version, Derived)>>,
+    bytes: Mutex<BTreeMap<PathBuf, Cached<Arc<[u8]>>>>,
+    derived: Mutex<BTreeMap<(PathBuf, &'static str), Cached<Derived>>>,
 }
 
 impl World {

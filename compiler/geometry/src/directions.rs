@@ -16,6 +16,9 @@ pub enum Origin {
     Feature,
     /// The normal of a contact face between two parts.
     Contact,
+    /// Along two planar contacts of one part at once (the cross product of their normals):
+    /// the one way a part in a slot or a corner can slide, a free set of measure zero.
+    Slide,
     Sampled,
 }
 
@@ -32,41 +35,65 @@ pub const AXIS_NAMES: [&str; 6] = ["+x", "-x", "+y", "-y", "+z", "-z"];
 
 impl Directions {
     /// Axes first (indices 0-5 are +x, -x, +y, -y, +z, -z), then `derived` (both signs, in
-    /// a canonical order), then `sampled` Fibonacci points; near-duplicates are dropped.
+    /// a canonical order), then about `sampled` Fibonacci points; near-duplicates are
+    /// dropped. The set is symmetric: direction `k ^ 1` is exactly `-d_k` (see
+    /// [`Directions::opposite`]), so psi_ji(-d) can be read off psi_ij(d).
     pub fn build(derived: &[(V3, Origin)], sampled: usize) -> Directions {
         let mut d = Directions::default();
-        for k in 0..6 {
+        for k in 0..3 {
             let mut v = [0.0; 3];
-            v[k / 2] = if k % 2 == 0 { 1.0 } else { -1.0 };
-            d.push(V3::from(v), Origin::Axis);
+            v[k] = 1.0;
+            d.push_pair(V3::from(v), Origin::Axis);
         }
+        // One representative per line (first non-zero coordinate positive), so `n` and
+        // `-n` are one entry, in a canonical order that does not depend on the order pairs
+        // were analysed in.
         let mut extra: Vec<(V3, Origin)> = derived
             .iter()
-            .filter_map(|(v, o)| v.try_normalize(1e-12).map(|n| (n, *o)))
-            .flat_map(|(n, o)| [(n, o), (-n, o)])
+            .filter_map(|(v, o)| v.try_normalize(1e-12).map(|n| (representative(n), *o)))
             .collect();
-        // Canonical order, so the set does not depend on the order pairs were analysed in.
         extra.sort_by(|a, b| {
             (a.1 as u8)
                 .cmp(&(b.1 as u8))
                 .then(key(&a.0).cmp(&key(&b.0)))
         });
         for (v, o) in extra {
-            d.push(v, o);
+            d.push_pair(v, o);
         }
-        for v in fibonacci(sampled) {
-            d.push(v, Origin::Sampled);
+        // The upper half of a Fibonacci sphere of `sampled` points, with their antipodes.
+        for v in fibonacci(sampled).into_iter().filter(|v| v.z > 0.0) {
+            d.push_pair(v, Origin::Sampled);
         }
         d
     }
 
-    fn push(&mut self, v: V3, o: Origin) {
+    /// Adds `v` and `-v` (at indices 2m and 2m + 1) unless `v` is already (nearly) there;
+    /// the set being symmetric, `-v` then is too.
+    fn push_pair(&mut self, v: V3, o: Origin) {
         let cos = SAME.cos();
         if self.vectors.iter().any(|w| V3::from(*w).dot(&v) > cos) {
             return;
         }
-        self.vectors.push([v.x, v.y, v.z]);
-        self.origins.push(o);
+        for w in [v, -v] {
+            self.vectors.push([w.x, w.y, w.z]);
+            self.origins.push(o);
+        }
+    }
+
+    /// The index of `-d_k`.
+    pub fn opposite(&self, k: usize) -> usize {
+        k ^ 1
+    }
+
+    /// Whether every direction's opposite is in the set at `k ^ 1` (true of every set
+    /// [`Directions::build`] makes; checked on sets read from a cache).
+    pub fn is_symmetric(&self) -> bool {
+        self.vectors.len() == self.origins.len()
+            && self.vectors.len().is_multiple_of(2)
+            && self
+                .vectors
+                .chunks(2)
+                .all(|p| p[0][0] == -p[1][0] && p[0][1] == -p[1][1] && p[0][2] == -p[1][2])
     }
 
     pub fn len(&self) -> usize {
@@ -93,6 +120,15 @@ impl Directions {
         let phi = v.y.atan2(v.x).to_degrees().rem_euclid(360.0);
         (theta, phi)
     }
+}
+
+/// `v` or `-v`, whichever has its first non-zero coordinate positive.
+fn representative(v: V3) -> V3 {
+    let first = [v.x, v.y, v.z]
+        .into_iter()
+        .find(|c| c.abs() > 1e-12)
+        .unwrap_or(0.0);
+    if first < 0.0 { -v } else { v }
 }
 
 fn key(v: &V3) -> (i64, i64, i64) {
@@ -133,7 +169,12 @@ mod tests {
             d.origins.iter().filter(|o| **o == Origin::Contact).count(),
             2
         );
-        assert_eq!(d.len(), 6 + 2 + 100);
+        // About 100 sampled directions, in antipodal pairs.
+        assert!((6 + 2 + 90..=6 + 2 + 100).contains(&d.len()), "{}", d.len());
+        assert!(d.is_symmetric());
+        for k in 0..d.len() {
+            assert_eq!(d.get(d.opposite(k)), -d.get(k));
+        }
     }
 
     #[test]

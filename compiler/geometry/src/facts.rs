@@ -19,7 +19,7 @@ impl Analysis {
         let n = solids.len();
         let words = self.directions.len().div_ceil(64);
         self.names.iter().eq(solids.iter().map(|s| &s.name))
-            && self.directions.origins.len() == self.directions.len()
+            && self.directions.is_symmetric()
             && self.psi.len() == n * n
             && self.psi.iter().all(|b| b.0.len() == words)
             && self.contacts.iter().all(|&(i, j)| i < n && j < n)

@@ -11,6 +11,7 @@ pub mod plot;
 pub mod psi;
 pub mod report;
 pub mod step;
+pub mod sweep;
 pub mod synthetic;
 
 use dsm_frontend::error::CheckError;

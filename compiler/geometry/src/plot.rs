@@ -57,7 +57,7 @@ pub fn svg(a: &Analysis, free: &Bits, title: &str) -> Result<String, PlotError> 
             .filter(|&k| {
                 matches!(
                     a.directions.origins[k],
-                    Origin::Axis | Origin::Feature | Origin::Contact
+                    Origin::Axis | Origin::Feature | Origin::Contact | Origin::Slide
                 )
             })
             .map(|k| a.directions.spherical(k))

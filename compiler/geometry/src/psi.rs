@@ -1,17 +1,25 @@
 //! The free-direction relation psi_ij(d) of the paper (Sec. IV.1): 1 when part i can
 //! translate along d to infinity without colliding with part j.
 //!
-//! Method: the moving part is eroded by the contact tolerance (every face moved inwards by
-//! `tolerance`, see `Mesh::eroded`) and shape-cast with parry against the fixed part along d.
-//! Touching faces then block motion into each other (the eroded part meets the face after
+//! Method: both parts are eroded by half the contact tolerance (every face moved inwards by
+//! `tolerance / 2`, see `Mesh::eroded`) and one is shape-cast with parry against the other
+//! along d. Touching faces then block motion into each other (the eroded parts meet after
 //! `tolerance`) but not along or away from each other, and coaxial fits whose tessellation
-//! interferes by less than the tolerance come out free along their axis. Triangle-triangle
-//! casts are exact continuous collision, so edge-edge contacts need no surface sampling.
-//! Parts that still overlap after erosion, or sit inside each other's solid, are
-//! interpenetrating: blocked in every direction, and reported with their depth.
+//! interferes by less than the tolerance come out free along their axis. Eroding both
+//! halves makes the relation symmetric by construction: the pair is analysed once, and
+//! psi_ji(-d) is psi_ij(d) (the direction set holds every direction's opposite).
+//!
+//! parry casts in f32 and can report an impact where a part slides along a face at the
+//! tolerance gap, at angles the axes do not line up with; every impact it reports is
+//! confirmed by an exact f64 test (`sweep::collides`) before a direction counts as blocked.
+//! Meshes are analysed about the assembly's centre, so an assembly placed a metre from the
+//! origin keeps its precision. Parts that still overlap after erosion, or sit inside each
+//! other's solid, are interpenetrating: blocked in every direction, and reported with
+//! their depth.
 
 use crate::directions::{Directions, Origin};
 use crate::mesh::{Mesh, V3};
+use crate::sweep;
 use parry3d::math::{Isometry, Point, Vector};
 use parry3d::query::{PointQuery, RayCast, ShapeCastOptions};
 use parry3d::shape::{TriMesh, TriMeshFlags};
@@ -80,6 +88,19 @@ impl Bits {
     pub fn count(&self) -> usize {
         self.0.iter().map(|w| w.count_ones() as usize).sum()
     }
+    /// The set of opposite directions: bit `k` becomes bit `k ^ 1` (the direction set keeps
+    /// each direction next to its opposite).
+    pub fn opposite(&self, n: usize) -> Bits {
+        const EVEN: u64 = 0x5555_5555_5555_5555;
+        let mut b = Bits(
+            self.0
+                .iter()
+                .map(|w| ((w & EVEN) << 1) | ((w >> 1) & EVEN))
+                .collect(),
+        );
+        b.trim(n);
+        b
+    }
     pub fn ones(&self) -> impl Iterator<Item = usize> + '_ {
         self.0.iter().enumerate().flat_map(|(w, bits)| {
             (0..64)
@@ -114,19 +135,19 @@ pub struct Analysis {
 struct Prepared {
     /// Outward-facing, as the contact samples need.
     mesh: Mesh,
+    /// The mesh eroded by half the tolerance: what moves and what is moved against.
+    eroded: Mesh,
     moving: TriMesh,
     fixed: TriMesh,
-    /// Bounding spheres (centre, radius) of the fixed and the moving (eroded) shape: a sweep
-    /// that misses them misses the part.
-    sphere: (V3, f64),
+    /// Bounding sphere (centre, radius) of the eroded shape: a sweep that misses it misses
+    /// the part.
     moving_sphere: (V3, f64),
     /// The moving shape's box; erosion of a part thinner than the tolerance can poke out of
     /// the original, so the shortcuts bound what is actually cast.
     moving_lo: V3,
     moving_hi: V3,
-    /// Vertices of the moving and the fixed shape, in an order that spreads over the part.
-    moving_points: Vec<Point<f32>>,
-    fixed_points: Vec<Point<f32>>,
+    /// Vertices of the eroded shape, in an order that spreads over the part.
+    moving_points: Vec<V3>,
     closed: bool,
     lo: V3,
     hi: V3,
@@ -166,17 +187,16 @@ fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
         s.mesh.clone()
     };
     let (lo, hi) = mesh.aabb();
-    let eroded = mesh.eroded(tolerance);
+    let eroded = mesh.eroded(tolerance / 2.0);
     let (moving_lo, moving_hi) = eroded.aabb();
     Some(Prepared {
         moving: to_parry(&eroded, false)?,
         fixed: to_parry(&mesh, closed)?,
-        sphere: bounding_sphere(&mesh),
         moving_sphere: bounding_sphere(&eroded),
         moving_lo,
         moving_hi,
         moving_points: spread(&eroded),
-        fixed_points: spread(&mesh),
+        eroded,
         mesh,
         closed,
         lo,
@@ -185,12 +205,12 @@ fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
 }
 
 /// The vertices in a strided order, so the first few already cover the whole part.
-fn spread(m: &Mesh) -> Vec<Point<f32>> {
+fn spread(m: &Mesh) -> Vec<V3> {
     let n = m.vertices.len();
     let stride = (n as f64).sqrt().ceil().max(1.0) as usize;
     (0..stride)
         .flat_map(|s| (s..n).step_by(stride))
-        .map(|i| p(&m.vertices[i]))
+        .map(|i| m.vertices[i])
         .collect()
 }
 
@@ -229,6 +249,7 @@ fn analyze_with(
     shortcuts: bool,
 ) -> Result<Analysis, PsiError> {
     let tol = opts.tolerance_mm;
+    let solids = &recentred(solids);
     let prepared: Vec<Prepared> = solids
         .par_iter()
         .enumerate()
@@ -262,12 +283,16 @@ fn analyze_with(
             .iter()
             .flat_map(|t| t.normals.iter().map(|n| (*n, Origin::Contact))),
     );
+    derived.extend(
+        slides(n, &pairs, &touch)
+            .into_iter()
+            .map(|d| (d, Origin::Slide)),
+    );
     let directions = Directions::build(&derived, opts.sampled);
 
     let mut samples: std::collections::BTreeMap<(usize, usize), Vec<Sample>> = Default::default();
     for (&(i, j), t) in pairs.iter().zip(&touch) {
         samples.insert((i, j), t.samples[0].clone());
-        samples.insert((j, i), t.samples[1].clone());
     }
     let mut blocked_all = vec![false; n * n];
     let mut contacts = vec![];
@@ -291,13 +316,14 @@ fn analyze_with(
         |(lo, hi), q| (lo.inf(&q.lo), hi.sup(&q.hi)),
     );
     let reach = (hi - lo).norm() * 2.0 + 10.0 * tol + 1.0;
-    let ordered: Vec<(usize, usize)> = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).collect();
-    let psi = ordered
+    // Each unordered pair once (i < j); j against i is the same motion seen from j.
+    let upper: Vec<(usize, usize)> = (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .collect();
+    let free: Vec<Bits> = upper
         .par_iter()
         .map(|&(i, j)| {
-            let bits = if i == j {
-                Bits::new(directions.len(), true)
-            } else if blocked_all[i * n + j] {
+            let bits = if blocked_all[i * n + j] {
                 Bits::new(directions.len(), false)
             } else {
                 let samples = samples.get(&(i, j)).map_or(&[][..], Vec::as_slice);
@@ -314,9 +340,15 @@ fn analyze_with(
                 )
             };
             progress();
+            progress();
             bits
         })
         .collect();
+    let mut psi = vec![Bits::new(directions.len(), true); n * n];
+    for (&(i, j), bits) in upper.iter().zip(free) {
+        psi[j * n + i] = bits.opposite(directions.len());
+        psi[i * n + j] = bits;
+    }
     Ok(Analysis {
         names: solids.iter().map(|s| s.name.clone()).collect(),
         directions,
@@ -357,15 +389,35 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
                 &a.moving,
                 &id,
                 &Vector::zeros(),
-                &b.fixed,
+                &b.moving,
                 opts,
             );
-            // An unsupported query cannot happen for two meshes; count it as blocked to be safe.
-            matches!(hit, Ok(None))
+            match hit {
+                Ok(None) => true,
+                // parry's f32 impact is a candidate. Overlapping a little further on
+                // confirms it (static overlap tests are robust); a grazing report, where
+                // the part only slides along a face at the tolerance gap, goes to the
+                // exact test.
+                Ok(Some(h)) if overlaps_after(a, b, &vel, h.time_of_impact + tol as f32) => false,
+                Ok(Some(h)) => {
+                    let w = h.witness1;
+                    let hint = V3::new(w.x as f64, w.y as f64, w.z as f64);
+                    !sweep::collides(&a.eroded, &b.eroded, &d, EXACT_EPS_MM, Some(hint))
+                }
+                // Cannot happen for two meshes; the exact test decides alone.
+                Err(_) => !sweep::collides(&a.eroded, &b.eroded, &d, EXACT_EPS_MM, None),
+            }
         });
         bits.set(k, free);
     }
     bits
+}
+
+/// Whether the moving shape, translated by `t` along `vel`, overlaps the other one.
+fn overlaps_after(a: &Prepared, b: &Prepared, vel: &Vector<f32>, t: f32) -> bool {
+    let moved = Isometry::translation(vel.x * t, vel.y * t, vel.z * t);
+    parry3d::query::intersection_test(&moved, &a.moving, &Isometry::identity(), &b.moving)
+        .unwrap_or(false)
 }
 
 fn cast_options(reach: f64) -> ShapeCastOptions {
@@ -391,27 +443,32 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     }
     // Bounding spheres that never meet: the parts cannot either. (Convex hulls would prune
     // more, but parry's convex-convex queries miss containment; spheres are exact.)
-    if !swept_spheres_meet(a.moving_sphere, b.sphere, d) {
+    if !swept_spheres_meet(a.moving_sphere, b.moving_sphere, d) {
         return Some(true);
     }
     // A vertex of one part running into the other's surface; rays are cheap and usually
-    // find it within the first few (spread) vertices.
-    // Surface hits only (`solid: false`), and not at the origin: a ray starting on or
-    // "inside" an open mesh proves nothing; the exact cast decides those.
-    let ray_hits = |from: &[Point<f32>], dir: Vector<f32>, target: &TriMesh| {
+    // find it within the first few (spread) vertices. Surface hits only (`solid: false`),
+    // and not at the origin: a ray starting on or "inside" an open mesh proves nothing;
+    // the exact cast decides those. parry's f32 ray may graze a face it runs along at the
+    // tolerance gap, so each hit is confirmed in f64 on the triangle it reports.
+    let ray_hits = |from: &[V3], dir: &V3, target: &Prepared| {
+        let v = Vector::new(dir.x as f32, dir.y as f32, dir.z as f32);
         from.iter().any(|o| {
+            let ray = parry3d::query::Ray::new(p(o), v);
             target
-                .cast_ray(&id, &parry3d::query::Ray::new(*o, dir), reach as f32, false)
-                .is_some_and(|t| t > 1e-4)
+                .moving
+                .cast_ray_and_get_normal(&id, &ray, reach as f32, false)
+                .filter(|h| h.time_of_impact > 1e-4)
+                .is_some_and(|h| crosses_face(&target.eroded, h.feature, o, dir))
         })
     };
-    if ray_hits(&a.moving_points, *vel, &b.fixed) || ray_hits(&b.fixed_points, -*vel, &a.moving) {
+    if ray_hits(&a.moving_points, d, b) || ray_hits(&b.moving_points, &-d, a) {
         return Some(false);
     }
     // Into a contact after a short step: a static overlap test is far cheaper than a cast.
     let step = (3.0 * tol) as f32;
     let moved = Isometry::translation(vel.x * step, vel.y * step, vel.z * step);
-    if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.fixed).unwrap_or(true) {
+    if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.moving).unwrap_or(true) {
         return Some(false);
     }
     None
@@ -446,7 +503,7 @@ fn swept_boxes_meet(a: &Prepared, b: &Prepared, d: &V3) -> bool {
     // The ray from a's centre against b's box grown by a's half extents.
     let c = (a.moving_lo + a.moving_hi) / 2.0;
     let h = (a.moving_hi - a.moving_lo) / 2.0;
-    let (lo, hi) = (b.lo - h, b.hi + h);
+    let (lo, hi) = (b.moving_lo - h, b.moving_hi + h);
     let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
     for k in 0..3 {
         if d[k].abs() < 1e-15 {
@@ -496,7 +553,8 @@ struct Sample {
 fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -> Touch {
     let id = Isometry::identity();
     let overlaps = |a: usize, b: usize| {
-        parry3d::query::intersection_test(&id, &prep[a].moving, &id, &prep[b].fixed).unwrap_or(true)
+        parry3d::query::intersection_test(&id, &prep[a].moving, &id, &prep[b].moving)
+            .unwrap_or(true)
     };
     let depth = |a: usize, b: usize| -> f64 {
         if !prep[b].closed {
@@ -517,7 +575,7 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
             .fold(0.0, f64::max)
     };
     let deepest = depth(i, j).max(depth(j, i));
-    let interference = (overlaps(i, j) || overlaps(j, i) || deepest > tol).then_some(deepest);
+    let interference = (overlaps(i, j) || deepest > tol).then_some(deepest);
     let mut normals = vec![];
     let mut contact = false;
     let mut samples: [Vec<Sample>; 2] = [vec![], vec![]];
@@ -595,6 +653,9 @@ fn face_sample(fixed: &Prepared, point: &V3, n: &V3, tol: f64) -> Option<Sample>
             (w - e * w.dot(&e)).norm()
         })
         .fold(f64::INFINITY, f64::min);
+    // Both faces are eroded by half the tolerance, which also pulls the fixed face's edges
+    // in (by at most the mitre cap); the room left is smaller by that.
+    let room = room - 2.0 * tol;
     // Moving at cosine c into the face, the point slides about gap / c before it hits.
     let min_cos = 1.5 * gap / room.max(1e-12);
     (min_cos < 0.95).then_some(Sample {
@@ -612,4 +673,92 @@ fn add_sample(list: &mut Vec<Sample>, s: Sample) {
         Some(x) => x.min_cos = x.min_cos.min(s.min_cos),
         None => list.push(s),
     }
+}
+
+/// A lead (mm) below which the exact test calls two eroded surfaces touching, not
+/// overlapping: far below any tolerance, far above f64 round-off at assembly scale.
+const EXACT_EPS_MM: f64 = 1e-7;
+
+/// The solids moved so that the assembly's bounding box is centred on the origin: f32 casts
+/// keep their precision wherever the CAD placed the product. psi is translation invariant.
+fn recentred(solids: &[Solid]) -> Vec<Solid> {
+    let (lo, hi) = solids.iter().fold(
+        (V3::repeat(f64::INFINITY), V3::repeat(f64::NEG_INFINITY)),
+        |(lo, hi), s| {
+            let (a, b) = s.mesh.aabb();
+            (lo.inf(&a), hi.sup(&b))
+        },
+    );
+    let centre = if lo.iter().all(|c| c.is_finite()) {
+        (lo + hi) / 2.0
+    } else {
+        V3::zeros()
+    };
+    solids
+        .iter()
+        .map(|s| {
+            let mut mesh = s.mesh.clone();
+            mesh.vertices.iter_mut().for_each(|v| *v -= centre);
+            Solid {
+                name: s.name.clone(),
+                mesh,
+                axes: s.axes.clone(),
+            }
+        })
+        .collect()
+}
+
+/// The directions along two planar contacts of one part at once: cross products of the
+/// contact normals a part has (with one neighbour or several). A part in a corner, a slot
+/// or a channel slides only along those, whatever the assembly's placement.
+fn slides(n: usize, pairs: &[(usize, usize)], touch: &[Touch]) -> Vec<V3> {
+    let mut per_part: Vec<Vec<V3>> = vec![vec![]; n];
+    for (&(i, j), t) in pairs.iter().zip(touch) {
+        for part in [i, j] {
+            for m in &t.normals {
+                let list = &mut per_part[part];
+                if !list.iter().any(|x| x.dot(m).abs() > GROUP_COS) {
+                    list.push(*m);
+                }
+            }
+        }
+    }
+    let mut out = vec![];
+    for normals in &per_part {
+        for (k, a) in normals.iter().enumerate() {
+            for b in &normals[k + 1..] {
+                if let Some(c) = a.cross(b).try_normalize(1e-6) {
+                    out.push(c);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Whether the ray from `o` along `d` crosses the reported face of `m` transversally, well
+/// inside it and ahead of `o` (f64, so a face the ray only runs along never counts).
+fn crosses_face(m: &Mesh, feature: parry3d::shape::FeatureId, o: &V3, d: &V3) -> bool {
+    let parry3d::shape::FeatureId::Face(f) = feature else {
+        return false;
+    };
+    // Oriented meshes number back faces after the front ones.
+    let Some(t) = m.triangles.get(f as usize % m.triangles.len().max(1)) else {
+        return false;
+    };
+    let [a, b, c] = t.map(|k| m.vertices[k as usize]);
+    let (e1, e2) = (b - a, c - a);
+    let h = d.cross(&e2);
+    let det = e1.dot(&h);
+    // Nearly parallel to the face: grazing, not crossing.
+    if det.abs() <= 1e-9 * e1.norm() * e2.norm() {
+        return false;
+    }
+    let s = o - a;
+    let u = s.dot(&h) / det;
+    let q = s.cross(&e1);
+    let v = d.dot(&q) / det;
+    let t = e2.dot(&q) / det;
+    let inside = 1e-9;
+    u > inside && v > inside && u + v < 1.0 - inside && t > 1e-4
 }
