@@ -50,13 +50,14 @@ pub struct Compiled {
     pub db: SourceDb,
     pub model: Model,
     pub graph: Graph,
-    /// Findings that did not stop compilation (warnings), in source order.
+    /// Findings that did not stop compilation (warnings): the check's in source order,
+    /// then the later stages'.
     pub warnings: Vec<CheckError>,
     pub timings: Timings,
 }
 
-/// Why a spec did not compile: every finding, warnings included, with the sources they
-/// point into.
+/// Why a spec did not compile: every finding, warnings included (the check's in source
+/// order, then the later stages'), with the sources they point into.
 pub struct Failed {
     pub db: SourceDb,
     pub errors: Vec<CheckError>,
@@ -79,7 +80,15 @@ pub fn compile_spec(
             errors: checked.errors,
         });
     };
+    // The check's findings in source order (as `Checked::diagnostics` renders them), then
+    // the later stages' in the order they were found.
     let mut findings = checked.errors;
+    findings.sort_by_key(|e| {
+        e.diagnostic()
+            .primary
+            .as_ref()
+            .map(|l| (l.loc.file, l.loc.span.start))
+    });
     match compile(&model, &checked.db, world, system, options) {
         Ok((graph, warnings, mut timings)) => {
             findings.extend(warnings);
@@ -136,6 +145,8 @@ pub fn compile(
         &|| {},
     )?;
     timings.geometry = t.elapsed();
+    let mut warnings = warnings;
+    warnings.extend(no_fixed_part(model, &analysis));
     let t = Instant::now();
     let mut graph =
         build::build(model, system, &analysis, &solids, options.graph).map_err(|e| {
@@ -146,6 +157,29 @@ pub fn compile(
     timings.graph = t.elapsed();
     graph.sources = source_hashes(model, db, world);
     Ok((graph, warnings, timings))
+}
+
+/// A warning when the product clamps nothing: without a fixed part, geometry lets the plan
+/// pull the base out from under the rest. The likely base is the part with the most
+/// contacts (ties: the first declared).
+fn no_fixed_part(model: &Model, analysis: &psi::Analysis) -> Option<CheckError> {
+    let product = model.product.as_ref()?;
+    if !product.fixed.is_empty() {
+        return None;
+    }
+    let mut count = vec![0usize; analysis.len()];
+    for &(i, j) in &analysis.contacts {
+        count[i] += 1;
+        count[j] += 1;
+    }
+    let likely = (0..count.len())
+        .filter(|&i| count[i] > 0)
+        .max_by_key(|&i| (count[i], std::cmp::Reverse(i)))
+        .map(|i| analysis.names[i].clone());
+    Some(CheckError::NoFixedPart {
+        at: Some(product.at),
+        likely,
+    })
 }
 
 fn hash(bytes: &[u8]) -> String {

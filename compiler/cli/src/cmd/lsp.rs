@@ -355,13 +355,24 @@ fn capabilities() -> lt::ServerCapabilities {
     }
 }
 
-pub fn lsp() -> ExitCode {
+/// `dsmc lsp` takes no options: the editor configures it through LSP.
+#[derive(clap::Args)]
+pub struct Args {}
+
+impl Args {
+    pub fn run(self) -> ExitCode {
+        serve()
+    }
+}
+
+fn serve() -> ExitCode {
     let (conn, io) = Connection::stdio();
     let caps = serde_json::to_value(capabilities()).unwrap_or_default();
     if let Err(e) = conn.initialize(caps) {
         eprintln!("error: dsmc lsp: {e}");
         return ExitCode::from(1);
     }
+    // Its own World, not the process's: the server holds editors' buffers in it.
     let mut server = Server {
         world: dsm_pipeline::disk_world(),
     };

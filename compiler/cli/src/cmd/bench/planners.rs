@@ -1,7 +1,10 @@
-//! `dsmc bench runtime` and `dsmc bench planners`: the planning and execution figures the
-//! README quotes, measured on this machine in one run. Memory is the peak of bytes
-//! allocated during a solve, counted by the binary's allocator.
+//! `dsmc bench runtime`, `dsmc bench planners` and `dsmc bench symmetry`: the planning and
+//! execution figures the README quotes, measured on this machine in one run. Memory is the
+//! peak of bytes allocated during a solve, counted by the allocator of `--features
+//! bench-alloc` builds (`n/a` in others).
 
+use crate::cmd::common::{PlannerKind, graph_of};
+use dsm_builder::build::GraphOptions;
 use dsm_geometry::psi::Options;
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::planner::{self, Planner};
@@ -10,62 +13,38 @@ use dsm_runtime::simulate;
 use dsm_runtime::solve::qlearning;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-/// Counts live and peak heap bytes, so a benchmark can report a solve's memory.
-pub struct Counting;
-
-static LIVE: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-/// Counting only while a benchmark measures: shared counters would slow parallel code.
-static COUNTING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-unsafe impl std::alloc::GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
-        let p = unsafe { std::alloc::System.alloc(layout) };
-        if !p.is_null() && COUNTING.load(Ordering::Relaxed) {
-            let now = LIVE.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
-            PEAK.fetch_max(now, Ordering::Relaxed);
-        }
-        p
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
-        unsafe { std::alloc::System.dealloc(ptr, layout) };
-        if COUNTING.load(Ordering::Relaxed) {
-            // Saturating: blocks allocated before counting began may be freed during it.
-            let _ = LIVE.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |l| {
-                Some(l.saturating_sub(layout.size()))
-            });
-        }
-    }
-}
-
-/// Runs `f` twice: timed (wall ms), then counted (peak heap MB; counting slows threads).
-fn measured<T>(f: impl Fn() -> T) -> (T, f64, f64) {
+/// Runs `f` timed (wall ms); with the counting allocator, runs it again counted (peak
+/// heap MB; counting slows threads, so the timed run is not counted).
+fn measured<T>(f: impl Fn() -> T) -> (T, f64, Option<f64>) {
     let t = Instant::now();
     let out = f();
     let ms = t.elapsed().as_secs_f64() * 1e3;
-    LIVE.store(0, Ordering::Relaxed);
-    PEAK.store(0, Ordering::Relaxed);
-    COUNTING.store(true, Ordering::Relaxed);
-    drop(f());
-    COUNTING.store(false, Ordering::Relaxed);
-    (out, ms, PEAK.load(Ordering::Relaxed) as f64 / 1e6)
+    #[cfg(feature = "bench-alloc")]
+    let mb = Some(super::alloc::peak_mb(&f));
+    #[cfg(not(feature = "bench-alloc"))]
+    let mb = None;
+    (out, ms, mb)
 }
 
 fn graphs(specs: &[PathBuf]) -> Result<Vec<Graph>, ExitCode> {
-    let geometry = Options::default();
     specs
         .iter()
-        .map(|s| crate::graph_cmd::graph_of(s, None, geometry))
+        .map(|s| graph_of(s, None, Options::default(), GraphOptions::default()))
         .collect()
 }
 
-const PLANNERS: [&str; 3] = ["deterministic", "exact", "qlearning"];
+/// The planners every product is measured with (PBVI's flat model is benchmarked by the
+/// symmetry family, where it stays tractable).
+const PLANNERS: [PlannerKind; 3] = [
+    PlannerKind::Deterministic,
+    PlannerKind::Exact,
+    PlannerKind::Qlearning,
+];
 
-fn planner_of(name: &str) -> Box<dyn Planner> {
-    planner::by_name(name, qlearning::Config::default(), 0.99).unwrap_or(Box::new(planner::Exact))
+fn planner_of(kind: PlannerKind) -> Box<dyn Planner> {
+    kind.planner(qlearning::Config::default(), 0.99)
 }
 
 /// Per-step decision + belief update latency (one thread) and episodes per second.
@@ -79,8 +58,10 @@ pub fn runtime(specs: &[PathBuf]) -> ExitCode {
         "| product / system | planner | steps per episode | decision + belief update (us per step) | episodes per second |\n|---|---|---|---|---|"
     );
     for g in &graphs {
-        for name in PLANNERS {
-            let Ok(file) = planner::solve(planner_of(name).as_ref(), g, Some("IV")) else {
+        for kind in PLANNERS {
+            let planner = planner_of(kind);
+            let name = planner.name();
+            let Ok(file) = planner::solve(planner.as_ref(), g, Some("IV")) else {
                 continue;
             };
             let exec = file.executor();
@@ -132,14 +113,20 @@ pub fn runtime(specs: &[PathBuf]) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn row(file: &PolicyFile, ms: f64, mb: f64) {
+/// A peak in MB, or `n/a` when this build does not count allocations.
+fn mb_cell(mb: Option<f64>) -> String {
+    mb.map_or_else(|| "n/a".to_string(), |mb| format!("{mb:.2}"))
+}
+
+fn row(file: &PolicyFile, ms: f64, mb: Option<f64>) {
     let e = file.evaluation;
     println!(
-        "| {} / {} | {} | {} | {ms:.1} | {mb:.2} | {:.1} | {:.1} | {:.1} % |",
+        "| {} / {} | {} | {} | {ms:.1} | {} | {:.1} | {:.1} | {:.1} % |",
         file.graph.product,
         file.graph.system,
         file.scenario.as_deref().unwrap_or("-"),
         file.planner,
+        mb_cell(mb),
         e.expected_time,
         e.std_time,
         100.0 * e.success_probability
@@ -157,8 +144,9 @@ pub fn planners(specs: &[PathBuf]) -> ExitCode {
     );
     for g in &graphs {
         for sc in &g.scenarios {
-            for name in PLANNERS {
-                let p = planner_of(name);
+            for kind in PLANNERS {
+                let p = planner_of(kind);
+                let name = p.name();
                 match measured(|| planner::solve(p.as_ref(), g, Some(&sc.name))) {
                     (Ok(file), ms, mb) => row(&file, ms, mb),
                     (Err(e), _, _) => println!(
@@ -168,6 +156,11 @@ pub fn planners(specs: &[PathBuf]) -> ExitCode {
                 }
             }
         }
+    }
+    if !cfg!(feature = "bench-alloc") {
+        println!(
+            "\npeak memory: n/a in this build; to count it: `cargo run --release -p dsmc --features bench-alloc -- bench planners SPEC...`"
+        );
     }
     println!("\n## Q-learning's gap to the optimum by training episodes (scenario IV, seed 1)\n");
     println!(
@@ -200,7 +193,6 @@ pub fn planners(specs: &[PathBuf]) -> ExitCode {
 /// The N-screw family: exact on the symmetric graph, exact on the plain graph and PBVI on
 /// its flat export while they stay tractable.
 pub fn symmetry(meshes: &std::path::Path, ns: &[usize], q: f64) -> ExitCode {
-    use dsm_builder::build::GraphOptions;
     use dsm_geometry::synthetic::lid_family_spec;
     let dir = std::env::temp_dir().join(format!("dsm-lid-family-{}", std::process::id()));
     if let Err(e) = std::fs::create_dir_all(&dir) {
@@ -230,8 +222,9 @@ pub fn symmetry(meshes: &std::path::Path, ns: &[usize], q: f64) -> ExitCode {
             return ExitCode::from(1);
         }
         let compile = |symmetry: bool, max_states: usize| {
-            crate::graph_cmd::graph_with(
+            graph_of(
                 &spec,
+                None,
                 Options::default(),
                 GraphOptions {
                     symmetry,
@@ -298,51 +291,5 @@ pub fn symmetry(meshes: &std::path::Path, ns: &[usize], q: f64) -> ExitCode {
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
-    ExitCode::SUCCESS
-}
-
-/// What the language server does per keystroke (check from memory, then answer a hover),
-/// on each spec: median of 50 runs.
-pub fn lsp(specs: &[PathBuf]) -> ExitCode {
-    use dsm_frontend::ide::Analysis;
-    use dsm_frontend::source::{FsProvider, MemProvider};
-    println!("## language server latency per keystroke (median of 50, 1 thread)\n");
-    println!(
-        "| spec | bytes (with imports) | check (ms) | hover on the last name (ms) |\n|---|---|---|---|"
-    );
-    for spec in specs {
-        let Ok(text) = std::fs::read_to_string(spec) else {
-            eprintln!("error: cannot read {}", spec.display());
-            return ExitCode::from(1);
-        };
-        let provider = MemProvider {
-            files: [(spec.clone(), text)].into_iter().collect(),
-            fallback: Some(Box::new(FsProvider)),
-        };
-        let mut checks = vec![];
-        let mut hovers = vec![];
-        let mut bytes = 0;
-        for _ in 0..50 {
-            let t = Instant::now();
-            let a = Analysis::new(spec, &provider);
-            checks.push(t.elapsed().as_secs_f64() * 1e3);
-            bytes = a.db.iter().map(|(_, f)| f.text.len()).sum();
-            let t = Instant::now();
-            if let Some(o) = a.occurrences().last() {
-                std::hint::black_box(a.hover(o.file, o.span.start));
-            }
-            hovers.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-        let median = |v: &mut Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        println!(
-            "| {} | {bytes} | {:.2} | {:.3} |",
-            spec.display(),
-            median(&mut checks),
-            median(&mut hovers)
-        );
-    }
     ExitCode::SUCCESS
 }

@@ -1,4 +1,5 @@
-//! `dsmc bench psi`: the figures the README quotes, measured on this machine in one run.
+//! `dsmc bench psi`: raw parry query rates, then psi's wall time per product and on
+//! synthetic grids, as multiples of the raw shape-cast rate measured in the same run.
 
 use dsm_geometry::assemble;
 use dsm_geometry::psi::{self, Options, Solid};
@@ -66,11 +67,8 @@ fn load(spec: &std::path::Path) -> Result<(String, Vec<Solid>), String> {
     Ok((name, solids))
 }
 
-pub fn psi(specs: &[PathBuf], directions: usize, tolerance: f64) -> ExitCode {
-    let opts = Options {
-        sampled: directions,
-        tolerance_mm: tolerance,
-    };
+pub fn psi(specs: &[PathBuf], opts: Options) -> ExitCode {
+    let (directions, tolerance) = (opts.sampled, opts.tolerance_mm);
     let products: Vec<(String, Vec<Solid>)> = match specs.iter().map(|s| load(s)).collect() {
         Ok(p) => p,
         Err(e) => {

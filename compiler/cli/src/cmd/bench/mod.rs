@@ -1,0 +1,58 @@
+//! `dsmc bench STAGE`: the README's figures measured on this machine in one run, so that
+//! they are compared as ratios within a run, never against absolute targets.
+
+mod lsp;
+mod planners;
+mod psi;
+
+#[cfg(feature = "bench-alloc")]
+pub mod alloc;
+
+use super::common::GeometryArgs;
+use clap::ValueEnum;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// What to measure (`psi`).
+    #[arg(value_enum)]
+    stage: Stage,
+    /// Products to time (e.g. examples/*.dsm).
+    specs: Vec<PathBuf>,
+    #[command(flatten)]
+    geometry: GeometryArgs,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Stage {
+    /// psi: raw parry queries, each product, scaling with parts and directions.
+    Psi,
+    /// Planners: solve time, memory and value per product, scenario and planner.
+    Planners,
+    /// Runtime: per-step decision + belief update latency, simulated episodes per second.
+    Runtime,
+    /// The N-screw family (examples/meshes/lid_family): the exact planner with symmetry.
+    Symmetry,
+    /// The language server: check and hover latency per keystroke.
+    Lsp,
+}
+
+impl Args {
+    pub fn run(self) -> ExitCode {
+        let specs = &self.specs;
+        match self.stage {
+            Stage::Psi => psi::psi(specs, self.geometry.options()),
+            Stage::Planners => planners::planners(specs),
+            Stage::Runtime => planners::runtime(specs),
+            Stage::Lsp => lsp::lsp(specs),
+            Stage::Symmetry => planners::symmetry(
+                specs
+                    .first()
+                    .map_or(Path::new("examples/meshes/lid_family"), PathBuf::as_path),
+                &[1, 2, 4, 8, 12, 16, 20],
+                0.2,
+            ),
+        }
+    }
+}

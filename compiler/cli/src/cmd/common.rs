@@ -1,0 +1,228 @@
+//! What several commands share: the geometry options, the planner choice, reading inputs
+//! through the process's World, rendering findings, writing outputs atomically, and the
+//! spec -> graph step that `solve`, `experiment`, `assign` and the benches all start with.
+
+use clap::ValueEnum;
+use dsm_builder::build::GraphOptions;
+use dsm_frontend::diagnostic::{self, Diagnostic};
+use dsm_frontend::error::CheckError;
+use dsm_frontend::source::{Provider, SourceDb};
+use dsm_runtime::model::graph::Graph;
+use dsm_runtime::planner::{self, Planner};
+use dsm_runtime::policy::PolicyFile;
+use dsm_runtime::solve::qlearning;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Options of every command that computes psi.
+#[derive(clap::Args, Clone, Copy)]
+pub struct GeometryArgs {
+    /// Directions sampled on the sphere, on top of the axes and geometry-derived ones.
+    #[arg(long, default_value_t = 2048, value_parser = clap::value_parser!(u32).range(0..=1_000_000))]
+    pub directions: u32,
+    /// Contact tolerance in mm: gaps and interferences below it count as touching.
+    #[arg(long, default_value_t = 0.1, value_parser = positive_mm)]
+    pub tolerance: f64,
+}
+
+impl GeometryArgs {
+    pub fn options(&self) -> dsm_geometry::psi::Options {
+        dsm_geometry::psi::Options {
+            sampled: self.directions as usize,
+            tolerance_mm: self.tolerance,
+        }
+    }
+}
+
+/// A tolerance must be a positive, finite length in mm.
+fn positive_mm(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive length in mm (e.g. 0.1)")),
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug, ValueEnum)]
+pub enum PlannerKind {
+    /// The paper's baseline: plan on the nominal model, replan on contradictions.
+    Deterministic,
+    /// Optimal over the belief space, for deterministic outcomes and observations.
+    Exact,
+    /// The paper's method: tabular Q-learning on the expectation-MDP.
+    Qlearning,
+    /// Point-based value iteration on the flat POMDP, with lower and upper bounds.
+    Pbvi,
+}
+
+impl PlannerKind {
+    /// The one place a command-line planner becomes a runtime planner: `q` configures
+    /// Q-learning, `gamma` is PBVI's discount on a product's flat model.
+    pub fn planner(self, q: qlearning::Config, gamma: f64) -> Box<dyn Planner> {
+        match self {
+            PlannerKind::Deterministic => Box::new(planner::Deterministic),
+            PlannerKind::Exact => Box::new(planner::Exact),
+            PlannerKind::Qlearning => Box::new(planner::QLearning(q)),
+            PlannerKind::Pbvi => Box::new(planner::Pbvi {
+                gamma,
+                config: Default::default(),
+            }),
+        }
+    }
+}
+
+/// Prints diagnostics on stderr, in colour on a terminal.
+pub fn render(diags: &[Diagnostic], db: &SourceDb) {
+    eprint!(
+        "{}",
+        diagnostic::render(diags, db, std::io::stderr().is_terminal())
+    );
+}
+
+/// Prints a compiled spec's warnings in the order the pipeline gives them: the check's,
+/// then the later stages' (geometry, graph), as `dsmc compile` has always printed them.
+pub fn render_warnings(compiled: &dsm_pipeline::Compiled) {
+    let diags: Vec<Diagnostic> = compiled
+        .warnings
+        .iter()
+        .map(CheckError::diagnostic)
+        .collect();
+    render(&diags, &compiled.db);
+}
+
+/// Prints why a spec did not compile, in the pipeline's order: the check's findings in
+/// source order, then the later stages' (no such system, a graph too large).
+pub fn render_failure(failed: &dsm_pipeline::Failed) {
+    let diags: Vec<Diagnostic> = failed.errors.iter().map(CheckError::diagnostic).collect();
+    render(&diags, &failed.db);
+}
+
+/// Says `error: MESSAGE` and gives exit code 1 (a failure, not a usage error).
+pub fn fail(message: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {message}");
+    ExitCode::from(1)
+}
+
+/// Says `error: MESSAGE` and gives exit code 2 (the command line asked for the impossible).
+pub fn usage(message: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {message}");
+    ExitCode::from(2)
+}
+
+/// Prints a JSON document on stdout, pretty.
+pub fn print_json(doc: &serde_json::Value) {
+    println!("{}", serde_json::to_string_pretty(doc).unwrap_or_default());
+}
+
+/// An input file's text, through the World (buffers, caching, the size limit).
+pub fn read(path: &Path) -> Result<String, String> {
+    crate::world()
+        .read(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))
+}
+
+/// Writes through a temporary file in the same folder and renames it over the target, so
+/// an interrupted write never leaves a half-written file.
+pub fn write_atomic(path: &Path, contents: &str) -> std::io::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.dsmc-tmp"));
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(contents.as_bytes())?;
+    f.sync_all()?;
+    std::fs::rename(&tmp, path)
+}
+
+/// [`write_atomic`], saying `error: cannot write PATH: ...` (exit 1) when it fails.
+pub fn write_output(path: &Path, contents: &str) -> Result<(), ExitCode> {
+    write_atomic(path, contents)
+        .map_err(|e| fail(format_args!("cannot write {}: {e}", path.display())))
+}
+
+/// A JSON document written atomically, pretty and newline-terminated.
+pub fn write_json(path: &Path, doc: &serde_json::Value) -> Result<(), ExitCode> {
+    write_output(
+        path,
+        &(serde_json::to_string_pretty(doc).unwrap_or_default() + "\n"),
+    )
+}
+
+/// psi's cache beside a spec (`.dsm-cache`), unless the user asked for a fresh analysis.
+pub fn cache_dir(spec: &Path, use_cache: bool) -> Option<PathBuf> {
+    spec.parent()
+        .map(|d| d.join(".dsm-cache"))
+        .filter(|_| use_cache)
+}
+
+/// `a, b,,c` -> `[a, b, c]`; `all` stands for "no restriction" and is dropped.
+pub fn list(s: Option<&str>) -> Vec<String> {
+    s.map(|s| {
+        s.split(',')
+            .map(str::trim)
+            .filter(|x| !x.is_empty() && *x != "all")
+            .map(String::from)
+            .collect()
+    })
+    .unwrap_or_default()
+}
+
+/// A compiled graph file.
+pub fn load_graph(path: &Path) -> Result<Graph, String> {
+    let text = read(path)?;
+    Graph::from_json(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// A policy file and its text (the journal fingerprints the text).
+pub fn load_policy(path: &Path) -> Result<(PolicyFile, String), ExitCode> {
+    let text = read(path).map_err(fail)?;
+    let file =
+        PolicyFile::from_json(&text).map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    Ok((file, text))
+}
+
+/// A graph from a compiled file (`.json`), or compiled now from a `.dsm` spec with psi
+/// cached beside it. Findings are shown only when compilation fails: commands that solve
+/// on the fly report the solve, and `dsmc compile` is where warnings are read.
+pub fn graph_of(
+    input: &Path,
+    system: Option<&str>,
+    geometry: dsm_geometry::psi::Options,
+    graph: GraphOptions,
+) -> Result<Graph, ExitCode> {
+    if input.extension().is_some_and(|e| e == "json") {
+        return load_graph(input).map_err(fail);
+    }
+    let options = dsm_pipeline::CompileOptions {
+        geometry,
+        graph,
+        cache_dir: cache_dir(input, true),
+    };
+    match dsm_pipeline::compile_spec(crate::world(), input, system, &options) {
+        Ok(c) => Ok(c.graph),
+        Err(f) => {
+            render_failure(&f);
+            Err(ExitCode::from(1))
+        }
+    }
+}
+
+/// A progress bar on stderr for psi's pairs, hidden when stderr is not a terminal.
+pub fn pairs_progress(pairs: usize) -> indicatif::ProgressBar {
+    use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+    let target = if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(pairs as u64), target);
+    if let Ok(style) = ProgressStyle::with_template("psi {bar:40} {pos}/{len} pairs ({eta})") {
+        bar.set_style(style);
+    }
+    bar
+}

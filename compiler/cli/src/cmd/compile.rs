@@ -1,0 +1,112 @@
+//! `dsmc compile`: a spec's POMDP graph on one robot system, written as JSON, summarised.
+
+use super::common::{
+    GeometryArgs, cache_dir, print_json, render_failure, render_warnings, write_output,
+};
+use dsm_builder::build::GraphOptions;
+use dsm_pipeline::{CompileOptions, Compiled};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(clap::Args)]
+pub struct Args {
+    file: PathBuf,
+    /// The robot cell; default: the product's `system`.
+    #[arg(long)]
+    system: Option<String>,
+    /// Where to write the graph; default: FILE.SYSTEM.graph.json beside the spec.
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// States beyond this are an error, not an out-of-memory.
+    #[arg(long, default_value_t = 200_000)]
+    max_states: usize,
+    /// The reward of giving up; default: minus the targets' total value.
+    #[arg(long)]
+    failure_penalty: Option<f64>,
+    /// One state for every order of interchangeable parts (only the exact planner and
+    /// the runtime follow such graphs).
+    #[arg(long)]
+    symmetry: bool,
+    #[command(flatten)]
+    geometry: GeometryArgs,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Recompute psi even when the cache holds it.
+    #[arg(long)]
+    no_cache: bool,
+}
+
+impl Args {
+    pub fn run(self) -> ExitCode {
+        let options = CompileOptions {
+            geometry: self.geometry.options(),
+            graph: GraphOptions {
+                max_states: self.max_states,
+                // A penalty is a cost whichever sign the user wrote it with.
+                failure_penalty: self.failure_penalty.map(f64::abs),
+                symmetry: self.symmetry,
+            },
+            cache_dir: cache_dir(&self.file, !self.no_cache),
+        };
+        let compiled = dsm_pipeline::compile_spec(
+            crate::world(),
+            &self.file,
+            self.system.as_deref(),
+            &options,
+        );
+        let compiled = match compiled {
+            Ok(c) => c,
+            Err(f) => {
+                render_failure(&f);
+                return ExitCode::from(1);
+            }
+        };
+        render_warnings(&compiled);
+        let Compiled { graph, timings, .. } = compiled;
+        let out = self.output.unwrap_or_else(|| {
+            self.file
+                .with_extension(format!("{}.graph.json", graph.system))
+        });
+        if let Err(code) = write_output(&out, &graph.to_json()) {
+            return code;
+        }
+        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        if self.json {
+            print_json(&serde_json::json!({
+                "product": graph.product,
+                "system": graph.system,
+                "output": out.to_string_lossy(),
+                "parts": graph.parts.len(),
+                "hidden_variables": graph.hidden.len(),
+                "actions": graph.actions.len(),
+                "states": graph.states.len(),
+                "edges": graph.edges(),
+                "time_ms": {
+                    "check": ms(timings.check),
+                    "geometry": ms(timings.geometry),
+                    "graph": ms(timings.graph),
+                },
+            }));
+        } else {
+            println!(
+                "{} on system {}: {} parts, {} hidden variables, {} states, {} actions, {} edges -> {}",
+                graph.product,
+                graph.system,
+                graph.parts.len(),
+                graph.hidden.len(),
+                graph.states.len(),
+                graph.actions.len(),
+                graph.edges(),
+                out.display()
+            );
+            println!(
+                "time: check {:.0} ms, geometry {:.0} ms, graph {:.0} ms",
+                ms(timings.check),
+                ms(timings.geometry),
+                ms(timings.graph)
+            );
+        }
+        ExitCode::SUCCESS
+    }
+}

@@ -1,0 +1,136 @@
+//! `dsmc run`: a solved policy executed step by step with exact belief updates, with a
+//! person at the terminal or a robot cell speaking the protocol (docs/protocol.md); a
+//! journal records every step so that a session can be resumed.
+
+use super::common::{fail, load_policy, usage, write_output};
+use dsm_runtime::session::Session;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The policy file; with --resume, default: the one the journal names.
+    policy: Option<PathBuf>,
+    /// Ask a person at this terminal for every observation.
+    #[arg(long, conflicts_with_all = ["stdio", "listen"])]
+    interactive: bool,
+    /// Speak the protocol on standard input and output.
+    #[arg(long, conflicts_with = "listen")]
+    stdio: bool,
+    /// Speak the protocol to one controller at a time on this TCP address.
+    #[arg(long, value_name = "ADDR")]
+    listen: Option<String>,
+    /// Allow --listen on an address other than loopback.
+    #[arg(long)]
+    allow_remote: bool,
+    /// Append every step to this journal (created; must not exist).
+    #[arg(long, conflicts_with = "resume")]
+    journal: Option<PathBuf>,
+    /// Continue the session a journal recorded, appending to it.
+    #[arg(long, value_name = "JOURNAL")]
+    resume: Option<PathBuf>,
+    /// At the end, draw the run as an SVG timeline (actions and observations).
+    #[arg(long, value_name = "SVG")]
+    timeline: Option<PathBuf>,
+}
+
+/// Who answers the observations; a person at the terminal unless told otherwise.
+enum Mode<'a> {
+    Interactive,
+    Stdio,
+    Listen { addr: &'a str, allow_remote: bool },
+}
+
+impl Args {
+    fn mode(&self) -> Mode<'_> {
+        match (self.stdio, self.listen.as_deref()) {
+            (true, _) => Mode::Stdio,
+            (_, Some(addr)) => Mode::Listen {
+                addr,
+                allow_remote: self.allow_remote,
+            },
+            _ => Mode::Interactive,
+        }
+    }
+
+    pub fn run(self) -> ExitCode {
+        let policy_path = match (&self.policy, &self.resume) {
+            (Some(p), _) => p.clone(),
+            (None, Some(j)) => match Session::journal_policy(j) {
+                Ok(p) => p,
+                Err(e) => return fail(e),
+            },
+            (None, None) => return usage("name a policy file (or --resume JOURNAL)"),
+        };
+        let (file, text) = match load_policy(&policy_path) {
+            Ok(x) => x,
+            Err(code) => return code,
+        };
+        let session = match &self.resume {
+            Some(j) => Session::resume(&file, &text, j),
+            None => Session::new(&file, &policy_path, &text, self.journal.as_deref()),
+        };
+        let mut session = match session {
+            Ok(s) => s,
+            Err(e) => return fail(e),
+        };
+        let mode = self.mode();
+        let result = match mode {
+            Mode::Interactive => {
+                let stdin = std::io::stdin();
+                dsm_runtime::interactive::run(
+                    &mut session,
+                    &mut stdin.lock(),
+                    &mut std::io::stdout(),
+                )
+            }
+            Mode::Stdio => {
+                let stdin = std::io::stdin();
+                dsm_runtime::protocol::serve(
+                    &mut session,
+                    &mut stdin.lock(),
+                    &mut std::io::stdout(),
+                )
+                .map(|_| ())
+            }
+            Mode::Listen { addr, allow_remote } => {
+                let listener = match std::net::TcpListener::bind(addr) {
+                    Ok(l) => l,
+                    Err(e) => return fail(format_args!("cannot listen on {addr}: {e}")),
+                };
+                let local = listener.local_addr().ok();
+                // A robot cell obeys whoever connects: the network needs the user's consent.
+                if local.is_some_and(|a| !a.ip().is_loopback()) && !allow_remote {
+                    return fail(format_args!(
+                        "{addr} is not a loopback address; a robot cell on the network needs --allow-remote"
+                    ));
+                }
+                if let Some(a) = local {
+                    eprintln!("listening on {a}");
+                }
+                dsm_runtime::protocol::listen(&mut session, &listener)
+            }
+        };
+        if let Err(e) = result {
+            return fail(e);
+        }
+        let report = session.report();
+        if let Some(svg) = &self.timeline {
+            let title = format!("{} on {}", file.graph.product, file.graph.system);
+            let text = dsm_runtime::timeline::svg(&title, &report);
+            if let Err(code) = write_output(svg, &text) {
+                return code;
+            }
+        }
+        let line = serde_json::to_string(&report).unwrap_or_default();
+        // On stdio, stdout is the protocol's; the report goes to stderr.
+        if matches!(mode, Mode::Stdio) {
+            eprintln!("{line}");
+        }
+        if report.finished {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(3)
+        }
+    }
+}

@@ -1,0 +1,220 @@
+//! `dsmc solve`: a product (compiled on the fly), a compiled graph, or a Cassandra `.pomdp`
+//! file solved under a scenario's priors; the policy summarised, optionally written.
+
+use super::common::{
+    GeometryArgs, PlannerKind, fail, graph_of, print_json, read, usage, write_json, write_output,
+};
+use dsm_builder::build::GraphOptions;
+use dsm_runtime::planner;
+use dsm_runtime::policy::{PolicyFile, Progress, Rule};
+use dsm_runtime::solve::qlearning;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A `.dsm` spec (compiled on the fly, psi cached) or a `.graph.json`.
+    input: PathBuf,
+    #[arg(long)]
+    system: Option<String>,
+    /// Whose priors; default: the conditions' declared priors.
+    #[arg(long)]
+    scenario: Option<String>,
+    #[arg(long, value_enum, default_value_t = PlannerKind::Exact)]
+    planner: PlannerKind,
+    /// Q-learning: training episodes.
+    #[arg(long, default_value_t = 5000)]
+    episodes: usize,
+    /// Q-learning: the random seed (same seed, same policy).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// pbvi on a product: the discount of the flat model (a .pomdp file brings its own).
+    #[arg(long, default_value_t = 0.99)]
+    gamma: f64,
+    /// Write the policy (with its evaluation) as JSON.
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+    /// Compiling a .dsm: one state for every order of interchangeable parts (exact planner).
+    #[arg(long)]
+    symmetry: bool,
+    #[command(flatten)]
+    geometry: GeometryArgs,
+}
+
+impl Args {
+    pub fn run(self) -> ExitCode {
+        if self
+            .input
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("pomdp"))
+        {
+            return self.solve_pomdp_file();
+        }
+        let opts = GraphOptions {
+            symmetry: self.symmetry,
+            ..GraphOptions::default()
+        };
+        let g = match graph_of(
+            &self.input,
+            self.system.as_deref(),
+            self.geometry.options(),
+            opts,
+        ) {
+            Ok(g) => g,
+            Err(code) => return code,
+        };
+        let scenario = self.scenario.as_deref();
+        if g.priors(scenario).is_none() {
+            let names: Vec<&str> = g.scenarios.iter().map(|s| s.name.as_str()).collect();
+            return usage(format_args!(
+                "no scenario `{}` (scenarios: {})",
+                scenario.unwrap_or(""),
+                names.join(", ")
+            ));
+        }
+        let q = qlearning::Config {
+            episodes: self.episodes,
+            seed: self.seed,
+            ..Default::default()
+        };
+        let planner = self.planner.planner(q, self.gamma);
+        let file = match planner::solve(planner.as_ref(), &g, scenario) {
+            Ok(f) => f,
+            Err(e) => return fail(e),
+        };
+        if let Some(out) = &self.output {
+            if let Err(code) = write_output(out, &file.to_json()) {
+                return code;
+            }
+        }
+        if self.json {
+            print_json(&policy_summary(&file));
+        } else {
+            let e = file.evaluation;
+            let bounds = match (file.lower, file.upper) {
+                (Some(l), Some(u)) => format!(", discounted value in [{l:.1}, {u:.1}]"),
+                _ => String::new(),
+            };
+            println!(
+                "{} on {} / {}, scenario {}: expected time {:.1} s (std {:.1} s), success {:.1} %, value {:.1}{bounds} ({})",
+                file.planner,
+                g.product,
+                g.system,
+                scenario.unwrap_or("(declared priors)"),
+                e.expected_time,
+                e.std_time,
+                100.0 * e.success_probability,
+                e.value,
+                file.evaluation_method,
+            );
+        }
+        ExitCode::SUCCESS
+    }
+
+    /// `dsmc solve MODEL.pomdp --planner pbvi`: a Cassandra file solved at its start belief.
+    fn solve_pomdp_file(&self) -> ExitCode {
+        let text = match read(&self.input) {
+            Ok(t) => t,
+            Err(e) => return fail(e),
+        };
+        let model = match dsm_runtime::pomdp::parse(&text) {
+            Ok(m) => m,
+            Err(e) => return fail(format_args!("{}: {e}", self.input.display())),
+        };
+        if self.planner != PlannerKind::Pbvi {
+            return usage("a .pomdp file is solved with `--planner pbvi`");
+        }
+        self.pbvi_report(&model)
+    }
+
+    /// PBVI's bounds at the file's start belief; a flat file names no product.
+    fn pbvi_report(&self, model: &dsm_runtime::pomdp::Pomdp) -> ExitCode {
+        let t = Instant::now();
+        let p = match dsm_runtime::solve::pbvi::solve(model, Default::default()) {
+            Ok(p) => p,
+            Err(e) => return fail(e),
+        };
+        let summary = serde_json::json!({
+            "planner": "pbvi",
+            "product": serde_json::Value::Null,
+            "scenario": self.scenario,
+            "discount": model.discount,
+            "value": p.lower,
+            "lower": p.lower,
+            "upper": p.upper,
+            "beliefs": p.beliefs,
+            "alpha_vectors": p.alphas.len(),
+            "first_action": p.action(&model.start).map(|a| model.actions[a].clone()),
+            "solve_ms": t.elapsed().as_secs_f64() * 1e3,
+        });
+        if let Some(out) = &self.output {
+            let mut doc = summary.clone();
+            doc["alphas"] = serde_json::json!(
+                p.alphas
+                    .iter()
+                    .map(|(a, v)| serde_json::json!({"action": model.actions[*a], "vector": v}))
+                    .collect::<Vec<_>>()
+            );
+            if let Err(code) = write_json(out, &doc) {
+                return code;
+            }
+        }
+        if self.json {
+            print_json(&summary);
+        } else {
+            println!(
+                "pbvi: value at the start belief in [{:.4}, {:.4}] (discount {}), {} beliefs",
+                p.lower, p.upper, model.discount, p.beliefs
+            );
+        }
+        ExitCode::SUCCESS
+    }
+}
+
+/// The documented summary of a policy (docs/planners.md): what `solve --json` prints.
+pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
+    let g = &file.graph;
+    let exec = file.executor();
+    let first = exec.act(&Progress::new(file)).map(|k| k.label(g));
+    let mut v = serde_json::json!({
+        "planner": file.planner,
+        "product": g.product,
+        "system": g.system,
+        "scenario": file.scenario,
+        "value": file.evaluation.value,
+        "total_reward": file.evaluation.total_reward,
+        "expected_time": file.evaluation.expected_time,
+        "std_time": file.evaluation.std_time,
+        "success_probability": file.evaluation.success_probability,
+        "lower": file.lower,
+        "upper": file.upper,
+        "evaluation_method": file.evaluation_method,
+        "first_action": first,
+        "solve_ms": file.solve_ms,
+    });
+    if let Rule::Exact {
+        branches,
+        decisions,
+    } = &file.rule
+    {
+        v["first_actions"] = serde_json::json!(
+            branches
+                .iter()
+                .enumerate()
+                .map(|(b, br)| {
+                    let a = decisions
+                        .iter()
+                        .find(|d| d.branch == b && d.state == g.start && d.known_vars.is_empty())
+                        .and_then(|d| d.action)
+                        .map(|a| g.action_label(&g.actions[a]));
+                    serde_json::json!({"readings": br.readings, "probability": br.probability, "action": a})
+                })
+                .collect::<Vec<_>>()
+        );
+        v["decisions"] = serde_json::json!(decisions.len());
+    }
+    v
+}
