@@ -475,7 +475,14 @@ impl Builder<'_> {
         let present: Vec<bool> = key.removed.iter().map(|r| !r).collect();
         let n = present.len();
         let mut out = vec![];
-        for i in (0..n).filter(|&i| present[i]) {
+        let fixed = |i: usize| {
+            self.model
+                .product
+                .as_ref()
+                .is_some_and(|p| p.fixed.iter().any(|r| r.index == i))
+        };
+        // Clamped parts are never acted on: they stay as obstacles.
+        for i in (0..n).filter(|&i| present[i] && !fixed(i)) {
             for t in self.system.tools.clone() {
                 let tool = &self.model.tools[t.index];
                 if !tool.separates_part(i, &self.model.parts[i]) {
@@ -781,7 +788,18 @@ impl Builder<'_> {
             ActionTime::FromToolpath { feed_mm_s }
             | ActionTime::FromSpeed {
                 speed_mm_s: feed_mm_s,
-            } => toolpath_mm(self.solids, &freed, &d) / feed_mm_s,
+            } => {
+                // The paper (Sec. VII, after Hansjosten et al.): the part to recover is
+                // projected onto the obstructing geometry. A cut that frees a target
+                // follows the targets; otherwise the parts it frees.
+                let targets: Vec<usize> = freed
+                    .iter()
+                    .copied()
+                    .filter(|j| self.targets.contains(j))
+                    .collect();
+                let cut = if targets.is_empty() { &freed } else { &targets };
+                toolpath_mm(self.solids, cut, &d) / feed_mm_s
+            }
         };
         let mut removed = key.removed.clone();
         removed[i] = true;
@@ -827,16 +845,16 @@ fn round3(v: V3) -> [f64; 3] {
     })
 }
 
-/// The milling toolpath: the outline of what the cut must free (the parts that cannot leave
-/// now but can once `i` is gone), projected along the approach `d` onto the milled part:
-/// the perimeter of the projection's convex hull.
-fn toolpath_mm(solids: &[Solid], freed: &[usize], d: &V3) -> f64 {
-    let parts = freed;
+/// The milling toolpath: the outline of what the cut must free (`cut`), projected along the
+/// approach `d`: the perimeter of the projection's convex hull. (Not yet clipped to the
+/// milled part, nor multiplied by depth passes: a screw milled to free a lid costs the
+/// lid's outline - a known deviation from the paper, see docs/model.md.)
+fn toolpath_mm(solids: &[Solid], cut: &[usize], d: &V3) -> f64 {
     let u = d
         .cross(&if d.x.abs() < 0.9 { V3::x() } else { V3::y() })
         .normalize();
     let w = d.cross(&u);
-    let points: Vec<(f64, f64)> = parts
+    let points: Vec<(f64, f64)> = cut
         .iter()
         .flat_map(|&j| {
             solids[j]
@@ -846,15 +864,27 @@ fn toolpath_mm(solids: &[Solid], freed: &[usize], d: &V3) -> f64 {
                 .map(|p| (p.dot(&u), p.dot(&w)))
         })
         .collect();
-    hull_perimeter(points)
+    perimeter(&hull(points))
 }
 
-/// Perimeter of the convex hull of 2-D points (Andrew's monotone chain).
-fn hull_perimeter(mut p: Vec<(f64, f64)>) -> f64 {
+fn perimeter(poly: &[(f64, f64)]) -> f64 {
+    if poly.len() < 2 {
+        return 0.0;
+    }
+    (0..poly.len())
+        .map(|k| {
+            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+            ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
+        })
+        .sum()
+}
+
+/// The convex hull of 2-D points, counter-clockwise (Andrew's monotone chain).
+fn hull(mut p: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
     p.dedup();
-    if p.len() < 2 {
-        return 0.0;
+    if p.len() < 3 {
+        return p;
     }
     let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
         (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
@@ -877,17 +907,16 @@ fn hull_perimeter(mut p: Vec<(f64, f64)>) -> f64 {
         }
         hull.pop();
     }
-    (0..hull.len())
-        .map(|k| {
-            let (a, b) = (hull[k], hull[(k + 1) % hull.len()]);
-            ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
-        })
-        .sum()
+    hull
 }
 
 #[cfg(test)]
 mod tests {
-    use super::hull_perimeter;
+    use super::{hull, perimeter};
+
+    fn hull_perimeter(p: Vec<(f64, f64)>) -> f64 {
+        perimeter(&hull(p))
+    }
 
     #[test]
     fn hull_perimeter_of_a_square_with_inner_points() {

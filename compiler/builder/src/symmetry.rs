@@ -23,7 +23,13 @@ pub struct Symmetry {
 fn signature(model: &Model, system: &System, solids: &[Solid], i: usize) -> Option<String> {
     let part = &model.parts[i];
     let product = model.product.as_ref();
-    if product.is_some_and(|p| p.targets.iter().chain(&p.keep).any(|r| r.index == i)) {
+    if product.is_some_and(|p| {
+        p.targets
+            .iter()
+            .chain(&p.keep)
+            .chain(&p.fixed)
+            .any(|r| r.index == i)
+    }) {
         return None;
     }
     let mut conditions = vec![];

@@ -141,6 +141,16 @@ pub enum CheckError {
         at: Loc,
         key: String,
     },
+    /// A part is both clamped in the cell and to be recovered.
+    FixedTarget {
+        at: Loc,
+        part: String,
+    },
+    /// Warning: the product declares no fixed part, so the plan may take the base away.
+    NoFixedPart {
+        at: Option<Loc>,
+        likely: Option<String>,
+    },
     /// Warning: in this product, a tool's tool matrix matches no part.
     ToolSeparatesNothing {
         at: Loc,
@@ -221,6 +231,7 @@ impl CheckError {
         !matches!(
             self,
             CheckError::ToolSeparatesNothing { .. }
+                | CheckError::NoFixedPart { .. }
                 | CheckError::MeshNotClosed { .. }
                 | CheckError::ThinPart { .. }
                 | CheckError::Interpenetration { .. }
@@ -443,6 +454,26 @@ impl CheckError {
                 Diagnostic::error("empty-selection", format!("`{key}` selects nothing"))
                     .at(*at, "empty list")
                     .hint("name parts, `kind(NAME)`, `tag(NAME)` or `any`")
+            }
+            FixedTarget { at, part } => Diagnostic::error(
+                "fixed-target",
+                format!("part `{part}` is both fixed in the cell and a target"),
+            )
+            .at(*at, "fixed here")
+            .hint("a clamped part is never removed; drop it from `fixed` or from `targets`"),
+            NoFixedPart { at, likely } => {
+                let d = Diagnostic::warning(
+                    "no-fixed-part",
+                    "the product declares no fixed part: the plan may pull the base away from under the others",
+                )
+                .hint(match likely {
+                    Some(p) => format!("declare the part the cell clamps, e.g. `fixed: [{p}]` (the part with the most contacts)"),
+                    None => "declare the part the cell clamps with `fixed: [...]` in the product".into(),
+                });
+                match at {
+                    Some(at) => d.at(*at, "in this product"),
+                    None => d,
+                }
             }
             ToolSeparatesNothing { at, tool } => Diagnostic::warning(
                 "tool-separates-nothing",

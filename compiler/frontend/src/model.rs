@@ -95,6 +95,11 @@ pub struct Product {
     pub targets: Vec<PartRef>,
     /// Parts that must not be destroyed.
     pub keep: Vec<PartRef>,
+    /// Parts the cell clamps: never removed, destroyed or acted on; they stay as obstacles.
+    pub fixed: Vec<PartRef>,
+    /// Where the product is declared (its name), for product-level findings.
+    #[serde(skip)]
+    pub at: Loc,
     /// The robot cell commands use when none is named.
     pub system: Option<SystemRef>,
 }

@@ -979,7 +979,12 @@ fn scenario(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Scenario> {
 }
 
 fn product(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Product> {
-    let p = Props::new(cx, file, d, &["title", "targets", "keep", "system"]);
+    let p = Props::new(
+        cx,
+        file,
+        d,
+        &["title", "targets", "keep", "fixed", "system"],
+    );
     let title = match p.get("title") {
         Some(t) => Some(At::of(&p, t).string(cx).map(str::to_string)),
         None => Some(None),
@@ -998,6 +1003,29 @@ fn product(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Product> {
         .get("keep")
         .map(|k| At::of(&p, k).references(cx, DeclKind::Part))
         .unwrap_or_default();
+    let fixed: Vec<(usize, String, Loc)> = p
+        .get("fixed")
+        .map(|k| {
+            At::of(&p, k)
+                .elements()
+                .into_iter()
+                .filter_map(|e| {
+                    e.reference(cx, DeclKind::Part)
+                        .map(|(i, n)| (i, n, e.loc()))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    if let Some(targets) = &targets {
+        for (i, name, at) in &fixed {
+            if targets.iter().any(|(t, _)| t == i) {
+                cx.err(CheckError::FixedTarget {
+                    at: *at,
+                    part: name.clone(),
+                });
+            }
+        }
+    }
     let system = match p.get("system") {
         Some(s) => Some(
             At::of(&p, s)
@@ -1012,6 +1040,8 @@ fn product(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Product> {
         title: title?,
         targets: refs(targets?),
         keep: refs(keep),
+        fixed: fixed.into_iter().map(|(i, n, _)| Ref::new(i, n)).collect(),
+        at: p.name_loc(),
         system: system?,
     })
 }
