@@ -416,8 +416,10 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
 /// Whether the moving shape, translated by `t` along `vel`, overlaps the other one.
 fn overlaps_after(a: &Prepared, b: &Prepared, vel: &Vector<f32>, t: f32) -> bool {
     let moved = Isometry::translation(vel.x * t, vel.y * t, vel.z * t);
+    let offset = V3::new(vel.x as f64, vel.y as f64, vel.z as f64) * t as f64;
     parry3d::query::intersection_test(&moved, &a.moving, &Isometry::identity(), &b.moving)
         .unwrap_or(false)
+        && sweep::surfaces_cross(&a.eroded, &offset, &b.eroded, EXACT_EPS_MM)
 }
 
 fn cast_options(reach: f64) -> ShapeCastOptions {
@@ -468,7 +470,9 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     // Into a contact after a short step: a static overlap test is far cheaper than a cast.
     let step = (3.0 * tol) as f32;
     let moved = Isometry::translation(vel.x * step, vel.y * step, vel.z * step);
-    if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.moving).unwrap_or(true) {
+    if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.moving).unwrap_or(true)
+        && sweep::surfaces_cross(&a.eroded, &(d * 3.0 * tol), &b.eroded, EXACT_EPS_MM)
+    {
         return Some(false);
     }
     None
@@ -552,9 +556,11 @@ struct Sample {
 /// Contact, interpenetration and contact normals of a nearby pair.
 fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -> Touch {
     let id = Isometry::identity();
+    // parry's f32 overlap report is confirmed in f64 on the eroded surfaces.
     let overlaps = |a: usize, b: usize| {
         parry3d::query::intersection_test(&id, &prep[a].moving, &id, &prep[b].moving)
             .unwrap_or(true)
+            && sweep::surfaces_cross(&prep[a].eroded, &V3::zeros(), &prep[b].eroded, EXACT_EPS_MM)
     };
     let depth = |a: usize, b: usize| -> f64 {
         if !prep[b].closed {
@@ -582,7 +588,7 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
     for (side, (a, b)) in [(i, j), (j, i)].into_iter().enumerate() {
         let m = &prep[a].mesh;
         // Contact faces grouped by normal, with their area.
-        let mut groups: Vec<(V3, f64)> = vec![];
+        let mut groups: Vec<(V3, V3, f64)> = vec![];
         for t in &m.triangles {
             let [x, y, z] = t.map(|k| m.vertices[k as usize]);
             let near = [x, y, z, (x + y + z) / 3.0].iter().any(|q| {
@@ -605,17 +611,27 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
             {
                 add_sample(&mut samples[side], s);
             }
-            match groups.iter_mut().find(|(g, _)| g.dot(&n) > GROUP_COS) {
-                Some((_, total)) => *total += area,
-                None => groups.push((n, area)),
+            // Grouped by the first face's normal; the group's direction is the area-weighted
+            // mean, which does not depend on which face came first (nor on mesh noise).
+            match groups.iter_mut().find(|(g, _, _)| g.dot(&n) > GROUP_COS) {
+                Some((_, sum, total)) => {
+                    *sum += n * area;
+                    *total += area;
+                }
+                None => groups.push((n, n * area, area)),
             }
         }
         // Planar contacts matter; the many small facets of a tessellated cylinder do not
         // (its axis comes from the feature detection instead).
-        let total: f64 = groups.iter().map(|g| g.1).sum();
-        groups.retain(|g| g.1 >= MIN_CONTACT_SHARE * total);
-        groups.sort_by(|x, y| y.1.total_cmp(&x.1));
-        normals.extend(groups.into_iter().take(MAX_CONTACT_NORMALS).map(|g| g.0));
+        let total: f64 = groups.iter().map(|g| g.2).sum();
+        groups.retain(|g| g.2 >= MIN_CONTACT_SHARE * total);
+        groups.sort_by(|x, y| y.2.total_cmp(&x.2));
+        normals.extend(
+            groups
+                .into_iter()
+                .take(MAX_CONTACT_NORMALS)
+                .map(|g| g.1.try_normalize(1e-300).unwrap_or(g.0)),
+        );
     }
     Touch {
         contact,

@@ -28,6 +28,9 @@ struct Flat {
     hi: [f64; 2],
     min_depth: f64,
     max_depth: f64,
+    /// How far round-off can move a depth read off this triangle: depth is extrapolated
+    /// across the projection, which is thin for a triangle nearly parallel to `d`.
+    err: f64,
 }
 
 /// An orthonormal frame (u, v, d).
@@ -38,7 +41,7 @@ fn frame(d: &V3) -> (V3, V3) {
     (u, v)
 }
 
-fn flatten(m: &Mesh, d: &V3, u: &V3, v: &V3, area_eps: f64) -> Vec<Option<Flat>> {
+fn flatten(m: &Mesh, d: &V3, u: &V3, v: &V3, area_eps: f64, scale: f64) -> Vec<Option<Flat>> {
     m.triangles
         .iter()
         .map(|t| {
@@ -55,6 +58,9 @@ fn flatten(m: &Mesh, d: &V3, u: &V3, v: &V3, area_eps: f64) -> Vec<Option<Flat>>
                 w.swap(1, 2);
             }
             let plane = depth_plane(&c, &w)?;
+            let normal = (p[1] - p[0]).cross(&(p[2] - p[0]));
+            let cos = (normal.dot(d) / normal.norm()).abs();
+            let err = 1e-11 * scale / cos.max(1e-300);
             let lo = [
                 c[0][0].min(c[1][0]).min(c[2][0]),
                 c[0][1].min(c[1][1]).min(c[2][1]),
@@ -70,6 +76,7 @@ fn flatten(m: &Mesh, d: &V3, u: &V3, v: &V3, area_eps: f64) -> Vec<Option<Flat>>
                 hi,
                 min_depth: w[0].min(w[1]).min(w[2]),
                 max_depth: w[0].max(w[1]).max(w[2]),
+                err,
             })
         })
         .collect()
@@ -130,7 +137,9 @@ fn polygon_area(p: &[[f64; 2]]) -> f64 {
 }
 
 /// Whether `a`, translated by `t * d` for some `t > 0`, overlaps `b` by more than `eps`
-/// (a length: a lead of B over A, in mm, below which surfaces only touch). `d` is a unit
+/// (a length: a lead of B over A, in mm, below which surfaces only touch) plus the
+/// round-off bound of the two triangles involved (large only for triangles within a hair
+/// of parallel to `d`, whose depth is extrapolated across a sliver). `d` is a unit
 /// vector; `hint`, a point near where parry saw the impact, orders the search so that a
 /// real impact is confirmed after a few triangle pairs.
 ///
@@ -149,8 +158,8 @@ pub fn collides(a: &Mesh, b: &Mesh, d: &V3, eps: f64, hint: Option<V3>) -> bool 
         .max(1.0);
     // Projected areas below this are round-off of triangles parallel to d.
     let area_eps = scale * scale * 1e-13;
-    let fa = flatten(a, d, &u, &v, area_eps);
-    let fb: Vec<Flat> = flatten(b, d, &u, &v, area_eps)
+    let fa = flatten(a, d, &u, &v, area_eps, scale);
+    let fb: Vec<Flat> = flatten(b, d, &u, &v, area_eps, scale)
         .into_iter()
         .flatten()
         .collect();
@@ -189,7 +198,9 @@ pub fn collides(a: &Mesh, b: &Mesh, d: &V3, eps: f64, hint: Option<V3>) -> bool 
             if poly.len() < 3 || polygon_area(&poly) <= min_area {
                 continue;
             }
-            if poly.iter().any(|&p| depth(tb, p) - depth(ta, p) > eps) {
+            // A lead within round-off of either triangle's depth is touching, not overlap.
+            let margin = eps + ta.err + tb.err;
+            if poly.iter().any(|&p| depth(tb, p) - depth(ta, p) > margin) {
                 return true;
             }
         }
@@ -319,5 +330,171 @@ mod tests {
         assert!(collides(&ring, &rod, &(r * V3::x()), 1e-9, None));
         let off = (V3::z() + V3::y() * 0.01).normalize();
         assert!(collides(&ring, &rod, &(r * off), 1e-9, None));
+    }
+}
+
+/// Whether the surfaces of `a` (translated by `offset`) and `b` cross: some pair of
+/// triangles properly intersects, each reaching more than `eps` through the other's plane.
+/// Touching and coplanar faces do not count, so an overlap bounded only by coplanar faces
+/// (a box pushed straight into its neighbour) is not seen: callers use it to confirm
+/// parry's static overlap reports - which in f32 can call eroded parts a tolerance apart
+/// overlapping - and fall back to a sound test when it does not confirm.
+pub fn surfaces_cross(a: &Mesh, offset: &V3, b: &Mesh, eps: f64) -> bool {
+    let tri = |m: &Mesh, t: &[u32; 3], o: &V3| t.map(|k| m.vertices[k as usize] + o);
+    let boxes_b: Vec<(V3, V3)> = b
+        .triangles
+        .iter()
+        .map(|t| bounds(&tri(b, t, &V3::zeros())))
+        .collect();
+    let grid = Grid3::new(&boxes_b);
+    let mut seen = vec![u32::MAX; boxes_b.len()];
+    for (stamp, ta) in a.triangles.iter().enumerate() {
+        let pa = tri(a, ta, offset);
+        let (lo, hi) = bounds(&pa);
+        for &j in grid.candidates(&lo, &hi) {
+            if seen[j] == stamp as u32 {
+                continue;
+            }
+            seen[j] = stamp as u32;
+            let (blo, bhi) = boxes_b[j];
+            if (0..3).any(|k| bhi[k] < lo[k] - eps || blo[k] > hi[k] + eps) {
+                continue;
+            }
+            if triangles_cross(&pa, &tri(b, &b.triangles[j], &V3::zeros()), eps) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+fn bounds(p: &[V3; 3]) -> (V3, V3) {
+    (p[0].inf(&p[1]).inf(&p[2]), p[0].sup(&p[1]).sup(&p[2]))
+}
+
+/// The interval where triangle `p` (signed plane distances `d`) meets the other plane's
+/// line, as positions along `dir`; `None` unless it straddles the plane by more than eps.
+fn straddle(p: &[V3; 3], d: [f64; 3], dir: &V3, eps: f64) -> Option<(f64, f64)> {
+    let (min, max) = (d[0].min(d[1]).min(d[2]), d[0].max(d[1]).max(d[2]));
+    if min > -eps || max < eps {
+        return None;
+    }
+    let mut ts = vec![];
+    for k in 0..3 {
+        let (i, j) = (k, (k + 1) % 3);
+        if (d[i] > 0.0) != (d[j] > 0.0) {
+            let s = d[i] / (d[i] - d[j]);
+            ts.push((p[i] + (p[j] - p[i]) * s).dot(dir));
+        }
+        if d[i] == 0.0 {
+            ts.push(p[i].dot(dir));
+        }
+    }
+    let lo = ts.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = ts.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (lo <= hi).then_some((lo, hi))
+}
+
+/// Möller's test, strict: both triangles pass through the other's plane by more than
+/// `eps`, and their segments on the planes' common line overlap by more than `eps`.
+fn triangles_cross(a: &[V3; 3], b: &[V3; 3], eps: f64) -> bool {
+    let (Some(na), Some(nb)) = (
+        (a[1] - a[0]).cross(&(a[2] - a[0])).try_normalize(1e-300),
+        (b[1] - b[0]).cross(&(b[2] - b[0])).try_normalize(1e-300),
+    ) else {
+        return false;
+    };
+    let db = b.map(|p| (p - a[0]).dot(&na));
+    let da = a.map(|p| (p - b[0]).dot(&nb));
+    let Some(dir) = na.cross(&nb).try_normalize(1e-12) else {
+        return false; // parallel or coplanar: touching at most
+    };
+    let (Some(ia), Some(ib)) = (straddle(a, da, &dir, eps), straddle(b, db, &dir, eps)) else {
+        return false;
+    };
+    ia.0.max(ib.0) + eps < ia.1.min(ib.1)
+}
+
+/// A uniform 3D grid over triangle boxes.
+struct Grid3 {
+    lo: V3,
+    cell: V3,
+    dims: [usize; 3],
+    cells: Vec<Vec<usize>>,
+}
+
+impl Grid3 {
+    fn new(boxes: &[(V3, V3)]) -> Grid3 {
+        let lo = boxes
+            .iter()
+            .fold(V3::repeat(f64::INFINITY), |a, b| a.inf(&b.0));
+        let hi = boxes
+            .iter()
+            .fold(V3::repeat(f64::NEG_INFINITY), |a, b| a.sup(&b.1));
+        let side = (boxes.len() as f64).cbrt().ceil().clamp(1.0, 64.0) as usize;
+        let dims = [side; 3];
+        let cell = if boxes.is_empty() {
+            V3::repeat(1.0)
+        } else {
+            (hi - lo).map(|x| (x / side as f64).max(1e-12))
+        };
+        let mut g = Grid3 {
+            lo: if boxes.is_empty() { V3::zeros() } else { lo },
+            cell,
+            dims,
+            cells: vec![vec![]; side * side * side],
+        };
+        for (i, (a, b)) in boxes.iter().enumerate() {
+            let (r0, r1) = (g.index(a), g.index(b));
+            for x in r0[0]..=r1[0] {
+                for y in r0[1]..=r1[1] {
+                    for z in r0[2]..=r1[2] {
+                        let c = g.flat([x, y, z]);
+                        g.cells[c].push(i);
+                    }
+                }
+            }
+        }
+        g
+    }
+
+    fn index(&self, p: &V3) -> [usize; 3] {
+        [0, 1, 2].map(|k| {
+            (((p[k] - self.lo[k]) / self.cell[k]).floor().max(0.0) as usize).min(self.dims[k] - 1)
+        })
+    }
+
+    fn flat(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    }
+
+    fn candidates<'g>(&'g self, lo: &V3, hi: &V3) -> impl Iterator<Item = &'g usize> + 'g {
+        let (r0, r1) = (self.index(lo), self.index(hi));
+        (r0[2]..=r1[2]).flat_map(move |z| {
+            (r0[1]..=r1[1]).flat_map(move |y| {
+                (r0[0]..=r1[0]).flat_map(move |x| &self.cells[self.flat([x, y, z])])
+            })
+        })
+    }
+}
+
+#[cfg(test)]
+mod cross_tests {
+    use super::*;
+
+    #[test]
+    fn crossing_touching_and_apart() {
+        let a = Mesh::cuboid([0.0; 3], [10.0, 10.0, 10.0]);
+        let b = Mesh::cuboid([5.0, 5.0, 5.0], [15.0, 15.0, 15.0]);
+        assert!(surfaces_cross(&a, &V3::zeros(), &b, 1e-9));
+        // Face to face, and a hair apart: not crossing.
+        let c = Mesh::cuboid([10.0, 0.0, 0.0], [20.0, 10.0, 10.0]);
+        assert!(!surfaces_cross(&a, &V3::zeros(), &c, 1e-9));
+        assert!(!surfaces_cross(&a, &V3::new(-0.1, 0.0, 0.0), &c, 1e-9));
+        // Pushed 0.1 into it, offset sideways so no faces are coplanar: crossing.
+        assert!(surfaces_cross(&a, &V3::new(0.1, 0.3, 0.2), &c, 1e-9));
+        // Pushed straight in, the overlap is bounded by coplanar faces only: the strict
+        // test sees touching (callers fall back to the exact sweep or the depth check).
+        assert!(!surfaces_cross(&a, &V3::new(0.1, 0.0, 0.0), &c, 1e-9));
     }
 }
