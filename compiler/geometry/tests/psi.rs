@@ -465,3 +465,130 @@ fn an_open_inside_out_box_is_oriented_before_erosion() {
     assert!(a.interferences.is_empty(), "{:?}", a.interferences);
     assert!(a.pair(1, 0).get(4), "the top box lifts off");
 }
+
+/// The free directions of `i` against `j` among those of the set within 1e-3 (the set's
+/// merging distance) of the plane normal to `n`: the in-plane directions of a contact face,
+/// or the axes the set kept in their place.
+fn in_plane(a: &Analysis, i: usize, j: usize, n: V3) -> (usize, usize) {
+    let (mut all, mut free) = (0, 0);
+    for k in 0..a.directions.len() {
+        if a.directions.get(k).dot(&n).abs() < 1e-3 {
+            all += 1;
+            free += usize::from(a.pair(i, j).get(k));
+        }
+    }
+    (all, free)
+}
+
+#[test]
+fn boxes_face_to_face_slide_along_the_face_at_any_angle() {
+    // Two 20 x 20 x 60 mm boxes side by side, turned 1 degree about the vertical, and a
+    // seeded general rotation a metre from the origin: every in-plane direction of the set
+    // is free for each against the other, and moving into the face is blocked.
+    for deg in [[0.0, 0.0, 1.0], [31.0, -47.0, 112.0], [0.0, 0.0, 0.01]] {
+        let p = Placement {
+            translation_mm: [870.0, -640.0, 1130.0],
+            rotation_deg: deg,
+        };
+        let r = rotation(&p);
+        let solids = vec![
+            solid("a", Mesh::cuboid([0.0; 3], [20.0, 20.0, 60.0]).placed(&p)),
+            solid(
+                "b",
+                Mesh::cuboid([20.0, 0.0, 0.0], [40.0, 20.0, 60.0]).placed(&p),
+            ),
+        ];
+        let a = run(&solids, OPTS);
+        let n = r * V3::x();
+        let (all, free) = in_plane(&a, 1, 0, n);
+        assert!(
+            all >= 4,
+            "{deg:?}: the face's directions are in the set ({all})"
+        );
+        assert_eq!(free, all, "{deg:?}: b slides along the face");
+        assert_eq!(in_plane(&a, 0, 1, n), (all, all), "{deg:?}: a slides too");
+        // Straight into the face (the set's nearest direction, within its merging distance).
+        let into = (0..a.directions.len())
+            .min_by(|&x, &y| {
+                let d = |k: usize| (a.directions.get(k) + n).norm();
+                d(x).total_cmp(&d(y))
+            })
+            .expect("directions");
+        assert!((a.directions.get(into) + n).norm() < 1e-3);
+        assert!(!a.pair(1, 0).get(into), "{deg:?}: b into a");
+    }
+}
+
+#[test]
+fn a_t_bar_in_a_c_channel_slides_along_the_channel_at_any_angle() {
+    // A C-channel (a base and two lips over a slot) and a T-bar in it with 0.05 mm play
+    // under the tolerance: the only way out is along the channel, whose direction is not
+    // an axis once rotated - it comes from the contact normals' cross products.
+    let channel = Mesh::concat([
+        Mesh::cuboid([0.0, 0.0, 0.0], [30.0, 100.0, 5.0]),
+        Mesh::cuboid([0.0, 0.0, 5.0], [5.0, 100.0, 15.0]),
+        Mesh::cuboid([25.0, 0.0, 5.0], [30.0, 100.0, 15.0]),
+        Mesh::cuboid([0.0, 0.0, 15.0], [10.0, 100.0, 20.0]),
+        Mesh::cuboid([20.0, 0.0, 15.0], [30.0, 100.0, 20.0]),
+    ]);
+    let bar = Mesh::concat([
+        Mesh::cuboid([5.05, 10.0, 5.05], [24.95, 90.0, 14.95]),
+        Mesh::cuboid([10.05, 10.0, 14.95], [19.95, 90.0, 25.0]),
+    ]);
+    for deg in [[0.0; 3], [17.0, 63.0, -140.0]] {
+        let p = Placement {
+            translation_mm: [870.0, -640.0, 1130.0],
+            rotation_deg: deg,
+        };
+        let r = rotation(&p);
+        let solids = vec![
+            solid("channel", channel.clone().placed(&p)),
+            solid("bar", bar.clone().placed(&p)),
+        ];
+        let a = run(&solids, OPTS);
+        let along = r * V3::y();
+        let free: Vec<V3> = a.pair(1, 0).ones().map(|k| a.directions.get(k)).collect();
+        assert!(!free.is_empty(), "{deg:?}: the bar can leave");
+        for d in &free {
+            assert!(
+                d.dot(&along).abs() > 0.999,
+                "{deg:?}: free along {d:?}, off the channel"
+            );
+        }
+        for s in [1.0, -1.0] {
+            assert!(
+                free.iter().any(|d| (d - along * s).norm() < 1e-6),
+                "{deg:?}: free exactly along the channel ({s})"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_round_peg_with_a_tight_fit_leaves_along_its_axis() {
+    // 0.05 mm radial clearance, both tessellated at 0.01 mm chords, at the default 0.1 mm
+    // tolerance: free along the axis (up and, through the hole, down), in no other axis.
+    for (solids, r) in [
+        (peg_in_hole(true, 4.95), nalgebra::Rotation3::identity()),
+        rotate(peg_in_hole(true, 4.95), [23.0, -71.0, 5.0]),
+    ] {
+        let a = run(&solids, OPTS);
+        let axis = r * V3::z();
+        assert!(a.interferences.is_empty(), "{:?}", a.interferences);
+        for s in [1.0, -1.0] {
+            let k = a
+                .directions
+                .vectors
+                .iter()
+                .position(|v| (V3::from(*v) - axis * s).norm() < 1e-6)
+                .expect("the axis is in the set");
+            assert!(a.pair(1, 0).get(k), "the peg leaves along {s} axis");
+        }
+        assert!(
+            a.pair(1, 0)
+                .ones()
+                .all(|k| within(a.directions.get(k), axis, 3.0)
+                    || within(a.directions.get(k), -axis, 3.0))
+        );
+    }
+}
