@@ -273,11 +273,6 @@ impl World {
         self.base.files.get(path).map(String::as_str)
     }
 
-    /// The paths of every buffer held.
-    pub fn buffers(&self) -> impl Iterator<Item = &Path> {
-        self.base.files.keys().map(PathBuf::as_path)
-    }
-
     fn cached_bytes(&self, path: &Path) -> io::Result<Arc<[u8]>> {
         let Some(version) = self.base.version(path) else {
             return self.base.read_bytes(path).map(Arc::from);
@@ -404,4 +399,40 @@ pub fn relative_to(base: &Path, rel: &str) -> PathBuf {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    #[test]
+    fn the_world_derives_once_per_version_of_a_file() {
+        let dir = std::env::temp_dir().join(format!("dsm-world-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("a.step");
+        std::fs::write(&path, "first").expect("write");
+        let world = World::disk();
+        let parses = AtomicUsize::new(0);
+        let parse = |bytes: &[u8]| -> Derived {
+            parses.fetch_add(1, Ordering::SeqCst);
+            Arc::new(bytes.len())
+        };
+        let len = |w: &World| {
+            let d = w.derived(&path, "len", &parse).expect("readable");
+            *d.downcast_ref::<usize>().expect("a length")
+        };
+        assert_eq!((len(&world), len(&world)), (5, 5));
+        assert_eq!(parses.load(Ordering::SeqCst), 1, "unchanged: parsed once");
+        std::fs::write(&path, "second!").expect("write");
+        assert_eq!(len(&world), 7, "a new version is read again");
+        assert_eq!(parses.load(Ordering::SeqCst), 2);
+        // A buffer over the file is a version of its own.
+        let mut world = world;
+        world.set_buffer(path.clone(), "buffer text".into());
+        assert_eq!(world.read(&path).expect("buffer"), "buffer text");
+        world.close_buffer(&path);
+        assert_eq!(world.read(&path).expect("disk"), "second!");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

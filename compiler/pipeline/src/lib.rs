@@ -22,12 +22,6 @@ pub fn disk_world() -> World {
     World::disk().with_assemblies(Box::new(dsm_geometry::step::StepReader))
 }
 
-/// A World over files in memory (tests, editors' scratch buffers), STEP assemblies read by
-/// the geometry stage.
-pub fn memory_world(files: dsm_frontend::source::MemProvider) -> World {
-    World::memory(files).with_assemblies(Box::new(dsm_geometry::step::StepReader))
-}
-
 /// Time spent per stage, for the compile summary.
 #[derive(Debug, Default)]
 pub struct Timings {
