@@ -678,3 +678,45 @@ fn solve_with_symmetry_matches_the_plain_graph() {
     assert_eq!(refused.status.code(), Some(1));
     assert!(text(&refused.stderr).contains("without --symmetry"));
 }
+
+#[test]
+fn a_product_without_a_fixed_part_is_warned_once_with_the_likely_base() {
+    // Three stacked plates: the middle one touches both others, so geometry names it; the
+    // check alone guesses from kinds (the bottom plate is a `housing`).
+    let dir = scratch("no-fixed");
+    let spec = dir.join("stack.dsm");
+    std::fs::write(
+        &spec,
+        "tool gripper {\n  motion: pull\n  separates: any\n  pull_distance: 100 mm\n  speed: 50 mm/s\n}\n\n\
+         system A {\n  tools: [gripper]\n}\n\n\
+         product p {\n  targets: [top]\n  system: A\n}\n\n\
+         part bottom {\n  shape: box(size: [40, 40, 10] mm)\n  kind: housing\n}\n\n\
+         part middle {\n  shape: box(size: [40, 40, 10] mm)\n  at: [0, 0, 10] mm\n}\n\n\
+         part top {\n  shape: box(size: [40, 40, 10] mm)\n  at: [0, 0, 20] mm\n}\n",
+    )
+    .expect("write");
+    let check = dsmc(&["check", "stack.dsm"], &dir);
+    let err = text(&check.stderr);
+    assert_eq!(check.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("[no-fixed-part]")
+            && err.contains("`fixed: [bottom]` (its kind names a base)"),
+        "{err}"
+    );
+    let compile = dsmc(&["compile", "stack.dsm", "-o", "stack.graph.json"], &dir);
+    let err = text(&compile.stderr);
+    assert_eq!(compile.status.code(), Some(0), "{err}");
+    assert_eq!(err.matches("[no-fixed-part]").count(), 1, "{err}");
+    assert!(
+        err.contains("`fixed: [middle]` (the part with the most contacts)"),
+        "{err}"
+    );
+    // Declaring it silences the warning.
+    let fixed = std::fs::read_to_string(&spec).expect("read").replace(
+        "  targets: [top]\n",
+        "  targets: [top]\n  fixed: [bottom]\n",
+    );
+    std::fs::write(&spec, fixed).expect("write");
+    let check = dsmc(&["check", "stack.dsm"], &dir);
+    assert!(!text(&check.stderr).contains("no-fixed-part"));
+}

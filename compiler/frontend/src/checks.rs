@@ -53,6 +53,15 @@ pub fn whole_product(cx: &mut Cx, model: &Model, decls: &ByKind<'_>) {
             }
         }
     }
+    if let Some(product) = model.product.as_ref().filter(|p| p.fixed.is_empty()) {
+        if model.parts.len() > 1 {
+            cx.err(CheckError::NoFixedPart {
+                at: Some(product.at),
+                likely: likely_base(model),
+                by_contacts: false,
+            });
+        }
+    }
     if let Some(product) = &model.product {
         for (ti, target) in product.targets.iter().enumerate() {
             if let Some(reason) = unreachable(model, product, target) {
@@ -122,5 +131,20 @@ fn target_loc(decls: &ByKind<'_>, i: usize) -> Option<Loc> {
     Some(Loc {
         file: *file,
         span: span.unwrap_or(Span::default()),
+    })
+}
+
+/// Kinds that name the part a cell clamps, most telling first.
+const BASE_KINDS: [&str; 6] = ["base", "housing", "body", "frame", "chassis", "plate"];
+
+/// The part that is most likely the base, from its kind alone (before geometry; the
+/// compile stage names the part with the most contacts instead).
+fn likely_base(model: &Model) -> Option<String> {
+    BASE_KINDS.iter().find_map(|k| {
+        model
+            .parts
+            .iter()
+            .find(|p| p.kind.as_deref() == Some(*k))
+            .map(|p| p.name.clone())
     })
 }

@@ -149,7 +149,9 @@ pub enum CheckError {
     /// Warning: the product declares no fixed part, so the plan may take the base away.
     NoFixedPart {
         at: Option<Loc>,
+        /// The likely base, and whether geometry named it (most contacts) or its kind.
         likely: Option<String>,
+        by_contacts: bool,
     },
     /// Warning: in this product, a tool's tool matrix matches no part.
     ToolSeparatesNothing {
@@ -461,14 +463,15 @@ impl CheckError {
             )
             .at(*at, "fixed here")
             .hint("a clamped part is never removed; drop it from `fixed` or from `targets`"),
-            NoFixedPart { at, likely } => {
+            NoFixedPart { at, likely, by_contacts } => {
                 let d = Diagnostic::warning(
                     "no-fixed-part",
                     "the product declares no fixed part: the plan may pull the base away from under the others",
                 )
-                .hint(match likely {
-                    Some(p) => format!("declare the part the cell clamps, e.g. `fixed: [{p}]` (the part with the most contacts)"),
-                    None => "declare the part the cell clamps with `fixed: [...]` in the product".into(),
+                .hint(match (likely, by_contacts) {
+                    (Some(p), true) => format!("declare the part the cell clamps, e.g. `fixed: [{p}]` (the part with the most contacts)"),
+                    (Some(p), false) => format!("declare the part the cell clamps, e.g. `fixed: [{p}]` (its kind names a base)"),
+                    (None, _) => "declare the part the cell clamps with `fixed: [...]` in the product".into(),
                 });
                 match at {
                     Some(at) => d.at(*at, "in this product"),

@@ -85,6 +85,13 @@ pub fn compile_spec(
     });
     match compile(&model, &checked.db, world, system, options) {
         Ok((graph, warnings, mut timings)) => {
+            // Geometry names the likely base better than the check could: one warning.
+            if warnings
+                .iter()
+                .any(|w| matches!(w, CheckError::NoFixedPart { .. }))
+            {
+                findings.retain(|f| !matches!(f, CheckError::NoFixedPart { .. }));
+            }
             findings.extend(warnings);
             timings.check = check_time;
             Ok(Compiled {
@@ -155,7 +162,7 @@ pub fn compile(
 
 /// A warning when the product clamps nothing: without a fixed part, geometry lets the plan
 /// pull the base out from under the rest. The likely base is the part with the most
-/// contacts (ties: the first declared).
+/// contacts (ties: the first declared); it replaces the check's kind-based guess.
 fn no_fixed_part(model: &Model, analysis: &psi::Analysis) -> Option<CheckError> {
     let product = model.product.as_ref()?;
     if !product.fixed.is_empty() {
@@ -173,6 +180,7 @@ fn no_fixed_part(model: &Model, analysis: &psi::Analysis) -> Option<CheckError> 
     Some(CheckError::NoFixedPart {
         at: Some(product.at),
         likely,
+        by_contacts: true,
     })
 }
 
