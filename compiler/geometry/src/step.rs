@@ -522,13 +522,31 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
     let instances = walk(&r)?;
     let names = names(&instances);
     let table = truck_stepio::r#in::Table::from_data_section(data);
-    let mut meshes: BTreeMap<u64, (Mesh, Vec<Vector3<f64>>)> = BTreeMap::new();
+    // Each distinct shell is tessellated once, the shells in parallel (tessellation is most
+    // of a cold read); the order of `shells` and of the collect keeps results, and the first
+    // error, independent of the thread count.
+    let shells: Vec<u64> = instances
+        .iter()
+        .map(|i| i.2)
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let tessellated: Vec<Result<(Mesh, Vec<Vector3<f64>>), StepError>> = {
+        use rayon::prelude::*;
+        shells
+            .par_iter()
+            .map(|&shell| {
+                let mesh = tessellate(&table, shell, chord_mm, r.line(shell))?;
+                Ok((mesh, r.cylinder_axes(shell)))
+            })
+            .collect()
+    };
+    let tessellated: Vec<(Mesh, Vec<Vector3<f64>>)> =
+        tessellated.into_iter().collect::<Result<_, _>>()?;
+    let meshes: BTreeMap<u64, (Mesh, Vec<Vector3<f64>>)> =
+        shells.into_iter().zip(tessellated).collect();
     let mut out = vec![];
     for ((product, path, shell, m), name) in instances.into_iter().zip(names) {
-        if let std::collections::btree_map::Entry::Vacant(e) = meshes.entry(shell) {
-            let mesh = tessellate(&table, shell, chord_mm, r.line(shell))?;
-            e.insert((mesh, r.cylinder_axes(shell)));
-        }
         let (mesh, axes) = &meshes[&shell];
         let rot = m.fixed_view::<3, 3>(0, 0).into_owned();
         let mesh = transformed(mesh, &m);
