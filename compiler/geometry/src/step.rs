@@ -514,6 +514,9 @@ pub fn part_names(text: &str) -> Result<Vec<String>, StepError> {
     Ok(names(&walk(&reader(data, text))?))
 }
 
+/// A shell tessellated in its own frame, with the exact axes of its cylindrical faces.
+type Shell = (Mesh, Vec<Vector3<f64>>);
+
 /// Every solid instance of a STEP assembly, placed, in product-tree order.
 pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
     let exchange = parse(text)?;
@@ -531,7 +534,7 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
         .collect::<std::collections::BTreeSet<_>>()
         .into_iter()
         .collect();
-    let tessellated: Vec<Result<(Mesh, Vec<Vector3<f64>>), StepError>> = {
+    let tessellated: Vec<Result<Shell, StepError>> = {
         use rayon::prelude::*;
         shells
             .par_iter()
@@ -541,10 +544,8 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
             })
             .collect()
     };
-    let tessellated: Vec<(Mesh, Vec<Vector3<f64>>)> =
-        tessellated.into_iter().collect::<Result<_, _>>()?;
-    let meshes: BTreeMap<u64, (Mesh, Vec<Vector3<f64>>)> =
-        shells.into_iter().zip(tessellated).collect();
+    let tessellated: Vec<Shell> = tessellated.into_iter().collect::<Result<_, _>>()?;
+    let meshes: BTreeMap<u64, Shell> = shells.into_iter().zip(tessellated).collect();
     let mut out = vec![];
     for ((product, path, shell, m), name) in instances.into_iter().zip(names) {
         let (mesh, axes) = &meshes[&shell];
