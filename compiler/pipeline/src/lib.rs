@@ -2,8 +2,9 @@
 //! them: one [`World`] for all IO (with the geometry stage's STEP reader injected into the
 //! front end), then spec -> model -> psi -> graph -> policy.
 //!
-//! Each function here is a thin composition of the stage crates' public functions; no
-//! stage logic lives here.
+//! Each function here is a thin composition of the stage crates' public functions; the
+//! only logic of its own is what needs two stages at once (the likely base of a product
+//! that clamps nothing is named from psi's contacts).
 
 pub mod experiment;
 
