@@ -592,3 +592,49 @@ fn a_round_peg_with_a_tight_fit_leaves_along_its_axis() {
         );
     }
 }
+
+#[test]
+fn cubes_meeting_along_an_edge_or_at_a_corner_touch_but_do_not_interfere() {
+    // Voxel pieces of burr puzzles meet like this; plain and rotated a metre out.
+    for other in [[10.0, 10.0, 0.0], [10.0, 10.0, 10.0]] {
+        for deg in [[0.0; 3], [12.0, -33.0, 71.0]] {
+            let p = Placement {
+                translation_mm: [870.0, -640.0, 1130.0],
+                rotation_deg: deg,
+            };
+            let r = rotation(&p);
+            let solids = vec![
+                solid("a", Mesh::cuboid([0.0; 3], [10.0, 10.0, 10.0]).placed(&p)),
+                solid(
+                    "b",
+                    Mesh::cuboid(other, [other[0] + 10.0, other[1] + 10.0, other[2] + 10.0])
+                        .placed(&p),
+                ),
+            ];
+            let a = run(&solids, OPTS);
+            assert!(
+                a.interferences.is_empty(),
+                "{other:?} {deg:?}: {:?}",
+                a.interferences
+            );
+            // b leaves away from a (from centre to centre), and in most directions.
+            let away = (r * V3::from(other)).normalize();
+            let k = (0..a.directions.len())
+                .max_by(|&x, &y| {
+                    a.directions
+                        .get(x)
+                        .dot(&away)
+                        .total_cmp(&a.directions.get(y).dot(&away))
+                })
+                .expect("directions");
+            assert!(
+                a.pair(1, 0).get(k),
+                "{other:?} {deg:?}: b leaves away from a"
+            );
+            assert!(
+                a.pair(1, 0).count() > a.directions.len() / 2,
+                "{other:?} {deg:?}"
+            );
+        }
+    }
+}
