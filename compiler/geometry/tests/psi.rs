@@ -638,3 +638,48 @@ fn cubes_meeting_along_an_edge_or_at_a_corner_touch_but_do_not_interfere() {
         }
     }
 }
+
+#[test]
+fn a_cube_slides_out_of_a_notch_whose_cubes_meet_along_an_edge() {
+    // One part of two voxels meeting only along an edge (the erosion mitre cannot offset
+    // that edge sideways: its faces have opposite normals); a cube in the notch they form
+    // touches both and slides out along the edge, plain and rotated.
+    let notch = Mesh::concat([
+        Mesh::cuboid([0.0, 0.0, 0.0], [10.0, 10.0, 10.0]),
+        Mesh::cuboid([10.0, 10.0, 0.0], [20.0, 20.0, 10.0]),
+    ]);
+    let cube = Mesh::cuboid([10.0, 0.0, 0.0], [20.0, 10.0, 10.0]);
+    for deg in [[0.0; 3], [40.0, 25.0, -130.0]] {
+        let p = Placement {
+            translation_mm: [870.0, -640.0, 1130.0],
+            rotation_deg: deg,
+        };
+        let r = rotation(&p);
+        let solids = vec![
+            solid("notch", notch.clone().weld(1e-9).placed(&p)),
+            solid("cube", cube.clone().placed(&p)),
+        ];
+        let a = run(&solids, OPTS);
+        assert!(a.interferences.is_empty(), "{deg:?}: {:?}", a.interferences);
+        // Along the edge, and sliding off each face it touches.
+        for axis in [V3::z(), -V3::z(), V3::x(), -V3::y()] {
+            let want = (r * axis).normalize();
+            let k = (0..a.directions.len())
+                .max_by(|&x, &y| {
+                    a.directions
+                        .get(x)
+                        .dot(&want)
+                        .total_cmp(&a.directions.get(y).dot(&want))
+                })
+                .expect("directions");
+            assert!(
+                a.directions.get(k).dot(&want) > 1.0 - 1e-9,
+                "{deg:?}: {axis:?} is in the set"
+            );
+            assert!(
+                a.pair(1, 0).get(k),
+                "{deg:?}: the cube leaves along {axis:?}"
+            );
+        }
+    }
+}
