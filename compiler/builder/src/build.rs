@@ -3,7 +3,7 @@
 
 use crate::eol::{Eol, MAX_VARS_PER_PART};
 use crate::symmetry::Symmetry;
-use dsm_frontend::model::{ActionTime, Model, ObserverMode, System};
+use dsm_frontend::model::{ActionTime, Effect, Model, ObserverMode, System};
 use dsm_geometry::mesh::V3;
 use dsm_geometry::psi::{Analysis, Solid};
 use dsm_runtime::model::graph::*;
@@ -17,6 +17,10 @@ pub struct GraphOptions {
     pub failure_penalty: Option<f64>,
     /// One state for every order of interchangeable parts (docs/model.md, symmetry).
     pub symmetry: bool,
+    /// Act on every part, not only on those that can matter for the targets (see
+    /// `Builder::verify_selection`). On by default for now: the selection keeps the
+    /// optimum, but changes what the seeded Q-learner explores (see docs/model.md).
+    pub all_parts: bool,
 }
 
 impl Default for GraphOptions {
@@ -25,6 +29,7 @@ impl Default for GraphOptions {
             max_states: 200_000,
             failure_penalty: None,
             symmetry: false,
+            all_parts: true,
         }
     }
 }
@@ -43,6 +48,9 @@ pub enum BuildError {
     /// A candidate class of twins turned out not to be interchangeable (internal: the
     /// builder retries without it).
     Asymmetric(usize),
+    /// Parts left out of the plan turned out to matter (internal: the builder retries with
+    /// them in).
+    Relevant(Vec<usize>),
 }
 
 impl std::fmt::Display for BuildError {
@@ -61,6 +69,7 @@ impl std::fmt::Display for BuildError {
                 "part `{part}`: {count} hidden variables bear on whether it can move (at most {MAX_VARS_PER_PART}); attach fewer conditions to it and its neighbours"
             ),
             BuildError::Asymmetric(c) => write!(f, "twin class {c} is not interchangeable"),
+            BuildError::Relevant(parts) => write!(f, "parts {parts:?} matter after all"),
         }
     }
 }
@@ -89,6 +98,10 @@ struct Builder<'a> {
     /// Freedom tables by (part, parts present): states differing only in the tool share them.
     free_memo: BTreeMap<(usize, Vec<bool>), (crate::eol::FreeTable, Option<usize>)>,
     sym: Symmetry,
+    /// The parts in the plan. The others stay in place and are never acted on; every
+    /// expanded state checks that their presence changes none of its actions.
+    relevant: Vec<bool>,
+    fixed: Vec<bool>,
 }
 
 /// Where an outcome leads, before states are numbered.
@@ -121,12 +134,67 @@ pub fn build(
     } else {
         Symmetry::none()
     };
+    let mut relevant = if opts.all_parts {
+        vec![true; model.parts.len()]
+    } else {
+        seed_parts(model)
+    };
     loop {
-        match build_with(model, system, analysis, solids, opts, sym.clone()) {
+        match build_with(
+            model,
+            system,
+            analysis,
+            solids,
+            opts,
+            sym.clone(),
+            &relevant,
+        ) {
             Err(BuildError::Asymmetric(c)) => sym = sym.without(c, model),
+            Err(BuildError::Relevant(parts)) => parts.into_iter().for_each(|k| relevant[k] = true),
             other => return other,
         }
     }
+}
+
+/// Where the selection of parts that matter starts: the targets and every part an EOL
+/// condition ties to one (`with:`), to a fixpoint. The builder adds the parts whose
+/// presence turns out to change an action of the plan (see `Builder::verify_selection`).
+fn seed_parts(model: &Model) -> Vec<bool> {
+    let n = model.parts.len();
+    let ties: Vec<(usize, usize)> = model
+        .conditions
+        .iter()
+        .filter_map(|c| {
+            let with = match &c.effect {
+                Effect::Stuck { with, .. }
+                | Effect::Loosened { with, .. }
+                | Effect::Deformed { with, .. }
+                | Effect::Damaged { with, .. } => with.as_ref().map(|w| w.index),
+                Effect::Missing { .. } => None,
+            };
+            with.map(|w| (c.effect.part().index, w))
+        })
+        .collect();
+    let mut seed = vec![false; n];
+    let mut todo: Vec<usize> = model
+        .product
+        .iter()
+        .flat_map(|p| p.targets.iter().map(|t| t.index))
+        .collect();
+    while let Some(j) = todo.pop() {
+        if std::mem::replace(&mut seed[j], true) {
+            continue;
+        }
+        for &(a, b) in &ties {
+            if a == j && !seed[b] {
+                todo.push(b);
+            }
+            if b == j && !seed[a] {
+                todo.push(a);
+            }
+        }
+    }
+    seed
 }
 
 fn build_with(
@@ -136,6 +204,7 @@ fn build_with(
     solids: &[Solid],
     opts: GraphOptions,
     sym: Symmetry,
+    relevant: &[bool],
 ) -> Result<Graph, BuildError> {
     let product = model.product.as_ref();
     let targets: Vec<usize> = product
@@ -168,6 +237,10 @@ fn build_with(
         targets: targets.clone(),
         free_memo: BTreeMap::new(),
         sym,
+        relevant: relevant.to_vec(),
+        fixed: (0..n)
+            .map(|i| product.is_some_and(|p| p.fixed.iter().any(|r| r.index == i)))
+            .collect(),
     };
     let (start, _) = b.state(Key {
         removed: vec![false; n],
@@ -195,6 +268,7 @@ fn build_with(
                 value_s: p.value_s,
                 target: targets.contains(&i),
                 keep: keep.contains(&i),
+                in_plan: b.relevant[i] && !b.fixed[i],
             })
             .collect(),
         tools: model.tools.iter().map(|t| t.name.clone()).collect(),
@@ -473,30 +547,115 @@ impl Builder<'_> {
     /// Every action of a state, before numbering its outcomes' states.
     fn specs(&mut self, key: &Key) -> Result<Vec<Spec>, BuildError> {
         let present: Vec<bool> = key.removed.iter().map(|r| !r).collect();
+        let out = self.specs_at(key, &present)?;
+        self.verify_selection(key, &present, &out)?;
+        Ok(out)
+    }
+
+    /// The actions of the parts in the plan, with `present` the parts physically there.
+    fn specs_at(&mut self, key: &Key, present: &[bool]) -> Result<Vec<Spec>, BuildError> {
         let n = present.len();
         let mut out = vec![];
-        let fixed = |i: usize| {
-            self.model
-                .product
-                .as_ref()
-                .is_some_and(|p| p.fixed.iter().any(|r| r.index == i))
-        };
-        // Clamped parts are never acted on: they stay as obstacles.
-        for i in (0..n).filter(|&i| present[i] && !fixed(i)) {
+        // Clamped parts, and parts left out of the plan, are never acted on: they stay.
+        let actable: Vec<bool> = (0..n)
+            .map(|i| present[i] && self.relevant[i] && !self.fixed[i])
+            .collect();
+        for i in (0..n).filter(|&i| actable[i]) {
             for t in self.system.tools.clone() {
                 let tool = &self.model.tools[t.index];
                 if !tool.separates_part(i, &self.model.parts[i]) {
                     continue;
                 }
                 let spec = if tool.motion.is_destructive() {
-                    self.destroy(key, &present, i, t.index)
+                    self.destroy(key, present, i, t.index)
                 } else {
-                    self.remove(key, &present, i, t.index)?
+                    self.remove(key, present, i, t.index)?
                 };
                 out.extend(spec);
             }
         }
         Ok(out)
+    }
+
+    /// Why leaving the parts outside the plan in place keeps the optimum: every state
+    /// checks that its actions - which exist, their outcomes, cases, rewards and next
+    /// states (the pull direction aside, which costs nothing) - are the same as if those
+    /// parts were not in the product at all. Then the reduced graph has the value of the
+    /// product without them, which is at least the full product's (more parts only take
+    /// directions away, and acting on them costs time and reveals only their own hidden
+    /// variables); and it is at most the full product's, whose policies include every
+    /// policy that never touches them. When a state fails the check, the parts that block
+    /// the way are put in the plan and the graph is built again (`BuildError::Relevant`).
+    fn verify_selection(
+        &mut self,
+        key: &Key,
+        present: &[bool],
+        specs: &[Spec],
+    ) -> Result<(), BuildError> {
+        let outside = |k: usize| !self.relevant[k] && !self.fixed[k];
+        if !(0..present.len()).any(|k| present[k] && outside(k)) {
+            return Ok(());
+        }
+        let bare: Vec<bool> = (0..present.len())
+            .map(|k| present[k] && !outside(k))
+            .collect();
+        let without = self.specs_at(key, &bare)?;
+        let essence = |s: &Spec| (s.kind, s.part, s.tool, s.time_s, s.outcomes.clone());
+        let differ: Vec<usize> = (0..present.len())
+            .filter(|&j| {
+                let a: Vec<_> = specs.iter().filter(|s| s.part == j).map(essence).collect();
+                let b: Vec<_> = without
+                    .iter()
+                    .filter(|s| s.part == j)
+                    .map(essence)
+                    .collect();
+                a != b
+            })
+            .collect();
+        if differ.is_empty() {
+            return Ok(());
+        }
+        Err(BuildError::Relevant(self.culprits(&differ, present, &bare)))
+    }
+
+    /// The parts outside the plan to bring in for the parts whose actions they change: for
+    /// each, the blockers outside the plan along the free direction (without them) that
+    /// the fewest of them block; failing that (a cut whose approach or outline they
+    /// change), the ones touching it; failing that, all of them.
+    fn culprits(&self, differ: &[usize], present: &[bool], bare: &[bool]) -> Vec<usize> {
+        let a = self.eol.analysis;
+        let outside: Vec<usize> = (0..present.len())
+            .filter(|&k| present[k] && !bare[k])
+            .collect();
+        let mut out = std::collections::BTreeSet::new();
+        for &j in differ {
+            let free = a.removable(j, bare);
+            let best = free
+                .ones()
+                .map(|d| {
+                    let blockers: Vec<usize> = outside
+                        .iter()
+                        .copied()
+                        .filter(|&k| !a.pair(j, k).get(d))
+                        .collect();
+                    (blockers.len(), a.directions.origins[d] as u8, d, blockers)
+                })
+                .filter(|b| b.0 > 0)
+                .min();
+            match best {
+                Some((_, _, _, blockers)) => out.extend(blockers),
+                None => out.extend(
+                    outside
+                        .iter()
+                        .copied()
+                        .filter(|&k| a.contacts.contains(&(j.min(k), j.max(k)))),
+                ),
+            }
+        }
+        if out.is_empty() {
+            out.extend(outside);
+        }
+        out.into_iter().collect()
     }
 
     /// Checks that swapping twins maps this state's actions onto those of the swapped

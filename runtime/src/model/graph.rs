@@ -52,6 +52,14 @@ pub struct PartInfo {
     pub value_s: f64,
     pub target: bool,
     pub keep: bool,
+    /// Whether actions may touch the part: false for parts the cell clamps and for parts
+    /// that cannot matter for the targets (they stay in place). Absent in older files.
+    #[serde(default = "in_plan_by_default")]
+    pub in_plan: bool,
+}
+
+fn in_plan_by_default() -> bool {
+    true
 }
 
 /// One hidden EOL variable: a condition that holds or not, with its declared prior.

@@ -87,6 +87,7 @@ pub fn cap_graph() -> dsm_runtime::model::graph::Graph {
             value_s: 100.0,
             target: true,
             keep: false,
+            in_plan: true,
         }],
         tools: vec!["gripper".into()],
         hidden: vec![Hidden {

@@ -27,6 +27,10 @@ pub struct Args {
     /// the runtime follow such graphs).
     #[arg(long)]
     symmetry: bool,
+    /// Act only on the parts that can matter for the targets; the others stay in place
+    /// (`parts_ignored` in the JSON summary). The optimum does not change.
+    #[arg(long)]
+    selective: bool,
     #[command(flatten)]
     geometry: GeometryArgs,
     /// Print the summary as JSON.
@@ -46,6 +50,7 @@ impl Args {
                 // A penalty is a cost whichever sign the user wrote it with.
                 failure_penalty: self.failure_penalty.map(f64::abs),
                 symmetry: self.symmetry,
+                all_parts: !self.selective,
             },
             cache_dir: cache_dir(&self.file, !self.no_cache),
         };
@@ -72,6 +77,16 @@ impl Args {
             return code;
         }
         let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        // Parts the plan may act on, and those that stay in place (clamped, or unable to
+        // matter for the targets).
+        let names = |in_plan: bool| -> Vec<&str> {
+            graph
+                .parts
+                .iter()
+                .filter(|p| p.in_plan == in_plan)
+                .map(|p| p.name.as_str())
+                .collect()
+        };
         if self.json {
             print_json(&serde_json::json!({
                 "product": graph.product,
@@ -82,6 +97,8 @@ impl Args {
                 "actions": graph.actions.len(),
                 "states": graph.states.len(),
                 "edges": graph.edges(),
+                "parts_in_plan": names(true),
+                "parts_ignored": names(false),
                 "time_ms": {
                     "check": ms(timings.check),
                     "geometry": ms(timings.geometry),
