@@ -227,7 +227,7 @@ pub enum PsiError {
 }
 
 /// Computes psi for every ordered pair of `solids` on a direction set derived from them.
-/// `progress` is called once per ordered pair done. Results do not depend on thread count.
+/// `progress` is called once per pair (i < j) done. Results do not depend on thread count.
 pub fn analyze(
     solids: &[Solid],
     opts: Options,
@@ -339,7 +339,6 @@ fn analyze_with(
                     tol,
                 )
             };
-            progress();
             progress();
             bits
         })

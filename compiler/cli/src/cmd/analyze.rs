@@ -63,7 +63,7 @@ impl Args {
             }
         };
         let n = solids.len();
-        let bar = pairs_progress(n * n);
+        let bar = pairs_progress(n * n.saturating_sub(1) / 2);
         let a = match psi::analyze(&solids, opts, &|| bar.inc(1)) {
             Ok(a) => a,
             Err(e) => return usage(e),

@@ -56,7 +56,7 @@ impl Args {
             None => None,
         };
         let n = model.parts.len();
-        let bar = pairs_progress(n * n);
+        let bar = pairs_progress(n * n.saturating_sub(1) / 2);
         let result = dsm_geometry::analyze_model(
             &model,
             crate::world(),
