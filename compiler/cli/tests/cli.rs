@@ -459,18 +459,14 @@ fn solve_reports_the_documented_fields() {
     let out = dsmc(
         &[
             "solve",
-            "../shared/pomdp-bench/tiger.95.POMDP",
+            "tests/fixtures/pomdp/tiger.95.pomdp",
             "--planner",
             "pbvi",
             "--json",
         ],
         &workspace(),
     );
-    if out.status.code() == Some(1) && text(&out.stderr).contains("cannot read") {
-        panic!(
-            "test data missing: ../shared/pomdp-bench (the shared/ folder beside the repository)"
-        );
-    }
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     let (lower, upper) = (
         v["lower"].as_f64().expect("lower"),
@@ -622,15 +618,14 @@ fn analyze_reads_step_assemblies_and_says_what_is_wrong_with_bad_ones() {
         err.contains("broken") && err.contains("not a readable STEP file"),
         "{err}"
     );
-    let as1 = workspace().join("../shared/assemblies/as1_step_ap214/as1-oc-214.stp");
+    // Eight lidboxes from one STEP file of our own (tools/stepgen): 56 instances, the
+    // repeated screw product named screw_1 .. screw_32.
     let run = dsmc(
         &[
             "analyze",
-            &as1.display().to_string(),
+            "tests/fixtures/step/lidbox_x8.step",
             "--directions",
             "128",
-            "--tolerance",
-            "0.3",
             "--json",
         ],
         &workspace(),
@@ -638,8 +633,8 @@ fn analyze_reads_step_assemblies_and_says_what_is_wrong_with_bad_ones() {
     assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
     let v: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON");
     let parts = v["parts"].as_array().expect("parts");
-    assert_eq!(parts.len(), 18);
-    assert!(parts.iter().any(|p| p["name"] == "bolt_6"), "{v}");
+    assert_eq!(parts.len(), 56);
+    assert!(parts.iter().any(|p| p["name"] == "screw_32"), "{v}");
 }
 
 #[test]

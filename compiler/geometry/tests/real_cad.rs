@@ -1,4 +1,7 @@
-//! psi on small public CAD assemblies (../shared/assemblies): what their design implies.
+//! psi on small public CAD assemblies: what their design implies. The burr puzzle is
+//! vendored (tests/fixtures/cad, MIT); AS1 is read from ../shared/assemblies, whose
+//! licence is unverified, so it is not copied into the repository (a test without it fails
+//! and says so).
 
 use dsm_frontend::model::{MeshFormat, Placement};
 use dsm_frontend::source::FsProvider;
@@ -19,8 +22,15 @@ fn shared(rel: &str) -> PathBuf {
     p
 }
 
-fn load(dir: &str, ext: &str, opts: Options) -> Analysis {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(shared(dir))
+/// A vendored fixture assembly (tests/fixtures/cad).
+fn fixture(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/fixtures/cad")
+        .join(rel)
+}
+
+fn load(dir: &Path, ext: &str, opts: Options) -> Analysis {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .expect("readable folder")
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|e| e == ext))
@@ -71,7 +81,7 @@ const AS1: Options = Options {
 
 #[test]
 fn as1_comes_apart_in_the_order_its_design_implies() {
-    let a = load("as1_step_ap214/stl", "stl", AS1);
+    let a = load(&shared("as1_step_ap214/stl"), "stl", AS1);
     check_as1(&a);
 }
 
@@ -112,7 +122,7 @@ fn as1_from_step() -> Vec<dsm_geometry::psi::Solid> {
 #[test]
 fn the_step_assembly_places_every_instance_where_the_stl_exports_are() {
     let solids = as1_from_step();
-    let stl = load("as1_step_ap214/stl", "stl", AS1);
+    let stl = load(&shared("as1_step_ap214/stl"), "stl", AS1);
     let mut rows = vec![];
     for s in &solids {
         let (lo, hi) = s.mesh.aabb();
@@ -295,7 +305,7 @@ fn check_as1(a: &Analysis) {
 #[test]
 fn burr_puzzle_first_recorded_move_is_free() {
     let truth: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(shared("burr6_puzzle0/ground_truth.json")).expect("ground truth"),
+        &std::fs::read(fixture("burr6_puzzle0/ground_truth.json")).expect("ground truth"),
     )
     .expect("json");
     let first = &truth["disassembly"][0];
@@ -307,7 +317,7 @@ fn burr_puzzle_first_recorded_move_is_free() {
         .map(|v| v.as_f64().unwrap_or(0.0))
         .collect();
     let a = load(
-        "burr6_puzzle0",
+        &fixture("burr6_puzzle0"),
         "obj",
         Options {
             sampled: 256,
