@@ -18,8 +18,7 @@ pub struct GraphOptions {
     /// One state for every order of interchangeable parts (docs/model.md, symmetry).
     pub symmetry: bool,
     /// Act on every part, not only on those that can matter for the targets (see
-    /// `Builder::verify_selection`). On by default for now: the selection keeps the
-    /// optimum, but changes what the seeded Q-learner explores (see docs/model.md).
+    /// `Builder::verify_selection`; off by default: the selection keeps the optimum).
     pub all_parts: bool,
 }
 
@@ -29,7 +28,7 @@ impl Default for GraphOptions {
             max_states: 200_000,
             failure_penalty: None,
             symmetry: false,
-            all_parts: true,
+            all_parts: false,
         }
     }
 }

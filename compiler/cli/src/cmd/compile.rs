@@ -27,10 +27,10 @@ pub struct Args {
     /// the runtime follow such graphs).
     #[arg(long)]
     symmetry: bool,
-    /// Act only on the parts that can matter for the targets; the others stay in place
-    /// (`parts_ignored` in the JSON summary). The optimum does not change.
+    /// Act on every part, also those that cannot matter for the targets (by default
+    /// they stay in place: `parts_ignored` in the JSON summary; the optimum is the same).
     #[arg(long)]
-    selective: bool,
+    all_parts: bool,
     #[command(flatten)]
     geometry: GeometryArgs,
     /// Print the summary as JSON.
@@ -50,7 +50,7 @@ impl Args {
                 // A penalty is a cost whichever sign the user wrote it with.
                 failure_penalty: self.failure_penalty.map(f64::abs),
                 symmetry: self.symmetry,
-                all_parts: !self.selective,
+                all_parts: self.all_parts,
             },
             cache_dir: cache_dir(&self.file, !self.no_cache),
         };

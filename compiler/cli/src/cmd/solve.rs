@@ -40,6 +40,9 @@ pub struct Args {
     /// Compiling a .dsm: one state for every order of interchangeable parts (exact planner).
     #[arg(long)]
     symmetry: bool,
+    /// Compiling a .dsm: act on every part, also those that cannot matter for the targets.
+    #[arg(long)]
+    all_parts: bool,
     #[command(flatten)]
     geometry: GeometryArgs,
 }
@@ -55,6 +58,7 @@ impl Args {
         }
         let opts = GraphOptions {
             symmetry: self.symmetry,
+            all_parts: self.all_parts,
             ..GraphOptions::default()
         };
         let g = match graph_of(
