@@ -155,8 +155,8 @@ pub fn build(
     }
 }
 
-/// Where the selection of parts that matter starts: the targets and every part an EOL
-/// condition ties to one (`with:`), to a fixpoint. The builder adds the parts whose
+/// Where the selection of parts that matter starts: the targets, every part an EOL
+/// condition ties to one (`with:`) and the nuts threaded on one (`on:`), to a fixpoint. The builder adds the parts whose
 /// presence turns out to change an action of the plan (see `Builder::verify_selection`).
 fn seed_parts(model: &Model) -> Vec<bool> {
     let n = model.parts.len();
@@ -192,6 +192,12 @@ fn seed_parts(model: &Model) -> Vec<bool> {
                 todo.push(a);
             }
         }
+        let nuts = model
+            .parts
+            .iter()
+            .enumerate()
+            .filter(|(k, p)| !seed[*k] && p.on.as_ref().is_some_and(|r| r.index == j));
+        todo.extend(nuts.map(|(k, _)| k));
     }
     seed
 }
@@ -443,11 +449,11 @@ fn same_cases(a: &[Case], b: &[Case], vars: &[usize], n_vars: usize) -> bool {
 
 impl Builder<'_> {
     /// The free direction closest to one of part i's cylinder axes (either sense), if any
-    /// lies within 1 degree of it.
+    /// lies within 1 degree of it; for a nut, the axes of the part it is threaded on.
     fn axis_pull(&self, i: usize, present: &[bool]) -> Option<usize> {
         let a = self.eol.analysis;
         let free = a.removable(i, present);
-        let axes = &self.solids.get(i)?.axes;
+        let axes = &self.solids.get(self.eol.threaded_on(i).unwrap_or(i))?.axes;
         free.ones()
             .filter_map(|k| {
                 let d = a.directions.get(k);
@@ -628,6 +634,16 @@ impl Builder<'_> {
             .collect();
         let mut out = std::collections::BTreeSet::new();
         for &j in differ {
+            // A nut outside the plan holds its bolt in every direction.
+            let nuts: Vec<usize> = outside
+                .iter()
+                .copied()
+                .filter(|&k| self.eol.threaded_on(k) == Some(j))
+                .collect();
+            if !nuts.is_empty() {
+                out.extend(nuts);
+                continue;
+            }
             let free = a.removable(j, bare);
             let best = free
                 .ones()
@@ -771,6 +787,11 @@ impl Builder<'_> {
             }
         };
         let tool = &self.model.tools[tool_index];
+        // A threaded part comes off only by unscrewing (a nut does not pull off its bolt).
+        let threaded = self.eol.threaded_on(i);
+        if threaded.is_some() && tool.motion != dsm_frontend::model::Motion::Unscrew {
+            return Ok(None);
+        }
         let missing = self.eol.missing_var(i);
         // preq with delta = 0: an action that can never change the state is left out.
         if (free.never() || tool.p_success == 0.0) && missing.is_none() {

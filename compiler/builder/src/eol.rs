@@ -9,6 +9,10 @@
 //!   every j, or `with: j` only. Directions map to the nearest of the direction set.
 //! - `missing(i)`: i is absent: it blocks nothing, and an attempt on it finds nothing.
 //!
+//! Threads are nominal structure, not conditions: a part `on: P` (a nut on a bolt) holds P
+//! in every direction while it is present (psi_P,nut = 0), whatever the unthreaded meshes
+//! say; the nut itself keeps its geometric freedom (along P's axis).
+//!
 //! Several conditions on one pair apply in declaration order.
 
 use dsm_frontend::model::{Effect, Model};
@@ -37,6 +41,8 @@ pub struct Eol<'a> {
     pub analysis: &'a Analysis,
     rules: Vec<Rule>,
     contacts: Vec<Vec<bool>>,
+    /// `on[j] = Some(p)`: part j is threaded on part p.
+    on: Vec<Option<usize>>,
 }
 
 /// A part's freedom as a function of the hidden variables that matter for it.
@@ -141,11 +147,31 @@ impl<'a> Eol<'a> {
                 }
             })
             .collect();
+        let on = (0..n)
+            .map(|i| {
+                model
+                    .parts
+                    .get(i)
+                    .and_then(|p| p.on.as_ref())
+                    .map(|r| r.index)
+            })
+            .collect();
         Eol {
             analysis,
             rules,
             contacts,
+            on,
         }
+    }
+
+    /// The part `i` is threaded on (`on:`), if any.
+    pub fn threaded_on(&self, i: usize) -> Option<usize> {
+        self.on.get(i).copied().flatten()
+    }
+
+    /// Whether `j` is threaded on `i`, so that i cannot move while j is present.
+    fn holds(&self, j: usize, i: usize) -> bool {
+        self.threaded_on(j) == Some(i)
     }
 
     /// The hidden variable saying `part` is missing, if one is declared.
@@ -171,6 +197,9 @@ impl<'a> Eol<'a> {
 
     /// psi_ij under the active rules.
     fn relation(&self, i: usize, j: usize, active: &[bool]) -> Bits {
+        if self.holds(j, i) {
+            return Bits::new(self.analysis.directions.len(), false);
+        }
         let mut b = self.analysis.pair(i, j).clone();
         for r in self
             .rules
@@ -210,7 +239,9 @@ impl<'a> Eol<'a> {
             .iter()
             .filter(|r| {
                 if r.missing {
-                    r.part != i && present[r.part] && *self.analysis.pair(i, r.part) != full
+                    r.part != i
+                        && present[r.part]
+                        && (*self.analysis.pair(i, r.part) != full || self.holds(r.part, i))
                 } else {
                     others.iter().any(|&j| self.acts_on(r, i, j))
                 }

@@ -53,6 +53,7 @@ pub fn whole_product(cx: &mut Cx, model: &Model, decls: &ByKind<'_>) {
             }
         }
     }
+    thread_cycles(cx, model);
     if let Some(product) = model.product.as_ref().filter(|p| p.fixed.is_empty()) {
         if model.parts.len() > 1 {
             cx.err(CheckError::NoFixedPart {
@@ -147,4 +148,35 @@ fn likely_base(model: &Model) -> Option<String> {
             .find(|p| p.kind.as_deref() == Some(*k))
             .map(|p| p.name.clone())
     })
+}
+
+/// `on:` chains must end: a nut on a bolt on a nut on the same bolt holds nothing up. Each
+/// circle is reported once, at the part of it declared first.
+fn thread_cycles(cx: &mut Cx, model: &Model) {
+    let on = |i: usize| model.parts[i].on.as_ref().map(|r| r.index);
+    let mut reported = vec![false; model.parts.len()];
+    for start in 0..model.parts.len() {
+        let mut path = vec![start];
+        let mut at = on(start);
+        while let Some(next) = at {
+            if next == start {
+                if !path.iter().any(|&p| reported[p]) && path.iter().all(|&p| p >= start) {
+                    path.iter().for_each(|&p| reported[p] = true);
+                    if let Some(loc) = model.parts[start].on_at {
+                        cx.err(CheckError::ThreadCycle {
+                            at: loc,
+                            parts: path.iter().map(|&p| model.parts[p].name.clone()).collect(),
+                        });
+                    }
+                }
+                break;
+            }
+            // A chain into a circle that does not pass through `start`: reported there.
+            if path.contains(&next) || path.len() > model.parts.len() {
+                break;
+            }
+            path.push(next);
+            at = on(next);
+        }
+    }
 }

@@ -146,6 +146,11 @@ pub enum CheckError {
         at: Loc,
         part: String,
     },
+    /// Parts threaded on each other in a circle (`a on b`, `b on a`), or on themselves.
+    ThreadCycle {
+        at: Loc,
+        parts: Vec<String>,
+    },
     /// Warning: the product declares no fixed part, so the plan may take the base away.
     NoFixedPart {
         at: Option<Loc>,
@@ -463,6 +468,19 @@ impl CheckError {
             )
             .at(*at, "fixed here")
             .hint("a clamped part is never removed; drop it from `fixed` or from `targets`"),
+            ThreadCycle { at, parts } => {
+                let circle = match parts.as_slice() {
+                    [one] => format!("part `{one}` is threaded on itself"),
+                    _ => format!(
+                        "parts threaded on each other in a circle: {} -> {}",
+                        parts.iter().map(|p| format!("`{p}`")).collect::<Vec<_>>().join(" -> "),
+                        format_args!("`{}`", parts[0])
+                    ),
+                };
+                Diagnostic::error("on-cycle", circle)
+                    .at(*at, "threaded on")
+                    .hint("`on:` names the bolt, rod or stud a nut sits on; one of these parts must not be threaded")
+            }
             NoFixedPart { at, likely, by_contacts } => {
                 let d = Diagnostic::warning(
                     "no-fixed-part",

@@ -230,8 +230,23 @@ fn model_facts(m: &Model, s: &Symbol) -> Option<String> {
                     )
                 })
                 .collect();
+            // Threads either way: what this part sits on, and what sits on it.
+            let nuts: Vec<String> = m
+                .parts
+                .iter()
+                .filter(|q| q.on.as_ref().is_some_and(|r| r.index == i))
+                .map(|q| format!("`{}`", q.name))
+                .collect();
+            let threads = match (&p.on, nuts.is_empty()) {
+                (Some(on), true) => format!("\n\nthreaded on `{}`", on.name),
+                (Some(on), false) => {
+                    format!("\n\nthreaded on `{}`; held by {}", on.name, nuts.join(", "))
+                }
+                (None, false) => format!("\n\nheld by {} (threaded on it)", nuts.join(", ")),
+                (None, true) => String::new(),
+            };
             Some(format!(
-                "kind: {}; value: {} s\n\ntaken by: {}\n\nconditions: {}",
+                "kind: {}; value: {} s{threads}\n\ntaken by: {}\n\nconditions: {}",
                 p.kind.as_deref().unwrap_or("-"),
                 p.value_s,
                 if tools.is_empty() {

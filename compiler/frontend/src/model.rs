@@ -113,9 +113,15 @@ pub struct Part {
     pub tags: Vec<String>,
     /// The paper's r_value: the penalty for destroying the part, in seconds of robot time.
     pub value_s: f64,
+    /// `on: P`: the part is threaded on P (a nut on a bolt). While it is present P cannot
+    /// move, and it leaves only by an unscrewing tool along P's axis (or is destroyed).
+    pub on: Option<PartRef>,
     /// Where its geometry is declared, for geometry diagnostics.
     #[serde(skip)]
     pub geometry_at: Loc,
+    /// Where `on:` names P, for diagnostics on threads.
+    #[serde(skip)]
+    pub on_at: Option<Loc>,
 }
 
 /// A part's shape in its own frame; primitives are centred on the origin, axis along +z.

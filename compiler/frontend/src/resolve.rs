@@ -278,7 +278,7 @@ fn part(
         d,
         &[
             "shape", "mesh", "step", "instance", "object", "units", "at", "rotate", "kind", "tags",
-            "value",
+            "value", "on",
         ],
     );
     let geometry_at = p.loc(
@@ -386,6 +386,24 @@ fn part(
         Some(v) => At::of(&p, v).positive(cx, Dimension::Time, true),
         None => Some(0.0),
     };
+    let on = match p.get("on") {
+        Some(o) => {
+            let at = p.loc(o.value.span);
+            match At::of(&p, o).reference(cx, DeclKind::Part) {
+                Some((_, n)) if n == d.name.name => {
+                    cx.err(CheckError::ThreadCycle { at, parts: vec![n] });
+                    None
+                }
+                Some((i, n)) => Some(Some((Ref::new(i, n), at))),
+                None => None,
+            }
+        }
+        None => Some(None),
+    };
+    let (on, on_at) = match on? {
+        Some((r, at)) => (Some(r), Some(at)),
+        None => (None, None),
+    };
     Some(Part {
         name: d.name.name.clone(),
         geometry: geometry?,
@@ -396,7 +414,9 @@ fn part(
         kind: kind?,
         tags: tags?,
         value_s: value_s?,
+        on,
         geometry_at,
+        on_at,
     })
 }
 
