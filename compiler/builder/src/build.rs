@@ -634,11 +634,16 @@ impl Builder<'_> {
             .collect();
         let mut out = std::collections::BTreeSet::new();
         for &j in differ {
-            // A nut outside the plan holds its bolt in every direction.
+            // A nut outside the plan holds its bolt in every direction; a nut's bolt and
+            // the other nuts on it decide what taking the nut off frees.
+            let on = self.eol.threaded_on(j);
             let nuts: Vec<usize> = outside
                 .iter()
                 .copied()
-                .filter(|&k| self.eol.threaded_on(k) == Some(j))
+                .filter(|&k| {
+                    let k_on = self.eol.threaded_on(k);
+                    k_on == Some(j) || Some(k) == on || (on.is_some() && k_on == on)
+                })
                 .collect();
             if !nuts.is_empty() {
                 out.extend(nuts);
@@ -924,9 +929,13 @@ impl Builder<'_> {
         // in place now (nominally): otherwise removing it whole is at least as good.
         let mut without = present.to_vec();
         without[i] = false;
+        // Only parts the plan may take count: freeing a clamped part or one outside the
+        // plan gains nothing.
         let freed: Vec<usize> = (0..present.len())
-            .filter(|&j| j != i && present[j])
-            .filter(|&j| !a.removable(j, present).any() && a.removable(j, &without).any())
+            .filter(|&j| j != i && present[j] && self.relevant[j] && !self.fixed[j])
+            .filter(|&j| {
+                !self.eol.nominally_free(j, present) && self.eol.nominally_free(j, &without)
+            })
             .collect();
         if freed.is_empty() {
             return None;

@@ -169,6 +169,13 @@ impl<'a> Eol<'a> {
         self.on.get(i).copied().flatten()
     }
 
+    /// Whether part `i` can leave in the nominal product (no condition holds): free in
+    /// some direction against the parts present, and no nut on it.
+    pub fn nominally_free(&self, i: usize, present: &[bool]) -> bool {
+        let held = (0..present.len()).any(|j| present[j] && self.holds(j, i));
+        !held && self.analysis.removable(i, present).any()
+    }
+
     /// Whether `j` is threaded on `i`, so that i cannot move while j is present.
     fn holds(&self, j: usize, i: usize) -> bool {
         self.threaded_on(j) == Some(i)

@@ -91,6 +91,199 @@ pub fn lid_family_spec(n: usize, q: f64, meshes: &std::path::Path) -> String {
     s
 }
 
+/// One part of a synthetic product: its name, kind, the part it is threaded on, its mesh.
+pub struct SynthPart {
+    pub name: String,
+    pub kind: &'static str,
+    pub on: Option<String>,
+    pub mesh: Mesh,
+}
+
+/// A slab between `lo` and `hi` with rectangular through holes along `axis`; each hole is
+/// `([u0, v0], [u1, v1])` in the two other axes (in order). Made of boxes that tile the
+/// slab around the holes, row by row: square holes keep the geometry exact.
+pub fn holed_slab(lo: [f64; 3], hi: [f64; 3], axis: usize, holes: &[([f64; 2], [f64; 2])]) -> Mesh {
+    let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+    let mut vs: Vec<f64> = vec![lo[v], hi[v]];
+    holes.iter().for_each(|(a, b)| vs.extend([a[1], b[1]]));
+    vs.sort_by(f64::total_cmp);
+    vs.dedup();
+    let mut boxes = vec![];
+    for w in vs.windows(2) {
+        let (v0, v1) = (w[0], w[1]);
+        // The holes this band crosses, in order along u; the slab between them is solid.
+        let mut cuts: Vec<(f64, f64)> = holes
+            .iter()
+            .filter(|(a, b)| a[1] <= v0 && b[1] >= v1)
+            .map(|(a, b)| (a[0], b[0]))
+            .collect();
+        cuts.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut start = lo[u];
+        for (c0, c1) in cuts.into_iter().chain([(hi[u], hi[u])]) {
+            if c0 > start {
+                let (mut a, mut b) = (lo, hi);
+                (a[u], b[u], a[v], b[v]) = (start, c0, v0, v1);
+                boxes.push(Mesh::cuboid(a, b));
+            }
+            start = start.max(c1);
+        }
+    }
+    Mesh::concat(boxes)
+}
+
+/// A row of `k` L-brackets on a plate, as AS1 has two: each bracket stands on the plate,
+/// held by two bolts through its foot and the plate with a nut under the plate on each;
+/// one rod runs through every bracket's upright above the bolt heads, with a nut at each
+/// end. 5k + 4 parts; every hole is square with 0.1 mm clearance.
+pub fn bracket_row(k: usize) -> Vec<SynthPart> {
+    let k = k.max(1);
+    let pitch = 60.0;
+    let last = pitch * (k - 1) as f64;
+    let part = |name: String, kind: &'static str, on: Option<String>, mesh: Mesh| SynthPart {
+        name,
+        kind,
+        on,
+        mesh,
+    };
+    let square = |cu: f64, cv: f64, half: f64| ([cu - half, cv - half], [cu + half, cv + half]);
+    let bolt_xs = |j: usize| {
+        let x = pitch * j as f64;
+        [x - 10.0, x + 10.0]
+    };
+    let plate_holes: Vec<_> = (0..k)
+        .flat_map(bolt_xs)
+        .map(|x| square(x, 0.0, 3.0))
+        .collect();
+    let mut out = vec![part(
+        "plate".into(),
+        "plate",
+        None,
+        holed_slab(
+            [-40.0, -20.0, -8.0],
+            [last + 40.0, 20.0, 0.0],
+            2,
+            &plate_holes,
+        ),
+    )];
+    for j in 0..k {
+        let x = pitch * j as f64;
+        let foot_holes: Vec<_> = bolt_xs(j).iter().map(|&b| square(b, 0.0, 3.0)).collect();
+        let foot = holed_slab(
+            [x - 16.0, -12.0, 0.0],
+            [x + 16.0, 12.0, 6.0],
+            2,
+            &foot_holes,
+        );
+        // The upright's rod hole, in (y, z).
+        let upright = holed_slab(
+            [x - 3.0, -12.0, 6.0],
+            [x + 3.0, 12.0, 46.0],
+            0,
+            &[([-4.0, 26.0], [4.0, 34.0])],
+        );
+        out.push(part(
+            format!("bracket_{j}"),
+            "bracket",
+            None,
+            Mesh::concat([foot, upright]),
+        ));
+        for (a, b) in bolt_xs(j).into_iter().enumerate() {
+            let bolt = format!("bolt_{j}_{a}");
+            let head = Mesh::cuboid([b - 5.0, -5.0, 6.0], [b + 5.0, 5.0, 10.0]);
+            let shank = Mesh::cuboid([b - 2.9, -2.9, -16.0], [b + 2.9, 2.9, 6.0]);
+            out.push(part(
+                bolt.clone(),
+                "bolt",
+                None,
+                Mesh::concat([head, shank]),
+            ));
+            let nut = holed_slab(
+                [b - 5.0, -5.0, -14.0],
+                [b + 5.0, 5.0, -8.0],
+                2,
+                &[square(b, 0.0, 3.0)],
+            );
+            out.push(part(format!("nut_{j}_{a}"), "nut", Some(bolt), nut));
+        }
+    }
+    out.push(part(
+        "rod".into(),
+        "rod",
+        None,
+        Mesh::cuboid([-30.0, -3.9, 26.1], [last + 30.0, 3.9, 33.9]),
+    ));
+    for (name, x0, x1) in [
+        ("rod_nut_a", -9.0, -3.0),
+        ("rod_nut_b", last + 3.0, last + 9.0),
+    ] {
+        let ring = holed_slab(
+            [x0, -8.0, 22.0],
+            [x1, 8.0, 38.0],
+            0,
+            &[([-4.0, 26.0], [4.0, 34.0])],
+        );
+        out.push(part(name.into(), "nut", Some("rod".into()), ring));
+    }
+    out
+}
+
+/// ASCII STL of a mesh, for specs written to memory or disk.
+pub fn ascii_stl(name: &str, m: &Mesh) -> String {
+    use std::fmt::Write;
+    let mut s = format!("solid {name}\n");
+    for t in &m.triangles {
+        let n = m.normal(*t);
+        let _ = writeln!(s, "facet normal {} {} {}\nouter loop", n.x, n.y, n.z);
+        for &i in t {
+            let v = m.vertices[i as usize];
+            let _ = writeln!(s, "vertex {} {} {}", v.x, v.y, v.z);
+        }
+        s += "endloop\nendfacet\n";
+    }
+    s + &format!("endsolid {name}\n")
+}
+
+/// The bracket row as a `.dsm` spec whose meshes are `{meshes}/{part}.stl`: the plate
+/// clamped, bracket 0 wanted, every nut possibly rusted on (one scenario per prior in
+/// `priors`, named `q<percent>`); a gripper, a wrench and a nut splitter (a fixed time
+/// per nut, whatever the way in).
+pub fn bracket_row_spec(parts: &[SynthPart], meshes: &str, priors: &[f64]) -> String {
+    let mut s = String::from(
+        "product bracket_row {\n  targets: [bracket_0]\n  fixed: [plate]\n  system: cell\n}\n\n",
+    );
+    for p in parts {
+        s += &format!(
+            "part {} {{\n  mesh: \"{meshes}/{}.stl\"\n  kind: {}\n",
+            p.name, p.name, p.kind
+        );
+        if let Some(on) = &p.on {
+            s += &format!("  on: {on}\n");
+        }
+        let value = if p.name == "bracket_0" { 600 } else { 1 };
+        s += &format!("  value: {value} s\n}}\n\n");
+    }
+    let nuts: Vec<&str> = parts
+        .iter()
+        .filter(|p| p.on.is_some())
+        .map(|p| p.name.as_str())
+        .collect();
+    for n in &nuts {
+        s += &format!("condition {n}_rusted {{\n  effect: stuck({n})\n}}\n\n");
+    }
+    for q in priors {
+        s += &format!("scenario q{} {{\n", (q * 100.0).round());
+        for n in &nuts {
+            s += &format!("  {n}_rusted: {q}\n");
+        }
+        s += "}\n\n";
+    }
+    s + "tool gripper {\n  motion: pull\n  separates: any\n  except: kind(nut)\n  speed: 50 mm/s\n}\n\n\
+         tool wrench {\n  motion: unscrew\n  separates: [kind(nut), kind(bolt)]\n  time: 12 s\n}\n\n\
+         tool splitter {\n  motion: cut\n  separates: kind(nut)\n  time: 40 s\n}\n\n\
+         observer torque {\n  mode: action_feedback\n  detects: stuck\n  p_tp: 1.0\n  p_fp: 0.0\n}\n\n\
+         system cell {\n  tools: [gripper, wrench, splitter]\n  observers: [torque]\n  t_change: 10 s\n  t_place: 5 s\n}\n"
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,6 +4,7 @@
 mod lsp;
 mod planners;
 mod psi;
+mod scale;
 
 #[cfg(feature = "bench-alloc")]
 pub mod alloc;
@@ -22,6 +23,9 @@ pub struct Args {
     specs: Vec<PathBuf>,
     #[command(flatten)]
     geometry: GeometryArgs,
+    /// `scale`: where to draw the SVG plot of time against parts.
+    #[arg(long)]
+    plot: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -36,6 +40,9 @@ enum Stage {
     Symmetry,
     /// The language server: check and hover latency per keystroke.
     Lsp,
+    /// Compile + exact solve against size: a plate with k brackets (14-204 parts), plus
+    /// the specs given (e.g. AS1 from STEP).
+    Scale,
 }
 
 impl Args {
@@ -46,6 +53,7 @@ impl Args {
             Stage::Planners => planners::planners(specs),
             Stage::Runtime => planners::runtime(specs),
             Stage::Lsp => lsp::lsp(specs),
+            Stage::Scale => scale::scale(specs, self.geometry.options(), self.plot.as_deref()),
             Stage::Symmetry => planners::symmetry(
                 specs
                     .first()

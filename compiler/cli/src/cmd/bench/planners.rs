@@ -17,7 +17,7 @@ use std::time::Instant;
 
 /// Runs `f` timed (wall ms); with the counting allocator, runs it again counted (peak
 /// heap MB; counting slows threads, so the timed run is not counted).
-fn measured<T>(f: impl Fn() -> T) -> (T, f64, Option<f64>) {
+pub(super) fn measured<T>(f: impl Fn() -> T) -> (T, f64, Option<f64>) {
     let t = Instant::now();
     let out = f();
     let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -114,7 +114,7 @@ pub fn runtime(specs: &[PathBuf]) -> ExitCode {
 }
 
 /// A peak in MB, or `n/a` when this build does not count allocations.
-fn mb_cell(mb: Option<f64>) -> String {
+pub(super) fn mb_cell(mb: Option<f64>) -> String {
     mb.map_or_else(|| "n/a".to_string(), |mb| format!("{mb:.2}"))
 }
 

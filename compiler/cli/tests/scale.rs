@@ -1,0 +1,101 @@
+//! The synthetic family of `dsmc bench scale`: a plate with k L-brackets, each held by two
+//! bolts with nuts, a rod through every upright with a nut at each end. Only the wanted
+//! bracket's joint and the rod matter, whatever k.
+
+use dsm_frontend::source::MemProvider;
+use dsm_geometry::synthetic::{ascii_stl, bracket_row, bracket_row_spec};
+use dsm_runtime::model::graph::Graph;
+use dsm_runtime::planner::{self, Exact};
+use std::path::Path;
+
+fn compile(k: usize) -> Graph {
+    let parts = bracket_row(k);
+    let mut provider = MemProvider::default();
+    for p in &parts {
+        provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
+    }
+    let provider = provider.with("row.dsm", bracket_row_spec(&parts, "m", &[0.0, 0.4]));
+    let checked = dsm_frontend::check(Path::new("row.dsm"), &provider);
+    let model = checked
+        .model
+        .unwrap_or_else(|| panic!("checks: {:?}", checked.errors));
+    let options = dsm_pipeline::CompileOptions {
+        geometry: dsm_geometry::psi::Options {
+            sampled: 512,
+            tolerance_mm: 0.1,
+        },
+        graph: Default::default(),
+        cache_dir: None,
+    };
+    dsm_pipeline::compile(&model, &checked.db, &provider, None, &options)
+        .map(|(g, _, _)| g)
+        .unwrap_or_else(|e| {
+            panic!(
+                "{:?}",
+                e.iter().map(|e| e.diagnostic().message).collect::<Vec<_>>()
+            )
+        })
+}
+
+#[test]
+fn only_the_wanted_brackets_joint_and_the_rod_enter_the_plan() {
+    for k in [1, 2] {
+        let g = compile(k);
+        assert_eq!(g.parts.len(), 5 * k + 4);
+        let in_plan: Vec<&str> = g
+            .parts
+            .iter()
+            .filter(|p| p.in_plan)
+            .map(|p| p.name.as_str())
+            .collect();
+        assert_eq!(
+            in_plan,
+            [
+                "bracket_0",
+                "bolt_0_0",
+                "nut_0_0",
+                "bolt_0_1",
+                "nut_0_1",
+                "rod",
+                "rod_nut_a",
+                "rod_nut_b"
+            ],
+            "k = {k}"
+        );
+    }
+}
+
+#[test]
+fn with_sound_nuts_the_plan_unscrews_the_rod_nuts_pulls_the_rod_then_the_joint() {
+    let g = compile(2);
+    let file = planner::solve(&Exact, &g, Some("q0")).expect("solves");
+    let truth = vec![false; g.hidden.len()];
+    let ep = dsm_runtime::simulate::episode(&file.executor(), 1, 0, Some(&truth));
+    assert!(ep.success, "{:?}", ep.steps);
+    let steps: Vec<String> = ep.steps.iter().map(|(k, _)| k.label(&g)).collect();
+    let at = |s: &str| {
+        steps
+            .iter()
+            .position(|x| x == s)
+            .unwrap_or_else(|| panic!("{s} in {steps:?}"))
+    };
+    // Nuts come off by the wrench, before what they hold; the rod over the bolt heads
+    // before the bolts; the bracket last.
+    assert!(at("remove rod_nut_a (wrench)") < at("remove rod (gripper)"));
+    assert!(at("remove rod_nut_b (wrench)") < at("remove rod (gripper)"));
+    let first = |prefix: &str| {
+        steps
+            .iter()
+            .position(|x| x.starts_with(prefix))
+            .unwrap_or_else(|| panic!("{prefix} in {steps:?}"))
+    };
+    for b in ["0_0", "0_1"] {
+        assert!(at(&format!("remove nut_{b} (wrench)")) < first(&format!("remove bolt_{b} ")));
+        assert!(at("remove rod (gripper)") < first(&format!("remove bolt_{b} ")));
+    }
+    assert_eq!(
+        steps.last().map(String::as_str),
+        Some("remove bracket_0 (gripper)")
+    );
+    assert_eq!(steps.len(), 8, "{steps:?}");
+}
