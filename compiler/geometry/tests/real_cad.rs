@@ -1,7 +1,6 @@
 //! psi on small public CAD assemblies: what their design implies. The burr puzzle is
-//! vendored (tests/fixtures/cad, MIT); AS1 is read from ../shared/assemblies, whose
-//! licence is unverified, so it is not copied into the repository (a test without it fails
-//! and says so).
+//! vendored in tests/fixtures/cad (MIT), AS1 in tests/fixtures/step/as1 (licence
+//! unverified, see its SOURCE.md).
 
 use dsm_frontend::model::{MeshFormat, Placement};
 use dsm_frontend::source::FsProvider;
@@ -10,15 +9,11 @@ use dsm_geometry::mesh::V3;
 use dsm_geometry::psi::{Analysis, Options, analyze};
 use std::path::{Path, PathBuf};
 
-fn shared(rel: &str) -> PathBuf {
+fn as1(rel: &str) -> PathBuf {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/assemblies")
+        .join("../../tests/fixtures/step/as1")
         .join(rel);
-    assert!(
-        p.exists(),
-        "test data missing: {} (the shared/ folder beside the repository)",
-        p.display()
-    );
+    assert!(p.exists(), "test data missing: {}", p.display());
     p
 }
 
@@ -81,19 +76,18 @@ const AS1: Options = Options {
 
 #[test]
 fn as1_comes_apart_in_the_order_its_design_implies() {
-    let a = load(&shared("as1_step_ap214/stl"), "stl", AS1);
+    let a = load(&as1("stl"), "stl", AS1);
     check_as1(&a);
 }
 
 /// The STEP file's 18 instances, named like the STL exports (`04_bolt`) through the
 /// occurrence paths of part_names.json.
 fn as1_from_step() -> Vec<dsm_geometry::psi::Solid> {
-    let text = std::fs::read_to_string(shared("as1_step_ap214/as1-oc-214.stp")).expect("step");
+    let text = std::fs::read_to_string(as1("as1-oc-214.stp")).expect("step");
     let parts = dsm_geometry::step::read(&text, AS1.tolerance_mm / 4.0).expect("reads");
-    let names: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(shared("as1_step_ap214/stl/part_names.json")).expect("names"),
-    )
-    .expect("json");
+    let names: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(as1("stl/part_names.json")).expect("names"))
+            .expect("json");
     let names = names.as_object().expect("object");
     assert_eq!(parts.len(), 18, "every instance");
     parts
@@ -122,14 +116,14 @@ fn as1_from_step() -> Vec<dsm_geometry::psi::Solid> {
 #[test]
 fn the_step_assembly_places_every_instance_where_the_stl_exports_are() {
     let solids = as1_from_step();
-    let stl = load(&shared("as1_step_ap214/stl"), "stl", AS1);
+    let stl = load(&as1("stl"), "stl", AS1);
     let mut rows = vec![];
     for s in &solids {
         let (lo, hi) = s.mesh.aabb();
         // The STL exports (gmsh, 8 mm elements) cut corners off round parts: centres agree
         // closely, extents within the exports' chord.
         let mut cache = MeshCache::new(&FsProvider);
-        let path = shared(&format!("as1_step_ap214/stl/{}.stl", s.name));
+        let path = as1(&format!("stl/{}.stl", s.name));
         let placement = Placement::default();
         let spec = MeshSpec {
             name: s.name.clone(),
@@ -186,7 +180,7 @@ fn step_errors_name_the_entity_and_its_line() {
         "{err}"
     );
     // A placement written as a CARTESIAN_TRANSFORMATION_OPERATOR is not supported.
-    let text = std::fs::read_to_string(shared("as1_step_ap214/as1-oc-214.stp")).expect("step");
+    let text = std::fs::read_to_string(as1("as1-oc-214.stp")).expect("step");
     let broken = text.replacen(
         "#749 = ITEM_DEFINED_TRANSFORMATION('','',#11,#45);",
         "#749 = CARTESIAN_TRANSFORMATION_OPERATOR_3D('','',$,#12,$,#13,1.,#14);",
@@ -346,7 +340,7 @@ fn burr_puzzle_first_recorded_move_is_free() {
 
 /// A spec beside the STEP file, held in memory (the STEP file itself is read from disk).
 fn step_spec(text: &str) -> (dsm_frontend::Checked, dsm_frontend::source::World) {
-    let spec = shared("as1_step_ap214").join("as1.dsm");
+    let spec = as1("as1-oc-214.stp").with_file_name("in_memory.dsm");
     let mut provider = dsm_frontend::source::World::disk()
         .with_assemblies(Box::new(dsm_geometry::step::StepReader));
     provider.set_buffer(spec.clone(), text.to_string());
