@@ -131,7 +131,7 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<DeterministicPolicy, SolveErro
         // Ideal start readings are facts; the rest of the nominal model is assumed.
         let k = Knowledge::default().with_facts(&Knowledge::ideal_facts(g, &truth));
         let stats = play(g, g.start, &k, &truth, 0);
-        total.add(p, 0.0, 0.0, &stats);
+        total.mix(p, &stats);
     }
     let nominal = vec![false; n];
     Ok(DeterministicPolicy {

@@ -212,7 +212,7 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<ExactPolicy, SolveError> {
     for (p, readings, stats, action, memo, reachable) in solved {
         branch_readings.push(readings);
         beliefs += memo;
-        total.add(p, 0.0, 0.0, &stats);
+        total.mix(p, &stats);
         first_actions.push((p, action));
         decisions.extend(reachable);
     }

@@ -64,6 +64,17 @@ impl Stats {
         self.success += p * next.success;
     }
 
+    /// `other` with probability p, no step taken: how the branches of the start readings (and
+    /// the hidden assignments of an exact evaluation) combine. No discount applies, as the
+    /// readings are not an action (the flat export has no step for them either).
+    pub fn mix(&mut self, p: f64, other: &Stats) {
+        self.value += p * other.value;
+        self.discounted += p * other.discounted;
+        self.time += p * other.time;
+        self.time_sq += p * other.time_sq;
+        self.success += p * other.success;
+    }
+
     pub fn evaluation(&self) -> Evaluation {
         Evaluation {
             total_reward: self.value,

@@ -223,7 +223,7 @@ impl QPolicy {
         for (p, truth) in super::assignments(priors) {
             let k = Knowledge::default().with_facts(&Knowledge::ideal_facts(g, &truth));
             let stats = self.play(g, g.start, &k, &truth, 0);
-            total.add(p, 0.0, 0.0, &stats);
+            total.mix(p, &stats);
         }
         Ok(total.evaluation())
     }
