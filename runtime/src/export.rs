@@ -1,6 +1,7 @@
-//! Exports of a graph for other tools: Graphviz DOT (through petgraph).
+//! Exports of a graph for other tools: Graphviz DOT (through petgraph), and the discount a
+//! flat `.pomdp` export needs to mean what the graph means.
 
-use crate::model::graph::Graph;
+use crate::model::graph::{ActionKind, ActionResult, Graph};
 use petgraph::dot::{Config, Dot};
 use petgraph::graph::DiGraph;
 
@@ -85,4 +86,57 @@ pub fn dot(g: &Graph) -> String {
         .map(|l| format!("    {}\n", l.trim_start()))
         .fold(format!("digraph \"{}\" {{\n", g.product), |acc, l| acc + &l)
         + "}\n"
+}
+
+/// The smallest discount at which the flat model (`pomdp::flatten`) has the graph's optimum:
+/// no policy gains by stalling. The graph's plans must end (the planners maximise the total,
+/// undiscounted reward; an attempt that is known to fail is no option, the paper's preq on
+/// the belief; the runtime gives up at its step limit), but in a discounted flat model
+/// repeating a failed attempt that costs c seconds forever is worth only -c / (1 - gamma),
+/// and delaying the give-up by one futile step saves (1 - gamma) x the failure penalty P. So
+/// a futile step pays off exactly when c < (1 - gamma) P: with the angle grinder's 2 s
+/// gripper retry and P = 600 s, gamma = 0.99 lets a policy pull at the cover for ever (-215)
+/// rather than give up (-600). At gamma >= 1 - c / P (c the cheapest `not_moved` outcome) no
+/// futile step pays, since every belief is worth at least -P (giving up is always there).
+/// Returns 0 when nothing can fail, 1 when some failure costs nothing (no discount helps).
+pub fn min_discount(g: &Graph) -> f64 {
+    let penalty = g
+        .actions
+        .iter()
+        .filter(|a| a.kind == ActionKind::GiveUp)
+        .flat_map(|a| a.outcomes.iter().map(|o| -o.reward))
+        .fold(g.failure_penalty, f64::max);
+    let cheapest = g
+        .actions
+        .iter()
+        .flat_map(|a| &a.outcomes)
+        .filter(|o| o.result == ActionResult::NotMoved)
+        .map(|o| -o.reward)
+        .fold(f64::INFINITY, f64::min);
+    if !cheapest.is_finite() || penalty <= 0.0 {
+        return 0.0;
+    }
+    if cheapest <= 0.0 {
+        return 1.0;
+    }
+    (1.0 - cheapest / penalty).max(0.0)
+}
+
+/// The discount of a flat export when none is asked for: `usual` (the planners' 0.99,
+/// `solve::DISCOUNT`), or [`min_discount`] rounded up to four decimals where that is higher.
+pub fn flat_discount(g: &Graph, usual: f64) -> f64 {
+    let d = (min_discount(g) * 1e4).ceil() / 1e4;
+    if d < 1.0 { usual.max(d) } else { usual }
+}
+
+/// A warning for a discount below [`min_discount`]: the flat model then rewards policies
+/// that never finish, and its values are not the graph's.
+pub fn discount_warning(g: &Graph, gamma: f64) -> Option<String> {
+    let min = min_discount(g);
+    (gamma < min).then(|| {
+        format!(
+            "at discount {gamma} the flat model rewards stalling: repeating an attempt that cannot succeed is worth more than giving up (it is not at discount {:.4} or above, the default for this graph)",
+            (min * 1e4).ceil() / 1e4
+        )
+    })
 }

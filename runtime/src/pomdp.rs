@@ -66,7 +66,8 @@ impl Pomdp {
         Ok(())
     }
 
-    /// The model in the .pomdp text format: `values: reward`, every entry explicit.
+    /// The model in the .pomdp text format: `values: reward`, every entry explicit; rewards
+    /// that do not depend on the next state or the observation as `R: a : s : * : * r`.
     pub fn to_text(&self) -> String {
         let mut out = String::new();
         let _ = writeln!(
@@ -100,6 +101,19 @@ impl Pomdp {
         }
         for (a, name) in self.actions.iter().enumerate() {
             for (s, row) in self.r[a].iter().enumerate() {
+                // The same reward for every next state and observation: written once, as
+                // `R: a : s : * : * r`, which solvers store per (a, s) (SARSOP's stock parser
+                // builds a dense row for each `R: a : s : s' : *` line).
+                let mut all = row.values().flatten();
+                if let Some(&v) = all.next() {
+                    if all.all(|&x| x == v) && self.states.len() > 1 {
+                        if v != 0.0 {
+                            let _ =
+                                writeln!(out, "R: {name} : {} : * : * {}", self.states[s], num(v));
+                        }
+                        continue;
+                    }
+                }
                 for (s2, rs) in row {
                     if rs.iter().all(|x| *x == rs[0]) {
                         if rs[0] != 0.0 {
@@ -257,13 +271,19 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
             for (ai, l) in labels.iter().enumerate() {
                 match (state.terminal, available.get(l)) {
                     (None, Some(action)) => {
+                        // Rewards never depend on the observation: the expected reward
+                        // R(s, a) is what a solver needs, the same for every next state.
+                        let mut expected = 0.0;
                         for out in &action.outcomes {
                             let p = out.probability(&hv);
                             if p > 0.0 {
                                 let s2 = idx(out.next, h);
                                 *t[ai][s].entry(s2).or_insert(0.0) += p;
-                                r[ai][s].insert(s2, vec![out.reward; 4]);
+                                expected += p * out.reward;
                             }
+                        }
+                        for &s2 in t[ai][s].keys() {
+                            r[ai][s].insert(s2, vec![expected; 4]);
                         }
                     }
                     (None, None) => {
@@ -567,6 +587,8 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
     if ns == 0 || na == 0 {
         return p.err(ParseErrorKind::NoStatesOrActions);
     }
+    // Expected rewards R(s, a) given as `R: a : s : * : * r`, by (action, state).
+    let mut expected: BTreeMap<(usize, usize), f64> = BTreeMap::new();
     let mut m = Pomdp {
         discount: discount.unwrap_or(1.0),
         states: states.clone(),
@@ -706,12 +728,25 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
                 let sign = if cost { -1.0 } else { 1.0 };
                 let width = no.max(1);
                 match (s2, o) {
+                    // `R: a : s : * : * r`, the expected reward R(s, a): kept per (a, s) and
+                    // spread over T's next states at the end, not over every state.
+                    (Some(s2), Some(o)) if s2.len() == ns && o.len() == width && ns > 1 => {
+                        let v = sign * p.number()?;
+                        for &a in &a {
+                            for &s in &s {
+                                m.r[a][s].clear();
+                                expected.insert((a, s), v);
+                            }
+                        }
+                    }
                     (Some(s2), Some(o)) => {
                         let v = sign * p.number()?;
                         for &a in &a {
                             for &s in &s {
+                                let base = expected.get(&(a, s)).copied().unwrap_or(0.0);
                                 for &s2 in &s2 {
-                                    let e = m.r[a][s].entry(s2).or_insert_with(|| vec![0.0; width]);
+                                    let e =
+                                        m.r[a][s].entry(s2).or_insert_with(|| vec![base; width]);
                                     for &o in &o {
                                         e[o] = v;
                                     }
@@ -746,6 +781,12 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
                 }
             }
             other => return p.err(ParseErrorKind::Unexpected(other.into())),
+        }
+    }
+    for (&(a, s), &v) in &expected {
+        let width = no.max(1);
+        for &s2 in m.t[a][s].keys() {
+            m.r[a][s].entry(s2).or_insert_with(|| vec![v; width]);
         }
     }
     if no == 0 {

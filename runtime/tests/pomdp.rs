@@ -122,6 +122,47 @@ fn the_writer_matches_a_model_written_by_hand() {
 }
 
 #[test]
+fn rewards_are_written_as_expected_values_and_read_back() {
+    let g = cap_graph();
+    let flat = dsm_runtime::pomdp::flatten(&g, None, 0.9).expect("flattens");
+    let text = flat.to_text();
+    // Every reward line is `R: a : s : * : * r`: no per-transition rows for SARSOP to densify.
+    let rewards: Vec<&str> = text.lines().filter(|l| l.starts_with("R:")).collect();
+    assert!(!rewards.is_empty());
+    for l in &rewards {
+        let fields: Vec<&str> = l.split(':').map(str::trim).collect();
+        assert_eq!(fields.len(), 5, "{l}");
+        assert!(fields[3] == "*" && fields[4].starts_with("* "), "{l}");
+    }
+    // One number per state: the attempt on the cap in s2 when it is free (h0).
+    assert!(
+        text.contains("R: remove-cap-gripper : s2h0 : * : * -12\n"),
+        "{text}"
+    );
+    let back = parse(&text).expect("parses");
+    assert_eq!(back, flat);
+    for a in 0..flat.actions.len() {
+        for s in 0..flat.states.len() {
+            assert_eq!(back.reward(a, s), flat.reward(a, s));
+        }
+    }
+}
+
+#[test]
+fn an_expected_reward_line_is_overridden_by_later_lines_and_overrides_earlier_ones() {
+    let text = "discount: 0.9\nvalues: reward\nstates: 3\nactions: 1\nobservations: 1\n\
+        T: 0 : 0 : 1 0.5\nT: 0 : 0 : 2 0.5\nT: 0 : 1 : 1 1\nT: 0 : 2 : 2 1\nO: 0 : * : * 1\n\
+        R: 0 : 1 : 1 : * 9\nR: 0 : 1 : * : * -3\nR: 0 : 0 : * : * -4\nR: 0 : 0 : 2 : * -6\n";
+    let m = parse(text).expect("parses");
+    // State 0: -4 towards state 1, -6 towards state 2 (the later line); state 1: -3 (the
+    // earlier 9 is replaced); only next states T reaches are stored.
+    assert_eq!(m.reward(0, 0), -5.0);
+    assert_eq!(m.reward(0, 1), -3.0);
+    assert_eq!(m.reward(0, 2), 0.0);
+    assert_eq!(m.r[0][1].len(), 1);
+}
+
+#[test]
 fn flattening_refuses_what_solvers_cannot_take() {
     let g = cap_graph();
     assert!(

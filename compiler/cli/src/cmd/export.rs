@@ -13,9 +13,10 @@ pub struct Args {
     /// The scenario whose priors form the start belief (.pomdp); default: declared priors.
     #[arg(long)]
     scenario: Option<String>,
-    /// Discount factor for .pomdp (must be below 1).
-    #[arg(long, default_value_t = 0.99)]
-    gamma: f64,
+    /// Discount factor for .pomdp (below 1); default 0.99, or higher where the graph needs
+    /// it for stalling not to pay (`dsm_runtime::export::min_discount`).
+    #[arg(long)]
+    gamma: Option<f64>,
     #[arg(short, long)]
     output: Option<PathBuf>,
 }
@@ -38,7 +39,13 @@ impl Args {
             Format::Dot => dsm_runtime::export::dot(&g),
             Format::Text => dsm_runtime::export::text(&g),
             Format::Pomdp => {
-                match dsm_runtime::pomdp::flatten(&g, self.scenario.as_deref(), self.gamma) {
+                let gamma = self.gamma.unwrap_or_else(|| {
+                    dsm_runtime::export::flat_discount(&g, dsm_runtime::solve::DISCOUNT)
+                });
+                if let Some(w) = dsm_runtime::export::discount_warning(&g, gamma) {
+                    eprintln!("warning: {w}");
+                }
+                match dsm_runtime::pomdp::flatten(&g, self.scenario.as_deref(), gamma) {
                     Ok(m) => m.to_text(),
                     Err(e) => return fail(e),
                 }

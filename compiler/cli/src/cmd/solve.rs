@@ -29,9 +29,10 @@ pub struct Args {
     /// Q-learning: the random seed (same seed, same policy).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// pbvi on a product: the discount of the flat model (a .pomdp file brings its own).
-    #[arg(long, default_value_t = 0.99)]
-    gamma: f64,
+    /// pbvi on a product: the discount of the flat model (a .pomdp file brings its own);
+    /// default 0.99, or higher where the graph needs it for stalling not to pay.
+    #[arg(long)]
+    gamma: Option<f64>,
     /// Write the policy (with its evaluation) as JSON.
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -80,7 +81,15 @@ impl Args {
             seed: self.seed,
             ..Default::default()
         };
-        let planner = self.planner.planner(q, self.gamma);
+        let gamma = self.gamma.unwrap_or_else(|| {
+            dsm_runtime::export::flat_discount(&g, dsm_runtime::solve::DISCOUNT)
+        });
+        if matches!(self.planner, PlannerKind::Pbvi) {
+            if let Some(w) = dsm_runtime::export::discount_warning(&g, gamma) {
+                eprintln!("warning: {w}");
+            }
+        }
+        let planner = self.planner.planner(q, gamma);
         let file = match planner::solve(planner.as_ref(), &g, scenario) {
             Ok(f) => f,
             Err(e) => return fail(e),
