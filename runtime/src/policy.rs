@@ -3,10 +3,14 @@
 //! step: every planner's rule answers "what next?" from the execution's progress.
 
 use crate::belief::{Belief, BeliefError};
-use crate::model::graph::{ActionKind, Graph, GraphError, Outcome};
+use crate::model::graph::{ActionKind, Graph, LoadError, Outcome};
+use crate::model::input as check;
+use crate::model::input::{self, FileError, Invalid};
 use crate::model::key::ActionKey;
 use crate::model::knowledge::{Knowledge, permute_priors};
-use crate::model::limits::{MAX_FLAT_VARS, step_limit};
+use crate::model::limits::{
+    MAX_FLAT_STATES, MAX_FLAT_VARS, MAX_MAGNITUDE, MAX_TABLE_VARS, step_limit,
+};
 use crate::model::observation::Observation;
 use crate::pomdp::flat_label;
 use crate::solve::Evaluation;
@@ -15,6 +19,7 @@ use crate::solve::exact::{Decision, Twins};
 use crate::solve::qlearning::QPolicy;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::path::Path;
 
 pub const FORMAT: &str = "dsm-policy";
 pub const VERSION: u32 = 1;
@@ -92,9 +97,9 @@ pub struct Alpha {
 /// Why a policy file was refused.
 #[derive(Debug, PartialEq, thiserror::Error)]
 pub enum PolicyError {
-    /// Not JSON, or JSON without the policy's fields (serde's message).
-    #[error("not a dsm policy file ({0})")]
-    Json(String),
+    /// Not JSON, or JSON without the policy's fields (the field and serde's message).
+    #[error("not a dsm policy file: {0}")]
+    Json(Invalid),
     #[error(
         "not a dsm policy file (no \"format\": \"{FORMAT}\"); write one with `dsmc solve ... -o POLICY.json`"
     )]
@@ -102,30 +107,19 @@ pub enum PolicyError {
     #[error(
         "policy format version {found}, but this dsmc reads version {VERSION}: solve the product again with `dsmc solve`"
     )]
-    Version { found: u32 },
-    #[error("the policy's graph: {0}")]
-    Graph(#[from] GraphError),
-    #[error("inconsistent policy: {0}")]
-    Invalid(#[from] InvalidPolicy),
+    Version { found: u64 },
+    /// A field out of range or inconsistent with the others, the graph's included
+    /// (`graph.states[3].id`).
+    #[error("{0}")]
+    Invalid(#[from] Invalid),
 }
 
-/// What does not fit together in a policy file whose graph is sound.
-#[derive(Debug, PartialEq, thiserror::Error)]
-pub enum InvalidPolicy {
-    /// `priors` has another length than the graph's hidden variables, or a value outside
-    /// [0, 1].
-    #[error("priors do not match the graph's hidden variables")]
-    Priors,
-    /// An exact decision names a state, branch or action the file does not have.
-    #[error("a decision points outside the graph")]
-    Decision,
-    /// A Q-table row names a state or action the graph does not have.
-    #[error("a Q-table row points outside the graph")]
-    QRow,
-    /// An alpha vector names an action the rule does not list, or has another length than
-    /// the flat model's states.
-    #[error("an alpha vector does not match the flat model")]
-    Alpha,
+#[derive(Deserialize)]
+struct Probe {
+    #[serde(default)]
+    format: Option<serde_json::Value>,
+    #[serde(default)]
+    version: Option<serde_json::Value>,
 }
 
 /// Knowledge from its stored form (`0`/`1` per table entry).
@@ -144,24 +138,76 @@ pub fn feasible_string(k: &Knowledge) -> String {
         .collect()
 }
 
+/// A stored knowledge table (`field`.known_vars, .feasible, .fixed) that fits the graph.
+fn check_knowledge(
+    field: &str,
+    g: &Graph,
+    vars: &[usize],
+    feasible: &str,
+    fixed: &[(usize, bool)],
+) -> Result<(), Invalid> {
+    let nh = g.hidden.len();
+    if vars.len() > MAX_TABLE_VARS {
+        return Err(Invalid::new(
+            format!("{field}.known_vars"),
+            format!("more than {MAX_TABLE_VARS} variables"),
+        ));
+    }
+    for (k, &v) in vars.iter().enumerate() {
+        check::index(
+            || format!("{field}.known_vars[{k}]"),
+            v,
+            nh,
+            "hidden variable",
+        )?;
+    }
+    if feasible.len() != 1 << vars.len() || feasible.bytes().any(|b| b != b'0' && b != b'1') {
+        return Err(Invalid::new(
+            format!("{field}.feasible"),
+            format!(
+                "a table over {} variables is {} characters of 0 and 1",
+                vars.len(),
+                1usize << vars.len()
+            ),
+        ));
+    }
+    for (k, &(v, _)) in fixed.iter().enumerate() {
+        check::index(|| format!("{field}.fixed[{k}]"), v, nh, "hidden variable")?;
+    }
+    Ok(())
+}
+
 impl PolicyFile {
     pub fn from_json(text: &str) -> Result<PolicyFile, PolicyError> {
-        let v: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| PolicyError::Json(e.to_string()))?;
-        if v.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
-            return Err(PolicyError::NotAPolicy);
+        if let Ok(p) = serde_json::from_str::<Probe>(text) {
+            if p.format.as_ref().and_then(|f| f.as_str()) != Some(FORMAT) {
+                return Err(PolicyError::NotAPolicy);
+            }
+            let version = p.version.as_ref().and_then(|x| x.as_u64()).unwrap_or(0);
+            if version != u64::from(VERSION) {
+                return Err(PolicyError::Version { found: version });
+            }
         }
-        let version = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
-        if version != VERSION {
-            return Err(PolicyError::Version { found: version });
-        }
-        let p: PolicyFile =
-            serde_json::from_value(v).map_err(|e| PolicyError::Json(e.to_string()))?;
-        p.graph
-            .validate()
-            .map_err(|e| PolicyError::Graph(e.into()))?;
+        let p: PolicyFile = input::json(text).map_err(PolicyError::Json)?;
+        p.graph.validate().map_err(|e| Invalid {
+            field: format!("graph.{}", e.field),
+            problem: e.problem,
+        })?;
         p.validate()?;
         Ok(p)
+    }
+
+    /// A policy file and its text (a journal fingerprints the text): read (at most
+    /// [`MAX_INPUT_BYTES`](crate::model::limits::MAX_INPUT_BYTES)), decoded and validated;
+    /// errors name the file.
+    pub fn load(path: &Path) -> Result<(PolicyFile, String), FileError<LoadError<PolicyError>>> {
+        let named = |error| FileError {
+            path: path.to_path_buf(),
+            error,
+        };
+        let text = input::read_text(path).map_err(|e| named(LoadError::Read(e)))?;
+        let file = PolicyFile::from_json(&text).map_err(|e| named(LoadError::Format(e)))?;
+        Ok((file, text))
     }
 
     pub fn to_json(&self) -> String {
@@ -170,48 +216,158 @@ impl PolicyFile {
         s
     }
 
-    fn validate(&self) -> Result<(), PolicyError> {
+    /// What the executor relies on beyond a sound graph, each finding naming its field.
+    pub fn validate(&self) -> Result<(), Invalid> {
         let g = &self.graph;
-        let bad = |what: InvalidPolicy| Err(PolicyError::Invalid(what));
-        if self.priors.len() != g.hidden.len()
-            || self.priors.iter().any(|p| !(0.0..=1.0).contains(p))
-        {
-            return bad(InvalidPolicy::Priors);
+        let (ns, na, nh) = (g.states.len(), g.actions.len(), g.hidden.len());
+        if self.priors.len() != nh {
+            return Err(Invalid::new(
+                "priors",
+                format!(
+                    "{} priors, but the graph has {nh} hidden variables",
+                    self.priors.len()
+                ),
+            ));
         }
-        let action_ok = |a: usize| a < g.actions.len();
+        for (v, &p) in self.priors.iter().enumerate() {
+            check::probability(|| format!("priors[{v}]"), p)?;
+        }
+        let e = &self.evaluation;
+        for (name, x) in [
+            ("total_reward", e.total_reward),
+            ("value", e.value),
+            ("expected_time", e.expected_time),
+            ("std_time", e.std_time),
+        ] {
+            check::finite(|| format!("evaluation.{name}"), x, MAX_MAGNITUDE)?;
+        }
+        check::probability(
+            || "evaluation.success_probability".into(),
+            e.success_probability,
+        )?;
+        for (name, x) in [("lower", self.lower), ("upper", self.upper)] {
+            if let Some(x) = x {
+                check::finite(|| name.into(), x, MAX_MAGNITUDE)?;
+            }
+        }
+        check::finite(|| "solve_ms".into(), self.solve_ms, MAX_MAGNITUDE)?;
         match &self.rule {
             Rule::Deterministic => {}
             Rule::Exact {
                 decisions,
                 branches,
             } => {
-                if decisions.iter().any(|d| {
-                    d.state >= g.states.len()
-                        || d.branch >= branches.len()
-                        || d.action.is_some_and(|a| !action_ok(a))
-                }) {
-                    return bad(InvalidPolicy::Decision);
+                for (i, b) in branches.iter().enumerate() {
+                    if b.readings.len() != g.observers.direct.len() {
+                        return Err(Invalid::new(
+                            format!("rule.branches[{i}].readings"),
+                            format!(
+                                "{} readings, but the graph has {} start readings",
+                                b.readings.len(),
+                                g.observers.direct.len()
+                            ),
+                        ));
+                    }
+                    check::probability(
+                        || format!("rule.branches[{i}].probability"),
+                        b.probability,
+                    )?;
+                }
+                for (i, d) in decisions.iter().enumerate() {
+                    let field = |f: &str| format!("rule.decisions[{i}].{f}");
+                    check::index(|| field("state"), d.state, ns, "state")?;
+                    check::index(|| field("branch"), d.branch, branches.len(), "branch")?;
+                    if let Some(a) = d.action {
+                        check::index(|| field("action"), a, na, "action")?;
+                        if g.actions[a].state != d.state {
+                            return Err(Invalid::new(
+                                field("action"),
+                                format!("action {a} is not one of state {}'s", d.state),
+                            ));
+                        }
+                    }
+                    check_knowledge(
+                        &format!("rule.decisions[{i}]"),
+                        g,
+                        &d.known_vars,
+                        &d.feasible,
+                        &d.fixed,
+                    )?;
+                    for (k, &p) in d.twin_priors.iter().enumerate() {
+                        check::probability(|| format!("rule.decisions[{i}].twin_priors[{k}]"), p)?;
+                    }
                 }
             }
             Rule::Qlearning { rows, .. } => {
-                if rows
-                    .iter()
-                    .any(|r| r.state >= g.states.len() || r.actions.iter().any(|x| !action_ok(x.0)))
-                {
-                    return bad(InvalidPolicy::QRow);
+                for (i, r) in rows.iter().enumerate() {
+                    check::index(|| format!("rule.rows[{i}].state"), r.state, ns, "state")?;
+                    check_knowledge(
+                        &format!("rule.rows[{i}]"),
+                        g,
+                        &r.known_vars,
+                        &r.feasible,
+                        &r.fixed,
+                    )?;
+                    for (j, &(a, q, _)) in r.actions.iter().enumerate() {
+                        let field = || format!("rule.rows[{i}].actions[{j}]");
+                        check::index(field, a, na, "action")?;
+                        if g.actions[a].state != r.state {
+                            return Err(Invalid::new(
+                                field(),
+                                format!("action {a} is not one of state {}'s", r.state),
+                            ));
+                        }
+                        check::finite(field, q, MAX_MAGNITUDE)?;
+                    }
                 }
             }
             Rule::Pbvi {
-                actions, alphas, ..
+                discount,
+                actions,
+                alphas,
             } => {
+                if !(*discount > 0.0 && *discount < 1.0) {
+                    return Err(Invalid::new(
+                        "rule.discount",
+                        format!("{discount} is not in (0, 1)"),
+                    ));
+                }
                 // Beyond MAX_FLAT_VARS there is no flat model (and the shift could overflow).
-                let flat =
-                    (g.hidden.len() <= MAX_FLAT_VARS).then(|| g.states.len() << g.hidden.len());
-                if alphas
-                    .iter()
-                    .any(|a| a.action >= actions.len() || Some(a.vector.len()) != flat)
-                {
-                    return bad(InvalidPolicy::Alpha);
+                let flat = (nh <= MAX_FLAT_VARS)
+                    .then(|| ns.checked_mul(1 << nh))
+                    .flatten()
+                    .filter(|&n| n <= MAX_FLAT_STATES);
+                let Some(flat) = flat else {
+                    return Err(Invalid::new(
+                        "graph",
+                        format!(
+                            "{ns} states over {nh} hidden variables are too many for a flat model"
+                        ),
+                    ));
+                };
+                for (i, a) in alphas.iter().enumerate() {
+                    check::index(
+                        || format!("rule.alphas[{i}].action"),
+                        a.action,
+                        actions.len(),
+                        "action",
+                    )?;
+                    if a.vector.len() != flat {
+                        return Err(Invalid::new(
+                            format!("rule.alphas[{i}].vector"),
+                            format!(
+                                "{} entries, but the flat model has {flat} states",
+                                a.vector.len()
+                            ),
+                        ));
+                    }
+                    for (k, &x) in a.vector.iter().enumerate() {
+                        check::finite(
+                            || format!("rule.alphas[{i}].vector[{k}]"),
+                            x,
+                            MAX_MAGNITUDE,
+                        )?;
+                    }
                 }
             }
         }
@@ -436,32 +592,32 @@ impl Executor<'_> {
         let g = self.graph();
         let s = progress.state();
         progress.belief.update(g, action, z)?;
-        if let Some(a) = s.and_then(|s| action.find(g, s)) {
-            if let Some(kk) = progress.knowledge.extended(&Knowledge::action_vars(a)) {
-                let n = g.hidden.len();
-                let seen: Vec<&Outcome> = a
-                    .outcomes
-                    .iter()
-                    .filter(|o| z.likelihood(g, a.kind, o.result) > 0.0)
-                    .collect();
-                let mut learnt = kk.restricted(n, |h| seen.iter().any(|o| o.probability(h) > 0.0));
-                // Symmetric graphs: keep tables small (twins come by the dozen) and follow
-                // the renaming of the outcome that happened.
-                if let ([o], false) = (seen.as_slice(), g.symmetry.is_empty()) {
-                    if !o.relabel.is_identity() {
-                        learnt = learnt.permuted(&o.relabel.var_map(n));
-                        let map = o.relabel.part_map(g.parts.len());
-                        let mut labels = progress.labels.clone();
-                        for (l, &to) in map.iter().enumerate() {
-                            labels[to] = progress.labels[l];
-                        }
-                        progress.labels = labels;
-                        progress.priors = permute_priors(&progress.priors, &o.relabel.var_map(n));
+        if let Some(a) = s.and_then(|s| action.find(g, s))
+            && let Some(kk) = progress.knowledge.extended(&Knowledge::action_vars(a))
+        {
+            let n = g.hidden.len();
+            let seen: Vec<&Outcome> = a
+                .outcomes
+                .iter()
+                .filter(|o| z.likelihood(g, a.kind, o.result) > 0.0)
+                .collect();
+            let mut learnt = kk.restricted(n, |h| seen.iter().any(|o| o.probability(h) > 0.0));
+            // Symmetric graphs: keep tables small (twins come by the dozen) and follow
+            // the renaming of the outcome that happened.
+            if let ([o], false) = (seen.as_slice(), g.symmetry.is_empty()) {
+                if !o.relabel.is_identity() {
+                    learnt = learnt.permuted(&o.relabel.var_map(n));
+                    let map = o.relabel.part_map(g.parts.len());
+                    let mut labels = progress.labels.clone();
+                    for (l, &to) in map.iter().enumerate() {
+                        labels[to] = progress.labels[l];
                     }
-                    learnt = learnt.relevant(g, o.next);
+                    progress.labels = labels;
+                    progress.priors = permute_priors(&progress.priors, &o.relabel.var_map(n));
                 }
-                progress.knowledge = learnt;
+                learnt = learnt.relevant(g, o.next);
             }
+            progress.knowledge = learnt;
         }
         progress.steps += 1;
         Ok(())

@@ -2,8 +2,13 @@
 //! reader for the models solvers are validated on, and a writer that flattens a dsm graph
 //! for established solvers (SARSOP, pomdp-solve, POMDPs.jl, pomdp_py).
 
+use crate::model::graph::LoadError;
 use crate::model::graph::{Action, ActionKind, ActionResult, Graph};
-use crate::model::limits::{MAX_FLAT_STATES, MAX_FLAT_VARS};
+use crate::model::input::FileError;
+use crate::model::limits::{
+    MAX_FLAT_STATES, MAX_FLAT_VARS, MAX_POMDP_ACTIONS, MAX_POMDP_ENTRIES, MAX_POMDP_OBSERVATIONS,
+    MAX_POMDP_STATES,
+};
 use crate::model::observation::Observation;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -42,7 +47,8 @@ impl Pomdp {
     /// Rows of T and O and the start distribution must each sum to 1.
     pub fn validate(&self) -> Result<(), PomdpError> {
         let close = |x: f64| (x - 1.0).abs() <= 1e-5;
-        if !close(self.start.iter().sum()) {
+        let probability = |x: &f64| (0.0..=1.0).contains(x);
+        if !close(self.start.iter().sum()) || !self.start.iter().all(probability) {
             return Err(PomdpError::Start);
         }
         for a in 0..self.actions.len() {
@@ -52,10 +58,14 @@ impl Pomdp {
                     action: self.actions[a].clone(),
                     state: self.states[s].clone(),
                 };
-                if !close(self.t[a][s].values().sum()) {
+                let t = &self.t[a][s];
+                if !close(t.values().sum()) || !t.values().all(probability) {
                     return Err(row('T'));
                 }
-                if !self.observations.is_empty() && !close(self.o[a][s].iter().sum()) {
+                let o = &self.o[a][s];
+                if !self.observations.is_empty()
+                    && (!close(o.iter().sum()) || !o.iter().all(probability))
+                {
                     return Err(row('O'));
                 }
             }
@@ -134,8 +144,10 @@ pub enum PomdpError {
     #[error("the start distribution does not sum to 1")]
     Start,
     /// A row of `T` (over next states) or `O` (over observations) of this action, in this
-    /// state (for `O`: the end state), does not sum to 1.
-    #[error("{matrix} row of action {action} in state {state} does not sum to 1")]
+    /// state (for `O`: the end state), does not sum to 1 or has an entry outside [0, 1].
+    #[error(
+        "{matrix} row of action {action} in state {state} does not sum to 1 (or has an entry outside [0, 1])"
+    )]
     Row {
         matrix: char,
         action: String,
@@ -357,6 +369,18 @@ pub enum ParseErrorKind {
     Unknown { what: &'static str, name: String },
     #[error("the preamble must declare states and actions")]
     NoStatesOrActions,
+    /// The preamble declares more states, actions or observations (`what`), or tables of
+    /// more entries, than [`PomdpLimits`] allow: refused before anything is allocated.
+    #[error("{declared} {what}, more than the limit of {limit}")]
+    TooLarge {
+        what: &'static str,
+        declared: usize,
+        limit: usize,
+    },
+    #[error("`{0}` is not a count")]
+    NotACount(String),
+    #[error("an `O:` entry, but the preamble declares no observations")]
+    NoObservations,
     #[error("unexpected `{0}`: expected start, T, O or R")]
     Unexpected(String),
     /// The entries parsed, but the model is not a POMDP.
@@ -452,8 +476,13 @@ impl Parser {
     fn number(&mut self) -> Result<f64, ParseError> {
         let t = self.next()?;
         if Self::is_number(&t) {
-            t.parse()
-                .or_else(|_| self.err(ParseErrorKind::NotANumber(t)))
+            match t.parse::<f64>() {
+                Ok(x) if x.is_finite() => Ok(x),
+                _ => Err(ParseError {
+                    line: self.toks[self.pos - 1].line,
+                    kind: ParseErrorKind::NotANumber(t),
+                }),
+            }
         } else {
             Err(ParseError {
                 line: self.toks[self.pos - 1].line,
@@ -464,10 +493,31 @@ impl Parser {
     fn numbers(&mut self, n: usize) -> Result<Vec<f64>, ParseError> {
         (0..n).map(|_| self.number()).collect()
     }
-    /// A list of names or a count after `states:` and the like.
-    fn names(&mut self, prefix: &str) -> Result<Vec<String>, ParseError> {
+    /// A list of names or a count after `states:` and the like (`what`), at most `limit`.
+    fn names(
+        &mut self,
+        prefix: &str,
+        what: &'static str,
+        limit: usize,
+    ) -> Result<Vec<String>, ParseError> {
         let first = self.next()?;
-        if let Ok(n) = first.parse::<usize>() {
+        let line = self.toks[self.pos - 1].line;
+        let too_large = |declared| ParseError {
+            line,
+            kind: ParseErrorKind::TooLarge {
+                what,
+                declared,
+                limit,
+            },
+        };
+        if Self::is_number(&first) {
+            let n = first.parse::<usize>().map_err(|_| ParseError {
+                line,
+                kind: ParseErrorKind::NotACount(first.clone()),
+            })?;
+            if n > limit {
+                return Err(too_large(n));
+            }
             return Ok((0..n).map(|i| format!("{prefix}{i}")).collect());
         }
         let mut out = vec![first];
@@ -487,6 +537,9 @@ impl Parser {
                 break;
             }
             out.push(self.next()?);
+            if out.len() > limit {
+                return Err(too_large(out.len()));
+            }
         }
         Ok(out)
     }
@@ -517,8 +570,45 @@ fn resolve(
     }
 }
 
-/// Reads a .pomdp text. Unspecified entries are 0; later entries override earlier ones.
+/// The sizes a `.pomdp` file may declare, checked before its tables are allocated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PomdpLimits {
+    pub states: usize,
+    pub actions: usize,
+    pub observations: usize,
+    /// Entries of the tables per (action, state) and per (action, state, observation).
+    pub entries: usize,
+}
+
+impl Default for PomdpLimits {
+    fn default() -> Self {
+        PomdpLimits {
+            states: MAX_POMDP_STATES,
+            actions: MAX_POMDP_ACTIONS,
+            observations: MAX_POMDP_OBSERVATIONS,
+            entries: MAX_POMDP_ENTRIES,
+        }
+    }
+}
+
+/// A `.pomdp` file: read (at most [`MAX_INPUT_BYTES`](crate::model::limits::MAX_INPUT_BYTES))
+/// and parsed under the default limits; errors name the file and the line.
+pub fn load(path: &std::path::Path) -> Result<Pomdp, FileError<LoadError<ParseError>>> {
+    let named = |error| FileError {
+        path: path.to_path_buf(),
+        error,
+    };
+    let text = crate::model::input::read_text(path).map_err(|e| named(LoadError::Read(e)))?;
+    parse(&text).map_err(|e| named(LoadError::Format(e)))
+}
+
+/// Reads a .pomdp text under the default [`PomdpLimits`].
 pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
+    parse_with(text, PomdpLimits::default())
+}
+
+/// Reads a .pomdp text. Unspecified entries are 0; later entries override earlier ones.
+pub fn parse_with(text: &str, limits: PomdpLimits) -> Result<Pomdp, ParseError> {
     let mut p = Parser {
         toks: tokenize(text),
         pos: 0,
@@ -548,17 +638,17 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
             "states" => {
                 p.next()?;
                 p.expect(":")?;
-                states = p.names("s")?;
+                states = p.names("s", "states", limits.states)?;
             }
             "actions" => {
                 p.next()?;
                 p.expect(":")?;
-                actions = p.names("a")?;
+                actions = p.names("a", "actions", limits.actions)?;
             }
             "observations" => {
                 p.next()?;
                 p.expect(":")?;
-                observations = p.names("o")?;
+                observations = p.names("o", "observations", limits.observations)?;
             }
             _ => break,
         }
@@ -566,6 +656,15 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
     let (ns, na, no) = (states.len(), actions.len(), observations.len());
     if ns == 0 || na == 0 {
         return p.err(ParseErrorKind::NoStatesOrActions);
+    }
+    // The tables are allocated per (action, state) and, for O, per observation too.
+    let cells = na.saturating_mul(ns).saturating_mul(no.max(1));
+    if cells > limits.entries {
+        return p.err(ParseErrorKind::TooLarge {
+            what: "table entries (actions x states x observations)",
+            declared: cells,
+            limit: limits.entries,
+        });
     }
     let mut m = Pomdp {
         discount: discount.unwrap_or(1.0),
@@ -645,7 +744,22 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
                             }
                         }
                     }
+                } else if p.peek() == Some("identity") {
+                    // Sparse: a dense identity of many states would not fit in memory.
+                    p.next()?;
+                    for &a in &a {
+                        for (s, row) in m.t[a].iter_mut().enumerate() {
+                            *row = BTreeMap::from([(s, 1.0)]);
+                        }
+                    }
                 } else {
+                    if ns.saturating_mul(ns) > limits.entries {
+                        return p.err(ParseErrorKind::TooLarge {
+                            what: "entries of a full T matrix (states x states)",
+                            declared: ns.saturating_mul(ns),
+                            limit: limits.entries,
+                        });
+                    }
                     let matrix = matrix_or_keyword(&mut p, ns, ns)?;
                     for &a in &a {
                         for (s, row) in matrix.iter().enumerate() {
@@ -655,6 +769,9 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
                 }
             }
             "O" => {
+                if no == 0 {
+                    return p.err(ParseErrorKind::NoObservations);
+                }
                 p.next()?;
                 p.expect(":")?;
                 let a = resolve(&p.next()?, &actions, "action", line)?;
@@ -730,6 +847,13 @@ pub fn parse(text: &str) -> Result<Pomdp, ParseError> {
                         }
                     }
                     (None, _) => {
+                        if ns.saturating_mul(width) > limits.entries {
+                            return p.err(ParseErrorKind::TooLarge {
+                                what: "entries of an R matrix (states x observations)",
+                                declared: ns.saturating_mul(width),
+                                limit: limits.entries,
+                            });
+                        }
                         let v: Vec<f64> = p
                             .numbers(ns * width)?
                             .into_iter()

@@ -195,54 +195,125 @@ enum Reply {
     Send(Value),
 }
 
-fn handle(s: &mut Session<'_>, line: &str) -> Reply {
-    let v: Value = match serde_json::from_str(line) {
-        Ok(v) => v,
-        Err(e) => return Reply::Send(error("bad_json", format!("not JSON: {e}"))),
+/// A controller's message, validated ([`parse_message`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Message {
+    Status,
+    Belief,
+    Abort,
+    Observation { step: usize, result: Observation },
+    Reading { step: usize, value: bool },
+}
+
+/// Why a controller's line is not a message: the protocol's error `code`, the `field` at
+/// fault (`(line)` for a line that is not a JSON object) and what is wrong.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct MessageError {
+    pub code: &'static str,
+    pub field: &'static str,
+    pub message: String,
+}
+
+fn bad(code: &'static str, field: &'static str, message: impl Into<String>) -> MessageError {
+    MessageError {
+        code,
+        field,
+        message: message.into(),
+    }
+}
+
+/// The validator of the controller's messages: one JSON object with a known `type` and the
+/// fields that type needs, each of the right type and in range.
+pub fn parse_message(line: &str) -> Result<Message, MessageError> {
+    let v: Value = serde_json::from_str(line)
+        .map_err(|e| bad("bad_json", "(line)", format!("not JSON: {e}")))?;
+    if !v.is_object() {
+        return Err(bad("bad_json", "(line)", "a message is a JSON object"));
+    }
+    let step = |what: &str| -> Result<usize, MessageError> {
+        match v.get("step") {
+            None => Err(bad(
+                "bad_message",
+                "step",
+                format!("{what} needs its `step`"),
+            )),
+            Some(x) => x
+                .as_u64()
+                .and_then(|x| usize::try_from(x).ok())
+                .ok_or_else(|| {
+                    bad(
+                        "bad_value",
+                        "step",
+                        format!("`step` must be a non-negative integer, not {x}"),
+                    )
+                }),
+        }
     };
-    let kind = v.get("type").and_then(Value::as_str).unwrap_or("");
-    let step = v.get("step").and_then(Value::as_u64).map(|x| x as usize);
-    let result = match kind {
-        "status" => return Reply::Send(status_message(s)),
-        "belief" => return Reply::Send(belief_message(s)),
-        "abort" => s.abort(),
+    match v.get("type") {
+        None => return Err(bad("bad_message", "type", "a message needs a `type`")),
+        Some(t) if !t.is_string() => {
+            return Err(bad(
+                "bad_message",
+                "type",
+                format!("`type` must be a string, not {t}"),
+            ));
+        }
+        _ => {}
+    }
+    match v["type"].as_str().unwrap_or_default() {
+        "status" => Ok(Message::Status),
+        "belief" => Ok(Message::Belief),
+        "abort" => Ok(Message::Abort),
         "observation" => {
-            let Some(step) = step else {
-                return Reply::Send(error("bad_message", "an observation needs its `step`"));
-            };
-            let result = v.get("result").and_then(Value::as_str).unwrap_or("");
-            let Some(z) = Observation::parse(result) else {
-                return Reply::Send(error(
+            let step = step("an observation")?;
+            let result = v.get("result").and_then(Value::as_str);
+            let Some(z) = result.and_then(Observation::parse) else {
+                return Err(bad(
                     "bad_value",
+                    "result",
                     format!(
-                        "`result` must be one of {}, not `{result}`",
-                        Observation::ALL.map(Observation::name).join(", ")
+                        "`result` must be one of {}, not {}",
+                        Observation::ALL.map(Observation::name).join(", "),
+                        v.get("result").map_or("nothing".into(), Value::to_string)
                     ),
                 ));
             };
-            s.report_observation(step, z)
+            Ok(Message::Observation { step, result: z })
         }
         "reading" => {
-            let Some(step) = step else {
-                return Reply::Send(error("bad_message", "a reading needs its `step`"));
-            };
-            let Some(said) = v.get("value").and_then(Value::as_bool) else {
-                return Reply::Send(error(
+            let step = step("a reading")?;
+            let Some(value) = v.get("value").and_then(Value::as_bool) else {
+                return Err(bad(
                     "bad_value",
+                    "value",
                     "a reading's `value` must be true or false",
                 ));
             };
-            s.report_reading(step, said)
+            Ok(Message::Reading { step, value })
         }
-        "" => return Reply::Send(error("bad_message", "a message needs a `type`")),
-        other => {
-            return Reply::Send(error(
-                "unknown_type",
-                format!(
-                    "unknown message type `{other}` (expected observation, reading, status, belief or abort)"
-                ),
-            ));
+        other => Err(bad(
+            "unknown_type",
+            "type",
+            format!(
+                "unknown message type `{other}` (expected observation, reading, status, belief or abort)"
+            ),
+        )),
+    }
+}
+
+fn handle(s: &mut Session<'_>, line: &str) -> Reply {
+    let result = match parse_message(line) {
+        Err(e) => {
+            return Reply::Send(
+                json!({"type": "error", "code": e.code, "field": e.field, "message": e.message}),
+            );
         }
+        Ok(Message::Status) => return Reply::Send(status_message(s)),
+        Ok(Message::Belief) => return Reply::Send(belief_message(s)),
+        Ok(Message::Abort) => s.abort(),
+        Ok(Message::Observation { step, result }) => s.report_observation(step, result),
+        Ok(Message::Reading { step, value }) => s.report_reading(step, value),
     };
     match result {
         Ok(()) => Reply::Advanced,
@@ -256,10 +327,69 @@ fn handle(s: &mut Session<'_>, line: &str) -> Reply {
     }
 }
 
-/// Serves controllers on a TCP listener, one at a time, until the session ends.
+/// How long a controller may stay silent before it is taken for gone (a half-open
+/// connection, a controller that hung): the session then waits for the next one. A
+/// controller busy with a long action keeps the connection with `status` messages.
+pub const IDLE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(300);
+
+/// Whether an address is this machine's: 127.0.0.0/8, ::1, or IPv4-mapped loopback
+/// (`::ffff:127.0.0.1`, what a dual-stack socket reports for an IPv4 loopback peer).
+pub fn is_loopback(ip: std::net::IpAddr) -> bool {
+    match ip {
+        std::net::IpAddr::V4(v4) => v4.is_loopback(),
+        std::net::IpAddr::V6(v6) => {
+            v6.is_loopback() || v6.to_ipv4_mapped().is_some_and(|v4| v4.is_loopback())
+        }
+    }
+}
+
+/// The addresses `--listen ADDR` names, refused before anything is bound when one is not
+/// loopback and the user did not allow remote controllers (a robot cell obeys whoever
+/// connects).
+pub fn listen_addresses(
+    addr: &str,
+    allow_remote: bool,
+) -> Result<Vec<std::net::SocketAddr>, String> {
+    use std::net::ToSocketAddrs;
+    let addrs: Vec<std::net::SocketAddr> = addr
+        .to_socket_addrs()
+        .map_err(|e| format!("cannot listen on {addr}: {e}"))?
+        .collect();
+    if addrs.is_empty() {
+        return Err(format!("cannot listen on {addr}: it names no address"));
+    }
+    if !allow_remote && let Some(a) = addrs.iter().find(|a| !is_loopback(a.ip())) {
+        return Err(format!(
+            "{addr} ({}) is not a loopback address; a robot cell on the network needs --allow-remote",
+            a.ip()
+        ));
+    }
+    Ok(addrs)
+}
+
+/// Serves controllers on a TCP listener, one at a time, until the session ends; a
+/// controller silent for [`IDLE_TIMEOUT`] is disconnected.
 pub fn listen(s: &mut Session<'_>, listener: &std::net::TcpListener) -> io::Result<()> {
+    listen_with(s, listener, IDLE_TIMEOUT)
+}
+
+/// [`listen`] with another idle timeout.
+pub fn listen_with(
+    s: &mut Session<'_>,
+    listener: &std::net::TcpListener,
+    idle: std::time::Duration,
+) -> io::Result<()> {
     for stream in listener.incoming() {
-        let stream = stream?;
+        let Ok(stream) = stream else {
+            // A connection that failed before it was accepted: wait for the next.
+            continue;
+        };
+        // Reads and writes that wait longer end the conversation, not the session.
+        if stream.set_read_timeout(Some(idle)).is_err()
+            || stream.set_write_timeout(Some(idle)).is_err()
+        {
+            continue;
+        }
         let mut input = io::BufReader::new(stream.try_clone()?);
         let mut out = io::BufWriter::new(stream);
         match serve(s, &mut input, &mut out) {

@@ -12,7 +12,7 @@ use crate::simulate::remaining;
 use crate::solve::outcome_time;
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 
 pub const JOURNAL: &str = "dsm-journal";
@@ -123,6 +123,15 @@ pub enum JournalError {
         line: usize,
         source: serde_json::Error,
     },
+    /// Another process holds the journal (a second `run --resume` of a journal in use).
+    #[error("{}: the journal is in use by another session (another `dsmc run`?)", path.display())]
+    Locked { path: PathBuf },
+    /// The journal could not be read whole (too large, not text).
+    #[error("{}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        source: crate::model::input::ReadError,
+    },
     /// Line `line` records an event the session refuses on replay.
     #[error("{}: line {line}: {source}", path.display())]
     Replay {
@@ -213,10 +222,13 @@ impl<'p> Session<'p> {
                         path: path.to_path_buf(),
                         source,
                     })?;
+                lock(&f, path)?;
                 let header = Header {
                     journal: JOURNAL.into(),
                     version: JOURNAL_VERSION,
-                    policy: policy_path.to_path_buf(),
+                    // Absolute, so that `--resume` finds it from any working directory.
+                    policy: std::path::absolute(policy_path)
+                        .unwrap_or_else(|_| policy_path.to_path_buf()),
                     policy_hash: fingerprint(policy_text),
                 };
                 let line = serde_json::to_string(&header).unwrap_or_default() + "\n";
@@ -245,11 +257,14 @@ impl<'p> Session<'p> {
         }
     }
 
-    /// The policy a journal was written for (its path as recorded).
+    /// The policy a journal was written for: its path as recorded, a relative one (older
+    /// journals) taken from the journal's folder when the policy is there, else from the
+    /// working directory.
     pub fn journal_policy(journal: &Path) -> Result<PathBuf, SessionError> {
         let f = File::open(journal).map_err(io_err(journal))?;
         let mut first = String::new();
         BufReader::new(f)
+            .take(crate::protocol::MAX_LINE as u64)
             .read_line(&mut first)
             .map_err(io_err(journal))?;
         let h: Header =
@@ -257,7 +272,14 @@ impl<'p> Session<'p> {
                 path: journal.to_path_buf(),
                 source,
             })?;
-        Ok(h.policy)
+        if h.policy.is_absolute() {
+            return Ok(h.policy);
+        }
+        let beside = journal
+            .parent()
+            .map(|d| d.join(&h.policy))
+            .filter(|p| p.exists());
+        Ok(beside.unwrap_or(h.policy))
     }
 
     /// Continues the session a journal recorded: every complete event is replayed (a line
@@ -267,7 +289,18 @@ impl<'p> Session<'p> {
         policy_text: &str,
         journal: &Path,
     ) -> Result<Session<'p>, SessionError> {
-        let text = std::fs::read_to_string(journal).map_err(io_err(journal))?;
+        // Locked before it is read: a second session on the same journal is refused here.
+        let mut f = OpenOptions::new()
+            .read(true)
+            .append(true)
+            .open(journal)
+            .map_err(io_err(journal))?;
+        lock(&f, journal)?;
+        let text =
+            crate::model::input::read_limited(&mut f).map_err(|source| JournalError::Read {
+                path: journal.to_path_buf(),
+                source,
+            })?;
         let mut lines = text.split_inclusive('\n');
         let header: Header = lines
             .next()
@@ -309,16 +342,9 @@ impl<'p> Session<'p> {
             })?;
             complete += line.len();
         }
-        let f = OpenOptions::new()
-            .write(true)
-            .open(journal)
-            .map_err(io_err(journal))?;
-        // Drop a torn last line so that new events start on a line of their own.
+        // Drop a torn last line so that new events start on a line of their own (appends go
+        // to the end whatever the position).
         f.set_len(complete as u64).map_err(io_err(journal))?;
-        let mut f = OpenOptions::new()
-            .append(true)
-            .open(journal)
-            .map_err(io_err(journal))?;
         f.flush().map_err(io_err(journal))?;
         s.journal = Some(f);
         s.settle()?;
@@ -397,8 +423,40 @@ impl<'p> Session<'p> {
         }
     }
 
+    /// Whether `event` answers what the session waits for: the same check for a live
+    /// report and for a journal's line on replay.
+    fn expects(&self, event: &Event) -> Result<(), SessionError> {
+        let pending = self.next();
+        let ok = match (event, &pending) {
+            (
+                Event::Reading { step, reading, .. },
+                Request::Reading {
+                    step: s,
+                    reading: r,
+                },
+            ) => step == s && reading == r,
+            (Event::Action { step, action, .. }, Request::Action { step: s, action: a }) => {
+                step == s && action == a
+            }
+            (Event::Abort { step }, Request::Reading { .. } | Request::Action { .. }) => {
+                *step == self.step()
+            }
+            _ => false,
+        };
+        if ok {
+            return Ok(());
+        }
+        let (report, step) = match event {
+            Event::Reading { step, .. } => ("a reading", *step),
+            Event::Action { step, .. } => ("an observation", *step),
+            Event::Abort { step } => ("an abort", *step),
+        };
+        Err(self.unexpected(step, report, pending))
+    }
+
     /// Applies an event to a copy, journals it, then commits: a failed write changes nothing.
     fn record(&mut self, event: Event) -> Result<(), SessionError> {
+        self.expects(&event)?;
         let (progress, time) = self.applied(&event)?;
         if let Some(f) = &mut self.journal {
             let line = serde_json::to_string(&event).unwrap_or_default() + "\n";
@@ -412,19 +470,21 @@ impl<'p> Session<'p> {
 
     /// Giving up needs no report from the cell: it is recorded as soon as it is chosen.
     fn settle(&mut self) -> Result<(), SessionError> {
-        if let Request::Action { step, action } = self.next() {
-            if action.kind == ActionKind::GiveUp {
-                return self.record(Event::Action {
-                    step,
-                    action,
-                    observation: Observation::None,
-                });
-            }
+        if let Request::Action { step, action } = self.next()
+            && action.kind == ActionKind::GiveUp
+        {
+            return self.record(Event::Action {
+                step,
+                action,
+                observation: Observation::None,
+            });
         }
         Ok(())
     }
 
+    /// A journal's event on replay: through the same checks as a live report.
     fn apply(&mut self, event: &Event) -> Result<(), SessionError> {
+        self.expects(event)?;
         let (progress, time) = self.applied(event)?;
         self.commit(event.clone(), progress, time);
         Ok(())
@@ -573,6 +633,22 @@ impl<'p> Session<'p> {
             destroyed,
             steps,
         }
+    }
+}
+
+/// Takes the journal's exclusive lock (held while the file is open), or says it is in use.
+fn lock(f: &File, path: &Path) -> Result<(), SessionError> {
+    match f.try_lock() {
+        Ok(()) => Ok(()),
+        Err(std::fs::TryLockError::WouldBlock) => Err(JournalError::Locked {
+            path: path.to_path_buf(),
+        }
+        .into()),
+        Err(std::fs::TryLockError::Error(source)) => Err(JournalError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+        .into()),
     }
 }
 

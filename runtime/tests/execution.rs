@@ -232,7 +232,9 @@ fn a_resumed_journal_gives_back_the_exact_belief() {
             .lines()
             .all(|l| serde_json::from_str::<serde_json::Value>(l).is_ok())
     );
-    // The same journal under another policy is refused.
+    // The same journal under another policy is refused (once the session using it ended:
+    // until then it is locked).
+    drop(r);
     let other = policy(&flaky_cap(), &Deterministic, 0.5);
     let err = Session::resume(&other, &other.to_json(), &journal)
         .err()

@@ -7,8 +7,21 @@
 //! An outcome's probability under a hidden assignment h is the sum of its cases' `p` whose
 //! truth table holds at h.
 
-use crate::model::limits::MAX_TABLE_VARS;
+use crate::model::input::{self, FileError, Invalid, ReadError};
+use crate::model::limits::{MAX_MAGNITUDE, MAX_READINGS, MAX_TABLE_VARS};
 use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use crate::model::input as check;
+
+/// Why a file was refused: it could not be read, or its content is not the format.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError<E: std::fmt::Display + std::fmt::Debug> {
+    #[error("cannot be read ({0})")]
+    Read(ReadError),
+    #[error("{0}")]
+    Format(E),
+}
 
 pub const FORMAT: &str = "dsm-graph";
 /// Version 2 adds symmetry (relabelling outcomes); graphs without it are still written as 1.
@@ -263,60 +276,58 @@ impl Outcome {
 /// Why a graph file was refused.
 #[derive(Debug, PartialEq, thiserror::Error)]
 pub enum GraphError {
-    /// Not JSON, or JSON that does not have the graph's fields (serde's message).
-    #[error("not a dsm graph file ({0})")]
-    Json(String),
+    /// Not JSON, or JSON that does not have the graph's fields (the field and serde's
+    /// message).
+    #[error("not a dsm graph file: {0}")]
+    Json(Invalid),
     #[error("not a dsm graph file (no \"format\": \"{FORMAT}\")")]
     NotAGraph,
     #[error(
         "graph format version {found}, but this dsmc reads version {VERSION}: recompile the product with `dsmc compile`"
     )]
-    Version { found: u32 },
-    #[error("inconsistent graph: {0}")]
-    Invalid(#[from] InvalidGraph),
+    Version { found: u64 },
+    /// A field out of range or inconsistent with the others ([`Graph::validate`]).
+    #[error("{0}")]
+    Invalid(#[from] Invalid),
 }
 
-/// What [`Graph::validate`] found wrong.
-#[derive(Debug, PartialEq, thiserror::Error)]
-pub enum InvalidGraph {
-    /// The start, goal or failure state is not a state of the graph.
-    #[error("state {state} out of range")]
-    StateOutOfRange { state: usize },
-    /// The action's state or one of its outcomes' next states does not exist.
-    #[error("action {action} points outside the states")]
-    ActionOutsideStates { action: usize },
-    /// An outcome's relabelling is not a permutation of parts or of variables.
-    #[error("action {action} renames parts inconsistently")]
-    BadRelabel { action: usize },
-    /// The action's outcomes mention a variable outside the graph, or more than
-    /// [`MAX_TABLE_VARS`] variables.
-    #[error("action {action} mentions bad hidden variables")]
-    BadHiddenVariables { action: usize },
-    /// Under hidden assignment `assignment` (bit b: the action's b-th variable) the
-    /// action's outcome probabilities sum to `total`, not 1.
-    #[error("action {action}'s outcomes sum to {total} under assignment {assignment}")]
-    OutcomesDoNotSum {
-        action: usize,
-        total: f64,
-        assignment: usize,
-    },
+/// The fields every version has, read before the rest.
+#[derive(Deserialize)]
+struct Probe {
+    #[serde(default)]
+    format: Option<serde_json::Value>,
+    #[serde(default)]
+    version: Option<serde_json::Value>,
 }
 
 impl Graph {
-    /// Reads a graph, refusing other formats and versions with a message that says what to do.
+    /// Reads a graph, refusing other formats and versions with a message that says what to
+    /// do, and every graph [`Graph::validate`] refuses.
     pub fn from_json(text: &str) -> Result<Graph, GraphError> {
-        let v: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| GraphError::Json(e.to_string()))?;
-        if v.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
-            return Err(GraphError::NotAGraph);
+        // A text that is not even JSON gets the full decoder's error, which names the field.
+        if let Ok(p) = serde_json::from_str::<Probe>(text) {
+            if p.format.as_ref().and_then(|f| f.as_str()) != Some(FORMAT) {
+                return Err(GraphError::NotAGraph);
+            }
+            let version = p.version.as_ref().and_then(|x| x.as_u64()).unwrap_or(0);
+            if !(1..=u64::from(VERSION)).contains(&version) {
+                return Err(GraphError::Version { found: version });
+            }
         }
-        let version = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
-        if !(1..=VERSION).contains(&version) {
-            return Err(GraphError::Version { found: version });
-        }
-        let g: Graph = serde_json::from_value(v).map_err(|e| GraphError::Json(e.to_string()))?;
+        let g: Graph = input::json(text).map_err(GraphError::Json)?;
         g.validate()?;
         Ok(g)
+    }
+
+    /// A graph file: read (at most [`MAX_INPUT_BYTES`](crate::model::limits::MAX_INPUT_BYTES)),
+    /// decoded and validated; errors name the file.
+    pub fn load(path: &Path) -> Result<Graph, FileError<LoadError<GraphError>>> {
+        let named = |error| FileError {
+            path: path.to_path_buf(),
+            error,
+        };
+        let text = input::read_text(path).map_err(|e| named(LoadError::Read(e)))?;
+        Graph::from_json(&text).map_err(|e| named(LoadError::Format(e)))
     }
 
     pub fn to_json(&self) -> String {
@@ -343,51 +354,372 @@ impl Graph {
         }
     }
 
-    /// Structural checks, and that every action's outcomes sum to 1 under every assignment
-    /// of the variables it mentions.
-    pub fn validate(&self) -> Result<(), InvalidGraph> {
-        let n = self.states.len();
-        for s in [self.start, self.goal, self.failure] {
-            if s >= n {
-                return Err(InvalidGraph::StateOutOfRange { state: s });
+    /// Everything code past loading relies on, each finding naming its field: every index
+    /// in range, ids equal to positions, lengths that agree, finite numbers in range,
+    /// consistent terminal states, actions that fit their kind, no cycle the planners
+    /// cannot leave (rewards are costs: none positive, and no loop of zero-cost outcomes),
+    /// and every action's outcomes summing to 1 under every assignment of its variables.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let (np, nt, nh, ns, na) = (
+            self.parts.len(),
+            self.tools.len(),
+            self.hidden.len(),
+            self.states.len(),
+            self.actions.len(),
+        );
+        for (i, p) in self.parts.iter().enumerate() {
+            check::finite(|| format!("parts[{i}].value_s"), p.value_s, MAX_MAGNITUDE)?;
+        }
+        for (i, h) in self.hidden.iter().enumerate() {
+            check::index(|| format!("hidden[{i}].part"), h.part, np, "part")?;
+            if let Some(w) = h.with {
+                check::index(|| format!("hidden[{i}].with"), w, np, "part")?;
+            }
+            check::probability(|| format!("hidden[{i}].prior"), h.prior)?;
+        }
+        for (i, s) in self.scenarios.iter().enumerate() {
+            if s.priors.len() != nh {
+                return Err(Invalid::new(
+                    format!("scenarios[{i}].priors"),
+                    format!(
+                        "{} priors, but the graph has {nh} hidden variables",
+                        s.priors.len()
+                    ),
+                ));
+            }
+            for (v, &p) in s.priors.iter().enumerate() {
+                check::probability(|| format!("scenarios[{i}].priors[{v}]"), p)?;
             }
         }
-        for a in &self.actions {
-            if a.state >= n || a.outcomes.iter().any(|o| o.next >= n) {
-                return Err(InvalidGraph::ActionOutsideStates { action: a.id });
+        if let Some(f) = &self.observers.feedback {
+            check::probability(|| "observers.feedback.p_tp".into(), f.p_tp)?;
+            check::probability(|| "observers.feedback.p_fp".into(), f.p_fp)?;
+        }
+        if self.observers.direct.len() > MAX_READINGS {
+            return Err(Invalid::new(
+                "observers.direct",
+                format!(
+                    "{} start readings; at most {MAX_READINGS} are supported",
+                    self.observers.direct.len()
+                ),
+            ));
+        }
+        for (i, d) in self.observers.direct.iter().enumerate() {
+            check::index(
+                || format!("observers.direct[{i}].variable"),
+                d.variable,
+                nh,
+                "hidden variable",
+            )?;
+            check::probability(|| format!("observers.direct[{i}].p_tp"), d.p_tp)?;
+            check::probability(|| format!("observers.direct[{i}].p_fp"), d.p_fp)?;
+        }
+        check::finite(
+            || "failure_penalty".into(),
+            self.failure_penalty,
+            MAX_MAGNITUDE,
+        )?;
+        check::index(|| "start".into(), self.start, ns, "state")?;
+        check::index(|| "goal".into(), self.goal, ns, "state")?;
+        check::index(|| "failure".into(), self.failure, ns, "state")?;
+        if self.states[self.goal].terminal != Some(Terminal::Goal) {
+            return Err(Invalid::new(
+                "goal",
+                format!("state {} is not a goal state", self.goal),
+            ));
+        }
+        if self.states[self.failure].terminal != Some(Terminal::Failure) {
+            return Err(Invalid::new(
+                "failure",
+                format!("state {} is not a failure state", self.failure),
+            ));
+        }
+        for (i, s) in self.states.iter().enumerate() {
+            let field = |f: &str| format!("states[{i}].{f}");
+            if s.id != i {
+                return Err(Invalid::new(
+                    field("id"),
+                    format!("id {} at position {i} (ids must equal positions)", s.id),
+                ));
             }
-            if a.outcomes.iter().any(|o| {
-                !is_permutation(&o.relabel.parts, self.parts.len())
-                    || !is_permutation(&o.relabel.vars, self.hidden.len())
-            }) {
-                return Err(InvalidGraph::BadRelabel { action: a.id });
-            }
-            let mut vars: Vec<usize> = a
-                .outcomes
-                .iter()
-                .flat_map(|o| o.cases.iter().flat_map(|c| c.vars.iter().copied()))
-                .collect();
-            vars.sort_unstable();
-            vars.dedup();
-            if vars.len() > MAX_TABLE_VARS || vars.iter().any(|&v| v >= self.hidden.len()) {
-                return Err(InvalidGraph::BadHiddenVariables { action: a.id });
-            }
-            for k in 0..(1usize << vars.len()) {
-                let mut h = vec![false; self.hidden.len()];
-                for (b, &v) in vars.iter().enumerate() {
-                    h[v] = k >> b & 1 == 1;
+            for (j, &p) in s.removed.iter().enumerate() {
+                check::index(|| format!("states[{i}].removed[{j}]"), p, np, "part")?;
+                if j > 0 && s.removed[j - 1] >= p {
+                    return Err(Invalid::new(
+                        format!("states[{i}].removed[{j}]"),
+                        "removed parts must be ascending and distinct",
+                    ));
                 }
-                let total: f64 = a.outcomes.iter().map(|o| o.probability(&h)).sum();
-                if (total - 1.0).abs() > 1e-9 {
-                    return Err(InvalidGraph::OutcomesDoNotSum {
-                        action: a.id,
-                        total,
-                        assignment: k,
-                    });
+            }
+            for (j, p) in s.destroyed.iter().enumerate() {
+                if !s.removed.contains(p) {
+                    return Err(Invalid::new(
+                        format!("states[{i}].destroyed[{j}]"),
+                        format!("part {p} is destroyed but not among the removed parts"),
+                    ));
                 }
+            }
+            if let Some(t) = s.tool {
+                check::index(|| field("tool"), t, nt, "tool")?;
+            }
+            if s.terminal.is_some() && !s.actions.is_empty() {
+                return Err(Invalid::new(
+                    field("actions"),
+                    "a terminal state has no actions",
+                ));
+            }
+            for (j, &a) in s.actions.iter().enumerate() {
+                check::index(|| format!("states[{i}].actions[{j}]"), a, na, "action")?;
+                if self.actions[a].state != i {
+                    return Err(Invalid::new(
+                        format!("states[{i}].actions[{j}]"),
+                        format!(
+                            "action {a} belongs to state {}, not {i}",
+                            self.actions[a].state
+                        ),
+                    ));
+                }
+            }
+        }
+        for (c, class) in self.symmetry.iter().enumerate() {
+            for (j, &p) in class.iter().enumerate() {
+                check::index(|| format!("symmetry[{c}][{j}]"), p, np, "part")?;
+                let again = self.symmetry[..=c]
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(d, cl)| cl.iter().enumerate().map(move |(k, &q)| (d, k, q)))
+                    .any(|(d, k, q)| q == p && (d, k) < (c, j));
+                if again {
+                    return Err(Invalid::new(
+                        format!("symmetry[{c}][{j}]"),
+                        format!("part {p} is in a symmetry class twice"),
+                    ));
+                }
+            }
+        }
+        for (i, a) in self.actions.iter().enumerate() {
+            self.validate_action(i, a)?;
+        }
+        self.validate_cycles()
+    }
+
+    fn validate_action(&self, i: usize, a: &Action) -> Result<(), Invalid> {
+        let (np, nt, nh, ns) = (
+            self.parts.len(),
+            self.tools.len(),
+            self.hidden.len(),
+            self.states.len(),
+        );
+        let field = |f: &str| format!("actions[{i}].{f}");
+        if a.id != i {
+            return Err(Invalid::new(
+                field("id"),
+                format!("id {} at position {i} (ids must equal positions)", a.id),
+            ));
+        }
+        check::index(|| field("state"), a.state, ns, "state")?;
+        if self.states[a.state].terminal.is_some() {
+            return Err(Invalid::new(
+                field("state"),
+                format!("state {} is terminal: it has no actions", a.state),
+            ));
+        }
+        if !self.states[a.state].actions.contains(&i) {
+            return Err(Invalid::new(
+                field("state"),
+                format!("state {} does not list this action", a.state),
+            ));
+        }
+        match (a.kind, a.part, a.tool) {
+            (ActionKind::GiveUp, _, _) => {}
+            (_, Some(p), Some(t)) => {
+                check::index(|| field("part"), p, np, "part")?;
+                check::index(|| field("tool"), t, nt, "tool")?;
+            }
+            (_, None, _) => return Err(Invalid::new(field("part"), "a part is needed")),
+            (_, _, None) => return Err(Invalid::new(field("tool"), "a tool is needed")),
+        }
+        if let Some(p) = a.part {
+            check::index(|| field("part"), p, np, "part")?;
+        }
+        if let Some(t) = a.tool {
+            check::index(|| field("tool"), t, nt, "tool")?;
+        }
+        check::finite(|| field("time_s"), a.time_s, MAX_MAGNITUDE)?;
+        if a.time_s < 0.0 {
+            return Err(Invalid::new(field("time_s"), "a negative duration"));
+        }
+        if let Some(m) = &a.motion {
+            let numbers = m.pull.iter().chain(&m.approach).chain([&m.distance_mm]);
+            for x in numbers {
+                check::finite(|| field("motion"), *x, MAX_MAGNITUDE)?;
+            }
+        }
+        if a.outcomes.is_empty() {
+            return Err(Invalid::new(field("outcomes"), "an action needs outcomes"));
+        }
+        for (j, o) in a.outcomes.iter().enumerate() {
+            let field = |f: &str| format!("actions[{i}].outcomes[{j}].{f}");
+            check::index(|| field("next"), o.next, ns, "state")?;
+            let fits = match a.kind {
+                ActionKind::Remove => matches!(
+                    o.result,
+                    ActionResult::Moved | ActionResult::NotMoved | ActionResult::Absent
+                ),
+                ActionKind::Destroy => o.result == ActionResult::Destroyed,
+                ActionKind::GiveUp => o.result == ActionResult::GaveUp,
+            };
+            if !fits {
+                return Err(Invalid::new(
+                    field("result"),
+                    format!(
+                        "`{}` is not a result of this kind of action",
+                        o.result.name()
+                    ),
+                ));
+            }
+            if a.kind == ActionKind::GiveUp && o.next != self.failure {
+                return Err(Invalid::new(
+                    field("next"),
+                    format!(
+                        "giving up leads to the failure state {}, not {}",
+                        self.failure, o.next
+                    ),
+                ));
+            }
+            check::finite(|| field("reward"), o.reward, MAX_MAGNITUDE)?;
+            if o.reward > 0.0 {
+                return Err(Invalid::new(
+                    field("reward"),
+                    format!(
+                        "{} is positive: rewards are costs (minus time and value), and planners loop on gains",
+                        o.reward
+                    ),
+                ));
+            }
+            for (c, case) in o.cases.iter().enumerate() {
+                let field = |f: &str| format!("actions[{i}].outcomes[{j}].cases[{c}].{f}");
+                if case.vars.len() > MAX_TABLE_VARS {
+                    return Err(Invalid::new(
+                        field("vars"),
+                        format!("more than {MAX_TABLE_VARS} variables"),
+                    ));
+                }
+                for (k, &v) in case.vars.iter().enumerate() {
+                    check::index(
+                        || format!("actions[{i}].outcomes[{j}].cases[{c}].vars[{k}]"),
+                        v,
+                        nh,
+                        "hidden variable",
+                    )?;
+                }
+                if case.table.len() != 1 << case.vars.len()
+                    || case.table.bytes().any(|b| b != b'0' && b != b'1')
+                {
+                    return Err(Invalid::new(
+                        field("table"),
+                        format!(
+                            "a truth table over {} variables is {} characters of 0 and 1",
+                            case.vars.len(),
+                            1usize << case.vars.len()
+                        ),
+                    ));
+                }
+                check::probability(|| field("p"), case.p)?;
+            }
+            if !is_permutation(&o.relabel.parts, np) {
+                return Err(Invalid::new(
+                    field("relabel.parts"),
+                    "not a permutation of the parts",
+                ));
+            }
+            if !is_permutation(&o.relabel.vars, nh) {
+                return Err(Invalid::new(
+                    field("relabel.vars"),
+                    "not a permutation of the hidden variables",
+                ));
+            }
+        }
+        let mut vars: Vec<usize> = a
+            .outcomes
+            .iter()
+            .flat_map(|o| o.cases.iter().flat_map(|c| c.vars.iter().copied()))
+            .collect();
+        vars.sort_unstable();
+        vars.dedup();
+        if vars.len() > MAX_TABLE_VARS {
+            return Err(Invalid::new(
+                field("outcomes"),
+                format!(
+                    "the outcomes depend on {} hidden variables; at most {MAX_TABLE_VARS} are supported",
+                    vars.len()
+                ),
+            ));
+        }
+        for k in 0..(1usize << vars.len()) {
+            let mut h = vec![false; nh];
+            for (b, &v) in vars.iter().enumerate() {
+                h[v] = k >> b & 1 == 1;
+            }
+            let total: f64 = a.outcomes.iter().map(|o| o.probability(&h)).sum();
+            // NaN sums fail too.
+            let sums_to_one = (total - 1.0).abs() <= 1e-9;
+            if !sums_to_one {
+                return Err(Invalid::new(
+                    field("outcomes"),
+                    format!(
+                        "probabilities sum to {total}, not 1, under assignment {k} of variables {vars:?}"
+                    ),
+                ));
             }
         }
         Ok(())
+    }
+
+    /// Rewards are at most 0, so a cycle of states the planners cannot leave is one whose
+    /// outcomes all cost nothing: refused, with the state it passes through.
+    fn validate_cycles(&self) -> Result<(), Invalid> {
+        let ns = self.states.len();
+        // Zero-cost edges between non-terminal states; Kahn's algorithm removes every
+        // state not on (or leading into) a cycle of them.
+        let mut out: Vec<Vec<usize>> = vec![vec![]; ns];
+        let mut into: Vec<Vec<(usize, usize)>> = vec![vec![]; ns];
+        let mut indegree = vec![0usize; ns];
+        for (i, a) in self.actions.iter().enumerate() {
+            for o in &a.outcomes {
+                if o.reward == 0.0 && self.states[o.next].terminal.is_none() {
+                    out[a.state].push(o.next);
+                    into[o.next].push((a.state, i));
+                    indegree[o.next] += 1;
+                }
+            }
+        }
+        let mut queue: Vec<usize> = (0..ns).filter(|&s| indegree[s] == 0).collect();
+        while let Some(s) = queue.pop() {
+            for &t in &out[s] {
+                indegree[t] -= 1;
+                if indegree[t] == 0 {
+                    queue.push(t);
+                }
+            }
+        }
+        // Every state left has a zero-cost edge from another state left: walking those
+        // backwards for as many steps as there are states ends on a cycle.
+        let Some(mut s) = (0..ns).find(|&s| indegree[s] > 0) else {
+            return Ok(());
+        };
+        let mut action = 0;
+        for _ in 0..ns {
+            if let Some(&(from, a)) = into[s].iter().find(|(from, _)| indegree[*from] > 0) {
+                (s, action) = (from, a);
+            }
+        }
+        Err(Invalid::new(
+            format!("actions[{action}].outcomes"),
+            format!(
+                "state {s} is on a cycle of outcomes that cost nothing: planners would loop forever"
+            ),
+        ))
     }
 
     /// The paper's prerequisite preq(a) = T(part removed | state, a) > delta under a
@@ -476,19 +808,9 @@ mod tests {
         let old = Graph::from_json("{\"format\": \"dsm-graph\", \"version\": 0}");
         assert_eq!(old, Err(GraphError::Version { found: 0 }));
         assert!(old.unwrap_err().to_string().contains("recompile"));
-        assert!(matches!(
-            Graph::from_json("not json"),
-            Err(GraphError::Json(_))
-        ));
-        let e = GraphError::from(InvalidGraph::OutcomesDoNotSum {
-            action: 3,
-            total: 0.5,
-            assignment: 2,
-        });
-        assert_eq!(
-            e.to_string(),
-            "inconsistent graph: action 3's outcomes sum to 0.5 under assignment 2"
-        );
+        let e = Graph::from_json("not json").unwrap_err();
+        assert!(matches!(e, GraphError::Json(_)), "{e}");
+        assert!(e.to_string().contains("(top level)"), "{e}");
         assert_eq!(
             GraphError::NotAGraph.to_string(),
             "not a dsm graph file (no \"format\": \"dsm-graph\")"

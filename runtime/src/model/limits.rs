@@ -38,3 +38,20 @@ pub const EXTRA_STEPS: usize = 16;
 pub const fn step_limit(parts: usize) -> usize {
     STEPS_PER_PART * parts + EXTRA_STEPS
 }
+
+/// Bytes an input file (graph, policy, journal, `.pomdp`) may have: it is read whole, so
+/// anything larger, or endless (`/dev/zero`), is refused before it exhausts memory.
+pub const MAX_INPUT_BYTES: u64 = 256 << 20;
+
+/// Magnitude a reward, time or penalty may have: a year of seconds is 3e7, so anything
+/// beyond is a corrupt file, and sums of such numbers would lose all precision.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+/// States, actions or observations a `.pomdp` file may declare: its tables are dense per
+/// (action, state), so the declared sizes are checked before anything is allocated.
+pub const MAX_POMDP_STATES: usize = MAX_FLAT_STATES;
+pub const MAX_POMDP_ACTIONS: usize = 10_000;
+pub const MAX_POMDP_OBSERVATIONS: usize = 10_000;
+/// Entries of the (actions x states) tables of a `.pomdp` file, and of its dense
+/// observation table (actions x states x observations).
+pub const MAX_POMDP_ENTRIES: usize = 50_000_000;

@@ -35,11 +35,29 @@ impl GeometryArgs {
     }
 }
 
-/// A tolerance must be a positive, finite length in mm.
+/// The largest contact tolerance accepted, in mm: beyond it erosion swallows every part
+/// (and parry's casts at absurd scales stop terminating in reasonable time).
+pub const MAX_TOLERANCE_MM: f64 = 10.0;
+
+/// A tolerance must be a positive, finite length in mm, at most [`MAX_TOLERANCE_MM`].
 fn positive_mm(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("`{s}` is not a positive length in mm (e.g. 0.1)")),
+        Ok(v) if v.is_finite() && v > 0.0 && v <= MAX_TOLERANCE_MM => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not a contact tolerance in mm: a number above 0 and at most {MAX_TOLERANCE_MM} (e.g. 0.1)"
+        )),
+    }
+}
+
+/// A reward or penalty on the command line: finite, magnitude at most the graph format's
+/// limit (a file with more is refused when read back).
+pub fn finite_reward(s: &str) -> Result<f64, String> {
+    use dsm_runtime::model::limits::MAX_MAGNITUDE;
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v.abs() <= MAX_MAGNITUDE => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not a finite number of magnitude at most {MAX_MAGNITUDE:e}"
+        )),
     }
 }
 
@@ -122,8 +140,12 @@ pub fn read(path: &Path) -> Result<String, String> {
 }
 
 /// Writes through a temporary file in the same folder and renames it over the target, so
-/// an interrupted write never leaves a half-written file.
+/// an interrupted write never leaves a half-written file. The temporary name is unique
+/// (process, time, a counter; created exclusively), so concurrent writers of one path
+/// never share one: the last rename wins with a whole file.
 pub fn write_atomic(path: &Path, contents: &str) -> std::io::Result<()> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -132,11 +154,33 @@ pub fn write_atomic(path: &Path, contents: &str) -> std::io::Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.dsmc-tmp"));
-    let mut f = std::fs::File::create(&tmp)?;
-    f.write_all(contents.as_bytes())?;
-    f.sync_all()?;
-    std::fs::rename(&tmp, path)
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let (tmp, mut f) = loop {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let tmp = dir.join(format!(
+            ".{name}.{}-{nanos:x}-{n}.dsmc-tmp",
+            std::process::id()
+        ));
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+        {
+            Ok(f) => break (tmp, f),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e),
+        }
+    };
+    let written = f
+        .write_all(contents.as_bytes())
+        .and_then(|()| f.sync_all())
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 /// [`write_atomic`], saying `error: cannot write PATH: ...` (exit 1) when it fails.
@@ -172,18 +216,14 @@ pub fn list(s: Option<&str>) -> Vec<String> {
     .unwrap_or_default()
 }
 
-/// A compiled graph file.
+/// A compiled graph file, validated (errors name the file and the field).
 pub fn load_graph(path: &Path) -> Result<Graph, String> {
-    let text = read(path)?;
-    Graph::from_json(&text).map_err(|e| format!("{}: {e}", path.display()))
+    Graph::load(path).map_err(|e| e.to_string())
 }
 
-/// A policy file and its text (the journal fingerprints the text).
+/// A policy file and its text (the journal fingerprints the text), validated.
 pub fn load_policy(path: &Path) -> Result<(PolicyFile, String), ExitCode> {
-    let text = read(path).map_err(fail)?;
-    let file =
-        PolicyFile::from_json(&text).map_err(|e| fail(format!("{}: {e}", path.display())))?;
-    Ok((file, text))
+    PolicyFile::load(path).map_err(fail)
 }
 
 /// A graph from a compiled file (`.json`), or compiled now from a `.dsm` spec with psi

@@ -21,7 +21,7 @@ pub struct Args {
     #[arg(long, default_value_t = 200_000)]
     max_states: usize,
     /// The reward of giving up; default: minus the targets' total value.
-    #[arg(long)]
+    #[arg(long, value_parser = super::common::finite_reward)]
     failure_penalty: Option<f64>,
     /// One state for every order of interchangeable parts (only the exact planner and
     /// the runtime follow such graphs).

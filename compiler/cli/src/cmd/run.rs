@@ -94,13 +94,20 @@ impl Args {
                 .map(|_| ())
             }
             Mode::Listen { addr, allow_remote } => {
-                let listener = match std::net::TcpListener::bind(addr) {
+                // A robot cell obeys whoever connects: the network needs the user's
+                // consent, asked before anything is bound.
+                let addrs = match dsm_runtime::protocol::listen_addresses(addr, allow_remote) {
+                    Ok(a) => a,
+                    Err(e) => return fail(e),
+                };
+                let listener = match std::net::TcpListener::bind(&addrs[..]) {
                     Ok(l) => l,
                     Err(e) => return fail(format_args!("cannot listen on {addr}: {e}")),
                 };
                 let local = listener.local_addr().ok();
-                // A robot cell obeys whoever connects: the network needs the user's consent.
-                if local.is_some_and(|a| !a.ip().is_loopback()) && !allow_remote {
+                if local.is_some_and(|a| !dsm_runtime::protocol::is_loopback(a.ip()))
+                    && !allow_remote
+                {
                     return fail(format_args!(
                         "{addr} is not a loopback address; a robot cell on the network needs --allow-remote"
                     ));

@@ -1,0 +1,141 @@
+//! What every file the runtime loads goes through: a size limit before anything is read
+//! whole, JSON decoding that names the field it failed at, and [`Invalid`], the one shape of
+//! a validator's finding (a field path and what is wrong with it). Files come from careless
+//! scripts and hostile peers alike; code past a format's validator never panics on data.
+
+use crate::model::limits::MAX_INPUT_BYTES;
+use std::fmt::Write as _;
+use std::io::{self, Read};
+use std::path::{Path, PathBuf};
+
+/// A field of a loaded file that is out of range or inconsistent: `field` is its path
+/// (`states[12].actions[3]`), `problem` what is wrong
+/// (`action 999 out of range (graph has 40 actions)`).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{field}: {problem}")]
+pub struct Invalid {
+    pub field: String,
+    pub problem: String,
+}
+
+impl Invalid {
+    pub fn new(field: impl Into<String>, problem: impl Into<String>) -> Invalid {
+        Invalid {
+            field: field.into(),
+            problem: problem.into(),
+        }
+    }
+}
+
+/// A file's error with the file's path in front: `graph.json: states[3].id: ...`.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {error}", path.display())]
+pub struct FileError<E: std::fmt::Display + std::fmt::Debug> {
+    pub path: PathBuf,
+    pub error: E,
+}
+
+/// Why a file could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("{0}")]
+    Io(#[from] io::Error),
+    #[error("larger than {MAX_INPUT_BYTES} bytes, the limit for an input file")]
+    TooLarge,
+    #[error("not UTF-8 text")]
+    NotText,
+}
+
+/// A whole input file as text, refusing files over [`MAX_INPUT_BYTES`] (and endless ones
+/// such as `/dev/zero`) before they exhaust memory.
+pub fn read_text(path: &Path) -> Result<String, ReadError> {
+    read_limited(std::fs::File::open(path)?)
+}
+
+/// [`read_text`] of an open file, from where it is.
+pub fn read_limited(file: impl Read) -> Result<String, ReadError> {
+    let mut bytes = Vec::new();
+    file.take(MAX_INPUT_BYTES + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
+        return Err(ReadError::TooLarge);
+    }
+    String::from_utf8(bytes).map_err(|_| ReadError::NotText)
+}
+
+/// Decodes JSON into `T`, naming the field where decoding stopped (`states[3].id`, or
+/// `(top level)` when the document itself is wrong).
+pub fn json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Invalid> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let v = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let field = path_string(e.path());
+        Invalid::new(field, e.into_inner().to_string())
+    })?;
+    de.end()
+        .map_err(|e| Invalid::new("(top level)", e.to_string()))?;
+    Ok(v)
+}
+
+fn path_string(p: &serde_path_to_error::Path) -> String {
+    use serde_path_to_error::Segment;
+    let mut out = String::new();
+    for seg in p.iter() {
+        match seg {
+            Segment::Seq { index } => {
+                let _ = write!(out, "[{index}]");
+            }
+            Segment::Map { key } | Segment::Enum { variant: key } => {
+                if !out.is_empty() {
+                    out.push('.');
+                }
+                out.push_str(key);
+            }
+            Segment::Unknown => out.push_str(".?"),
+        }
+    }
+    if out.is_empty() {
+        "(top level)".into()
+    } else {
+        out
+    }
+}
+
+/// Checks for one loaded file: each returns an [`Invalid`] naming `field`.
+pub(crate) fn index(
+    field: impl FnOnce() -> String,
+    i: usize,
+    n: usize,
+    what: &str,
+) -> Result<(), Invalid> {
+    if i < n {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            field(),
+            format!("{what} {i} out of range (there are {n} {what}s)"),
+        ))
+    }
+}
+
+/// A probability: finite and in [0, 1].
+pub(crate) fn probability(field: impl FnOnce() -> String, p: f64) -> Result<(), Invalid> {
+    if (0.0..=1.0).contains(&p) {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            field(),
+            format!("{p} is not a probability in [0, 1]"),
+        ))
+    }
+}
+
+/// A finite number of magnitude at most `max`.
+pub(crate) fn finite(field: impl FnOnce() -> String, x: f64, max: f64) -> Result<(), Invalid> {
+    if x.is_finite() && x.abs() <= max {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            field(),
+            format!("{x} is not a finite number of magnitude at most {max:e}"),
+        ))
+    }
+}
