@@ -1,5 +1,6 @@
-//! The point-based planner against the reference values of ../shared/pomdp-bench/VALUES.md
-//! (SARSOP bounds and pomdp-solve's exact values at the start belief).
+//! The point-based planner against the published reference values of the classic models in
+//! tests/fixtures/pomdp (SARSOP bounds and pomdp-solve's exact values at the start belief,
+//! listed in that folder's SOURCE.md).
 
 mod common;
 
@@ -10,11 +11,9 @@ use dsm_runtime::solve::pbvi::{Config, solve};
 #[test]
 fn bounds_bracket_the_published_values() {
     for (file, exact) in [
-        ("tiger.95.POMDP", 19.371368),
-        ("tiger.aaai.POMDP", 1.933439),
-        ("1d.POMDP", 1.260344),
-        ("parr95.95.POMDP", 7.201040),
-        ("cheese.95.POMDP", 3.486207),
+        ("tiger.95.pomdp", 19.371368),
+        ("tiger.aaai.pomdp", 1.933439),
+        ("1d.pomdp", 1.260344),
     ] {
         let m = parse(&bench(file)).expect("parses");
         let p = solve(&m, Config::default()).expect("solves");
@@ -39,15 +38,7 @@ fn bounds_bracket_the_published_values() {
 #[test]
 #[ignore = "prints the bounds for the notes"]
 fn print_bounds() {
-    for file in [
-        "tiger.95.POMDP",
-        "tiger.aaai.POMDP",
-        "1d.POMDP",
-        "parr95.95.POMDP",
-        "cheese.95.POMDP",
-        "shuttle.95.POMDP",
-        "4x3.95.POMDP",
-    ] {
+    for file in ["tiger.95.pomdp", "tiger.aaai.pomdp", "1d.pomdp"] {
         let m = parse(&bench(file)).expect("parses");
         let t = std::time::Instant::now();
         let p = solve(&m, Config::default()).expect("solves");

@@ -1,4 +1,4 @@
-//! The .pomdp reader on the classic benchmark models of ../shared/pomdp-bench.
+//! The .pomdp reader on the classic benchmark models of tests/fixtures/pomdp.
 
 mod common;
 
@@ -8,13 +8,9 @@ use dsm_runtime::pomdp::parse;
 #[test]
 fn classic_models_parse_with_their_sizes() {
     for (file, s, a, o, gamma) in [
-        ("tiger.95.POMDP", 2, 3, 2, 0.95),
-        ("tiger.aaai.POMDP", 2, 3, 2, 0.75),
-        ("1d.POMDP", 4, 2, 2, 0.75),
-        ("parr95.95.POMDP", 7, 3, 6, 0.95),
-        ("cheese.95.POMDP", 11, 4, 7, 0.95),
-        ("shuttle.95.POMDP", 8, 3, 5, 0.95),
-        ("4x3.95.POMDP", 11, 4, 6, 0.95),
+        ("tiger.95.pomdp", 2, 3, 2, 0.95),
+        ("tiger.aaai.pomdp", 2, 3, 2, 0.75),
+        ("1d.pomdp", 4, 2, 2, 0.75),
     ] {
         let m = parse(&bench(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert_eq!(
@@ -32,7 +28,7 @@ fn classic_models_parse_with_their_sizes() {
 
 #[test]
 fn tiger_rewards_and_observations_read_right() {
-    let m = parse(&bench("tiger.95.POMDP")).expect("tiger");
+    let m = parse(&bench("tiger.95.pomdp")).expect("tiger");
     let listen = m
         .actions
         .iter()

@@ -1,17 +1,13 @@
-//! Graphs small enough to reason about by hand, and the shared benchmark models.
+//! Graphs small enough to reason about by hand, and the classic benchmark models written
+//! for the project (tests/fixtures/pomdp, with their origin in SOURCE.md).
 #![allow(dead_code)]
 
-/// A model of ../shared/pomdp-bench, failing clearly when the folder is absent.
+/// A classic model of tests/fixtures/pomdp.
 pub fn bench(name: &str) -> String {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/pomdp-bench")
+        .join("../tests/fixtures/pomdp")
         .join(name);
-    std::fs::read_to_string(&p).unwrap_or_else(|_| {
-        panic!(
-            "test data missing: {} (the shared/ folder beside the repository)",
-            p.display()
-        )
-    })
+    std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 /// A graph small enough to flatten by hand: one target `cap` that may be stuck.
