@@ -1,29 +1,29 @@
 //! The VS Code extension's tests: the TextMate grammar against annotated `.dsm` files
 //! (`vscode-tmgrammar-test`, failing on a wrong scope) and the `.vsix` build. They need
 //! the npm tooling that `.ci/run` installs (`npm ci` in editors/vscode); without it they
-//! are skipped with a message.
+//! fail, saying what to install: a check that cannot run is not a pass.
 
 use std::path::Path;
 use std::process::Command;
 
-fn npm(args: &[&str]) -> Option<std::process::Output> {
+fn npm(args: &[&str]) -> std::process::Output {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../editors/vscode");
-    if !dir.join("node_modules/.bin/vscode-tmgrammar-test").exists() {
-        eprintln!("skipped: run `npm ci` in editors/vscode (needs Node.js and the npm registry)");
-        return None;
-    }
+    assert!(
+        dir.join("node_modules/.bin/vscode-tmgrammar-test").exists(),
+        "the editor tests cannot run: install Node.js and npm, then run `npm ci` in editors/vscode (as .ci/run does)"
+    );
     Command::new("npm")
         .args(args)
         .current_dir(&dir)
         .output()
-        .ok()
+        .unwrap_or_else(|e| {
+            panic!("the editor tests cannot run npm ({e}): install Node.js and npm")
+        })
 }
 
 #[test]
 fn the_textmate_grammar_gives_every_token_its_scope() {
-    let Some(out) = npm(&["test", "--silent"]) else {
-        return;
-    };
+    let out = npm(&["test", "--silent"]);
     assert!(
         out.status.success(),
         "{}{}",
@@ -34,9 +34,7 @@ fn the_textmate_grammar_gives_every_token_its_scope() {
 
 #[test]
 fn the_extension_packages_into_a_vsix() {
-    let Some(out) = npm(&["run", "package", "--silent"]) else {
-        return;
-    };
+    let out = npm(&["run", "package", "--silent"]);
     assert!(
         out.status.success(),
         "{}",

@@ -381,7 +381,9 @@ pub fn listen_with(
 ) -> io::Result<()> {
     for stream in listener.incoming() {
         let Ok(stream) = stream else {
-            // A connection that failed before it was accepted: wait for the next.
+            // A connection that failed before it was accepted (or no file descriptor left):
+            // wait a moment, then for the next.
+            std::thread::sleep(std::time::Duration::from_millis(50));
             continue;
         };
         // Reads and writes that wait longer end the conversation, not the session.

@@ -18,6 +18,9 @@ use std::path::{Path, PathBuf};
 pub const JOURNAL: &str = "dsm-journal";
 pub const JOURNAL_VERSION: u32 = 1;
 
+/// Bytes a journal's header line may have when only the header is read.
+const MAX_HEADER: u64 = 64 * 1024;
+
 /// What the session needs next.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Request {
@@ -264,7 +267,7 @@ impl<'p> Session<'p> {
         let f = File::open(journal).map_err(io_err(journal))?;
         let mut first = String::new();
         BufReader::new(f)
-            .take(crate::protocol::MAX_LINE as u64)
+            .take(MAX_HEADER)
             .read_line(&mut first)
             .map_err(io_err(journal))?;
         let h: Header =

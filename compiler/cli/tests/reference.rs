@@ -1,7 +1,7 @@
 //! Cross-check against an established external solver: pomdp_py's POUCT (PyPI) on the flat
 //! `.pomdp` export of the example products must choose the exact planner's first action and
-//! estimate its discounted value within 15 %. Skipped, with a message, without Python and
-//! pomdp_py (`.ci/run` installs it).
+//! estimate its discounted value within 15 %. Without Python and pomdp_py the test fails,
+//! saying what to install (`.ci/run` installs it): a cross-check that cannot run is not a pass.
 
 mod common;
 
@@ -10,7 +10,9 @@ use dsm_runtime::planner::{self, Exact};
 use std::path::Path;
 use std::process::Command;
 
-fn pouct(model: &Path) -> Option<serde_json::Value> {
+const INSTALL: &str = "the pomdp_py cross-check cannot run: install Python 3 and pomdp_py (`python3 -m pip install pomdp-py`, as .ci/run does)";
+
+fn pouct(model: &Path) -> serde_json::Value {
     let script =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/reference/pomdp_py_pouct.py");
     let out = Command::new("python3")
@@ -18,16 +20,14 @@ fn pouct(model: &Path) -> Option<serde_json::Value> {
         .arg(model)
         .args(["--sims", "20000", "--seed", "1"])
         .output()
-        .ok()?;
-    if out.status.code() == Some(3) {
-        return None;
-    }
+        .unwrap_or_else(|e| panic!("{INSTALL} (python3: {e})"));
+    assert_ne!(out.status.code(), Some(3), "{INSTALL}");
     assert!(
         out.status.success(),
         "the reference solver failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    Some(serde_json::from_slice(&out.stdout).expect("JSON from the reference solver"))
+    serde_json::from_slice(&out.stdout).expect("JSON from the reference solver")
 }
 
 #[test]
@@ -53,10 +53,7 @@ fn pomdp_py_agrees_with_the_exact_planner_on_the_examples() {
             .expect("flattens");
         let path = dir.join(format!("{product}.pomdp"));
         std::fs::write(&path, m.to_text()).expect("export");
-        let Some(reference) = pouct(&path) else {
-            eprintln!("skipped: pomdp_py is not installed (python3 -m pip install pomdp-py)");
-            return;
-        };
+        let reference = pouct(&path);
         let exact = planner::solve(&Exact, &g, Some(scenario)).expect("solves");
         let action = reference["action"].as_str().unwrap_or("");
         assert!(
