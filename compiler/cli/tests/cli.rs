@@ -715,3 +715,45 @@ fn a_product_without_a_fixed_part_is_warned_once_with_the_likely_base() {
     let check = dsmc(&["check", "stack.dsm"], &dir);
     assert!(!text(&check.stderr).contains("no-fixed-part"));
 }
+
+#[test]
+fn numeric_flags_out_of_range_are_refused_before_any_work() {
+    let spec = workspace().join("examples/motor_one_lid.dsm");
+    let spec = spec.to_str().expect("utf-8 path");
+    let dir = scratch("numeric-flags");
+    for (flag, value, needle) in [
+        ("--tolerance", "1e16", "at most 10"),
+        ("--tolerance", "NaN", "contact tolerance"),
+        ("--tolerance", "0", "contact tolerance"),
+        ("--failure-penalty", "NaN", "not a finite number"),
+        ("--failure-penalty", "inf", "not a finite number"),
+        ("--failure-penalty", "1e308", "not a finite number"),
+    ] {
+        let out = dsmc(&["compile", spec, flag, value, "-o", "g.json"], &dir);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
+        assert!(
+            text(&out.stderr).contains(needle),
+            "{flag} {value}: {}",
+            text(&out.stderr)
+        );
+    }
+    assert!(!dir.join("g.json").exists());
+}
+
+#[test]
+fn a_graph_with_a_field_out_of_range_is_refused_naming_the_file_and_field() {
+    let dir = scratch("bad-graph");
+    let graph = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../runtime/tests/fixtures/angle_grinder.A.graph.min.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(graph).expect("fixture")).expect("json");
+    v["states"][12]["actions"][0] = 999.into();
+    std::fs::write(dir.join("g.json"), v.to_string()).expect("write");
+    let out = dsmc(&["export", "g.json", "--format", "dot"], &dir);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        text(&out.stderr).contains("g.json: states[12].actions[0]: action 999 out of range"),
+        "{}",
+        text(&out.stderr)
+    );
+}
