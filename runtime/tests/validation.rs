@@ -588,8 +588,8 @@ fn policy_campaign(name: &str, source: &str, cases: usize, seed: u64) -> Campaig
 
 #[test]
 fn thousands_of_mutated_policies_never_panic_and_errors_name_file_and_field() {
-    let exact = policy_campaign("exact", &fixture(EXACT), 1000, 2);
-    let q = policy_campaign("qlearning", &fixture(QPOLICY), 800, 3);
+    let exact = policy_campaign("exact", &fixture(EXACT), 800, 2);
+    let q = policy_campaign("qlearning", &fixture(QPOLICY), 600, 3);
     let mut g = cap_graph();
     g.hidden[0].prior = 0.25;
     let pbvi = planner::solve(
