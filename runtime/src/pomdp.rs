@@ -1,4 +1,4 @@
-//! Cassandra's `.pomdp` text format (pomdp.org; see ../shared/pomdp-bench/FORMAT.md): a
+//! Cassandra's `.pomdp` text format (pomdp.org; classic models in tests/fixtures/pomdp): a
 //! reader for the models solvers are validated on, and a writer that flattens a dsm graph
 //! for established solvers (SARSOP, pomdp-solve, POMDPs.jl, pomdp_py).
 
