@@ -21,7 +21,8 @@ except ImportError:
 
 
 def parse(path):
-    """The subset of the format dsm writes: explicit T, O (rows) and R (per next state)."""
+    """The subset of the format dsm writes: explicit T, O (rows) and R, per next state or as
+    the expected reward of (action, state) (`R: a : s : * : * r`, next state `*`)."""
     m = {"T": {}, "O": {}, "R": {}}
     with open(path, encoding="utf-8") as f:
         for line in f:
@@ -123,7 +124,9 @@ class R(pomdp_py.RewardModel):
         self.m = m
 
     def sample(self, state, action, next_state):
-        return self.m["R"].get((action.name, state.name, next_state.name), 0.0)
+        r = self.m["R"]
+        key = (action.name, state.name)
+        return r.get(key + (next_state.name,), r.get(key + ("*",), 0.0))
 
 
 class Policy(pomdp_py.RolloutPolicy):
@@ -133,7 +136,7 @@ class Policy(pomdp_py.RolloutPolicy):
         self.m = m
         self.actions = [Action(a) for a in m["actions"]]
         worst = min(m["R"].values(), default=0.0)
-        self.invalid = {(a, s) for (a, s, s2), r in m["R"].items() if s == s2 and r <= worst}
+        self.invalid = {(a, s) for (a, s, s2), r in m["R"].items() if s2 in (s, "*") and r <= worst}
 
     def get_all_actions(self, state=None, history=None):
         if state is None:

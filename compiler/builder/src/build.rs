@@ -624,9 +624,10 @@ impl Builder<'_> {
     }
 
     /// The parts outside the plan to bring in for the parts whose actions they change: for
-    /// each, the blockers outside the plan along the free direction (without them) that
-    /// the fewest of them block; failing that (a cut whose approach or outline they
-    /// change), the ones touching it; failing that, all of them.
+    /// each, the nuts outside the plan on it, on its bolt or its bolt itself; else the
+    /// blockers outside the plan along the free direction (without them) that the fewest of
+    /// them block; else (a cut whose worth they change) what holds the parts the cut would
+    /// free; else the ones touching it; failing all, every part outside the plan.
     fn culprits(&self, differ: &[usize], present: &[bool], bare: &[bool]) -> Vec<usize> {
         let a = self.eol.analysis;
         let outside: Vec<usize> = (0..present.len())
@@ -649,28 +650,31 @@ impl Builder<'_> {
                 out.extend(nuts);
                 continue;
             }
-            let free = a.removable(j, bare);
-            let best = free
-                .ones()
-                .map(|d| {
-                    let blockers: Vec<usize> = outside
-                        .iter()
-                        .copied()
-                        .filter(|&k| !a.pair(j, k).get(d))
-                        .collect();
-                    (blockers.len(), a.directions.origins[d] as u8, d, blockers)
-                })
-                .filter(|b| b.0 > 0)
-                .min();
-            match best {
-                Some((_, _, _, blockers)) => out.extend(blockers),
-                None => out.extend(
-                    outside
-                        .iter()
-                        .copied()
-                        .filter(|&k| a.contacts.contains(&(j.min(k), j.max(k)))),
-                ),
+            if let Some(blockers) = fewest_blockers(a, j, bare, &outside) {
+                out.extend(blockers);
+                continue;
             }
+            // A cut of j whose worth they change: the parts it would free (its bolt, the
+            // parts touching it) and what, outside the plan, holds those.
+            let mut without_j = bare.to_vec();
+            without_j[j] = false;
+            let freeable = (0..present.len()).filter(|&m| {
+                m != j && bare[m] && (on == Some(m) || a.contacts.contains(&(j.min(m), j.max(m))))
+            });
+            let held: Vec<usize> = freeable
+                .filter_map(|m| fewest_blockers(a, m, &without_j, &outside))
+                .flatten()
+                .collect();
+            if !held.is_empty() {
+                out.extend(held);
+                continue;
+            }
+            out.extend(
+                outside
+                    .iter()
+                    .copied()
+                    .filter(|&k| a.contacts.contains(&(j.min(k), j.max(k)))),
+            );
         }
         if out.is_empty() {
             out.extend(outside);
@@ -1024,6 +1028,29 @@ impl Builder<'_> {
             )],
         })
     }
+}
+
+/// The parts of `outside` that block `j` along the free direction (with `present`) the
+/// fewest of them block; `None` when no free direction is blocked by any of them.
+fn fewest_blockers(
+    a: &Analysis,
+    j: usize,
+    present: &[bool],
+    outside: &[usize],
+) -> Option<Vec<usize>> {
+    a.removable(j, present)
+        .ones()
+        .map(|d| {
+            let blockers: Vec<usize> = outside
+                .iter()
+                .copied()
+                .filter(|&k| !a.pair(j, k).get(d))
+                .collect();
+            (blockers.len(), a.directions.origins[d] as u8, d, blockers)
+        })
+        .filter(|b| b.0 > 0)
+        .min()
+        .map(|b| b.3)
 }
 
 fn round3(v: V3) -> [f64; 3] {

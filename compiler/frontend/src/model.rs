@@ -115,6 +115,7 @@ pub struct Part {
     pub value_s: f64,
     /// `on: P`: the part is threaded on P (a nut on a bolt). While it is present P cannot
     /// move, and it leaves only by an unscrewing tool along P's axis (or is destroyed).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub on: Option<PartRef>,
     /// Where its geometry is declared, for geometry diagnostics.
     #[serde(skip)]
