@@ -115,14 +115,14 @@ impl Pomdp {
                 // `R: a : s : * : * r`, which solvers store per (a, s) (SARSOP's stock parser
                 // builds a dense row for each `R: a : s : s' : *` line).
                 let mut all = row.values().flatten();
-                if let Some(&v) = all.next() {
-                    if all.all(|&x| x == v) && self.states.len() > 1 {
-                        if v != 0.0 {
-                            let _ =
-                                writeln!(out, "R: {name} : {} : * : * {}", self.states[s], num(v));
-                        }
-                        continue;
+                if let Some(&v) = all.next()
+                    && all.all(|&x| x == v)
+                    && self.states.len() > 1
+                {
+                    if v != 0.0 {
+                        let _ = writeln!(out, "R: {name} : {} : * : * {}", self.states[s], num(v));
                     }
+                    continue;
                 }
                 for (s2, rs) in row {
                     if rs.iter().all(|x| *x == rs[0]) {
