@@ -2,11 +2,12 @@
 //! bolts with nuts, a rod through every upright with a nut at each end. Only the wanted
 //! bracket's joint and the rod matter, whatever k.
 
+mod common;
+
 use dsm_frontend::source::MemProvider;
 use dsm_geometry::synthetic::{ascii_stl, bracket_row, bracket_row_spec};
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::planner::{self, Exact};
-use std::path::Path;
 
 fn compile(k: usize) -> Graph {
     let parts = bracket_row(k);
@@ -15,26 +16,7 @@ fn compile(k: usize) -> Graph {
         provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
     }
     let provider = provider.with("row.dsm", bracket_row_spec(&parts, "m", &[0.0, 0.4]));
-    let checked = dsm_frontend::check(Path::new("row.dsm"), &provider);
-    let model = checked
-        .model
-        .unwrap_or_else(|| panic!("checks: {:?}", checked.errors));
-    let options = dsm_pipeline::CompileOptions {
-        geometry: dsm_geometry::psi::Options {
-            sampled: 512,
-            tolerance_mm: 0.1,
-        },
-        graph: Default::default(),
-        cache_dir: None,
-    };
-    dsm_pipeline::compile(&model, &checked.db, &provider, None, &options)
-        .map(|(g, _, _)| g)
-        .unwrap_or_else(|e| {
-            panic!(
-                "{:?}",
-                e.iter().map(|e| e.diagnostic().message).collect::<Vec<_>>()
-            )
-        })
+    common::compile_in_memory(&provider, "row.dsm")
 }
 
 #[test]

@@ -3,7 +3,8 @@
 //! below it; the bolt (radius 3.9 mm in 4 mm holes) would slide out either way without the
 //! thread.
 
-use dsm_builder::build::GraphOptions;
+mod common;
+
 use dsm_frontend::source::MemProvider;
 use dsm_runtime::model::graph::{ActionKind, Graph};
 use dsm_runtime::planner::{self, Deterministic, Exact, Planner};
@@ -42,27 +43,7 @@ fn checked(src: &str) -> dsm_frontend::Checked {
 }
 
 fn compile(src: &str) -> Graph {
-    let provider = MemProvider::default().with("joint.dsm", src);
-    let checked = dsm_frontend::check(Path::new("joint.dsm"), &provider);
-    let model = checked
-        .model
-        .unwrap_or_else(|| panic!("checks: {:?}", checked.errors));
-    let options = dsm_pipeline::CompileOptions {
-        geometry: dsm_geometry::psi::Options {
-            sampled: 512,
-            tolerance_mm: 0.1,
-        },
-        graph: GraphOptions::default(),
-        cache_dir: None,
-    };
-    dsm_pipeline::compile(&model, &checked.db, &provider, None, &options)
-        .map(|(g, _, _)| g)
-        .unwrap_or_else(|e| {
-            panic!(
-                "compiles: {:?}",
-                e.iter().map(|e| e.diagnostic().message).collect::<Vec<_>>()
-            )
-        })
+    common::compile_in_memory(&MemProvider::default().with("joint.dsm", src), "joint.dsm")
 }
 
 fn is(g: &Graph, a: &dsm_runtime::model::graph::Action, part: &str) -> bool {

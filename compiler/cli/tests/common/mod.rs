@@ -84,3 +84,23 @@ pub fn played_expectation(
     }
     (time, reward, success)
 }
+
+/// Compiles a spec held in memory with everything it reads (meshes too), at the tests'
+/// geometry options; panics with the diagnostics when it does not check or compile.
+pub fn compile_in_memory(provider: &dsm_frontend::source::MemProvider, spec: &str) -> Graph {
+    let checked = dsm_frontend::check(Path::new(spec), provider);
+    let model = checked
+        .model
+        .unwrap_or_else(|| panic!("{spec} checks: {:?}", checked.errors));
+    let options = dsm_pipeline::CompileOptions {
+        geometry: GEOMETRY,
+        graph: GraphOptions::default(),
+        cache_dir: None,
+    };
+    dsm_pipeline::compile(&model, &checked.db, provider, None, &options)
+        .map(|(g, _, _)| g)
+        .unwrap_or_else(|e| {
+            let messages: Vec<String> = e.iter().map(|e| e.diagnostic().message).collect();
+            panic!("{spec} compiles: {messages:?}")
+        })
+}
