@@ -114,14 +114,6 @@ pub enum PolicyError {
     Invalid(#[from] Invalid),
 }
 
-#[derive(Deserialize)]
-struct Probe {
-    #[serde(default)]
-    format: Option<serde_json::Value>,
-    #[serde(default)]
-    version: Option<serde_json::Value>,
-}
-
 /// Knowledge from its stored form (`0`/`1` per table entry).
 pub fn knowledge_of(vars: &[usize], feasible: &str, fixed: &[(usize, bool)]) -> Knowledge {
     Knowledge {
@@ -179,11 +171,10 @@ fn check_knowledge(
 
 impl PolicyFile {
     pub fn from_json(text: &str) -> Result<PolicyFile, PolicyError> {
-        if let Ok(p) = serde_json::from_str::<Probe>(text) {
-            if p.format.as_ref().and_then(|f| f.as_str()) != Some(FORMAT) {
+        if let Some((format, version)) = input::header(text) {
+            if format.as_deref() != Some(FORMAT) {
                 return Err(PolicyError::NotAPolicy);
             }
-            let version = p.version.as_ref().and_then(|x| x.as_u64()).unwrap_or(0);
             if version != u64::from(VERSION) {
                 return Err(PolicyError::Version { found: version });
             }

@@ -24,12 +24,7 @@ fn only_the_wanted_brackets_joint_and_the_rod_enter_the_plan() {
     for k in [1, 2] {
         let g = compile(k);
         assert_eq!(g.parts.len(), 5 * k + 4);
-        let in_plan: Vec<&str> = g
-            .parts
-            .iter()
-            .filter(|p| p.in_plan)
-            .map(|p| p.name.as_str())
-            .collect();
+        let in_plan = common::in_plan(&g);
         assert_eq!(
             in_plan,
             [

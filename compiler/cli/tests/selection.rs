@@ -85,12 +85,7 @@ fn lidbox_x2(opts: GraphOptions) -> Graph {
 fn a_second_box_beside_the_target_stays_in_place() {
     let reduced = lidbox_x2(selective());
     let full = lidbox_x2(all_parts());
-    let in_plan: Vec<&str> = reduced
-        .parts
-        .iter()
-        .filter(|p| p.in_plan)
-        .map(|p| p.name.as_str())
-        .collect();
+    let in_plan = common::in_plan(&reduced);
     assert_eq!(
         in_plan,
         [

@@ -176,12 +176,7 @@ fn a_bolt_in_the_plan_brings_its_nut_and_other_joints_stay_in_place() {
         "part plate { shape: tube(outer_radius: 10 mm, inner_radius: 4 mm, length: 10 mm) }\npart plate2 { shape: tube(outer_radius: 10 mm, inner_radius: 4 mm, length: 10 mm) at: [20, 0, 0] mm }",
     ).replace("fixed: [plate]", "fixed: [plate, plate2]");
     let g = compile(&src);
-    let in_plan: Vec<&str> = g
-        .parts
-        .iter()
-        .filter(|p| p.in_plan)
-        .map(|p| p.name.as_str())
-        .collect();
+    let in_plan = common::in_plan(&g);
     assert_eq!(in_plan, ["bolt", "nut"]);
 }
 

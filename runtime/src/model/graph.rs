@@ -291,25 +291,15 @@ pub enum GraphError {
     Invalid(#[from] Invalid),
 }
 
-/// The fields every version has, read before the rest.
-#[derive(Deserialize)]
-struct Probe {
-    #[serde(default)]
-    format: Option<serde_json::Value>,
-    #[serde(default)]
-    version: Option<serde_json::Value>,
-}
-
 impl Graph {
     /// Reads a graph, refusing other formats and versions with a message that says what to
     /// do, and every graph [`Graph::validate`] refuses.
     pub fn from_json(text: &str) -> Result<Graph, GraphError> {
         // A text that is not even JSON gets the full decoder's error, which names the field.
-        if let Ok(p) = serde_json::from_str::<Probe>(text) {
-            if p.format.as_ref().and_then(|f| f.as_str()) != Some(FORMAT) {
+        if let Some((format, version)) = input::header(text) {
+            if format.as_deref() != Some(FORMAT) {
                 return Err(GraphError::NotAGraph);
             }
-            let version = p.version.as_ref().and_then(|x| x.as_u64()).unwrap_or(0);
             if !(1..=u64::from(VERSION)).contains(&version) {
                 return Err(GraphError::Version { found: version });
             }

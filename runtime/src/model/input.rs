@@ -139,3 +139,26 @@ pub(crate) fn finite(field: impl FnOnce() -> String, x: f64, max: f64) -> Result
         ))
     }
 }
+
+/// The `format` and `version` every dsm file starts with, read before the rest so that a
+/// file of another format or version gets a message saying what to do. `None` when the
+/// text is not a JSON object: the full decoder then names the problem.
+pub(crate) fn header(text: &str) -> Option<(Option<String>, u64)> {
+    #[derive(serde::Deserialize)]
+    struct Probe {
+        #[serde(default)]
+        format: Option<serde_json::Value>,
+        #[serde(default)]
+        version: Option<serde_json::Value>,
+    }
+    let p: Probe = serde_json::from_str(text).ok()?;
+    let format = p
+        .format
+        .as_ref()
+        .and_then(|f| f.as_str())
+        .map(str::to_string);
+    Some((
+        format,
+        p.version.as_ref().and_then(|x| x.as_u64()).unwrap_or(0),
+    ))
+}

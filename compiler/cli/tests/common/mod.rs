@@ -104,3 +104,12 @@ pub fn compile_in_memory(provider: &dsm_frontend::source::MemProvider, spec: &st
             panic!("{spec} compiles: {messages:?}")
         })
 }
+
+/// The names of the parts a graph's plan may act on, in part order.
+pub fn in_plan(g: &Graph) -> Vec<&str> {
+    g.parts
+        .iter()
+        .filter(|p| p.in_plan)
+        .map(|p| p.name.as_str())
+        .collect()
+}
