@@ -2,6 +2,7 @@
 //! the runtime executes, and what it is worth).
 
 use crate::model::graph::Graph;
+use crate::model::subgraph::restrict;
 use crate::policy::{Alpha, Branch, FORMAT, PolicyFile, QRow, Rule, VERSION, feasible_string};
 use crate::pomdp::flatten;
 use crate::simulate;
@@ -22,6 +23,9 @@ pub struct Solved {
     pub evaluation: Option<Evaluation>,
     pub lower: Option<f64>,
     pub upper: Option<f64>,
+    /// The part of the graph the rule needs, when less than the whole (the exact rule's
+    /// reachable decisions); `None`: the policy file carries the whole graph.
+    pub graph: Option<Graph>,
 }
 
 /// Solves and wraps: the file `dsmc solve -o` writes.
@@ -36,10 +40,22 @@ pub fn solve(
     let t = Instant::now();
     let solved = planner.rule(g, &priors, scenario)?;
     let solve_ms = t.elapsed().as_secs_f64() * 1e3;
+    Ok(wrap(planner.name(), g, scenario, priors, solved, solve_ms))
+}
+
+/// A solved rule as a policy file (evaluated by simulation when the planner could not).
+pub fn wrap(
+    planner: &str,
+    g: &Graph,
+    scenario: Option<&str>,
+    priors: Vec<f64>,
+    solved: Solved,
+    solve_ms: f64,
+) -> PolicyFile {
     let mut file = PolicyFile {
         format: FORMAT.into(),
         version: VERSION,
-        planner: planner.name().into(),
+        planner: planner.into(),
         scenario: scenario.map(String::from),
         priors,
         evaluation: solved.evaluation.unwrap_or_default(),
@@ -48,7 +64,7 @@ pub fn solve(
         upper: solved.upper,
         solve_ms,
         rule: solved.rule,
-        graph: g.clone(),
+        graph: solved.graph.unwrap_or_else(|| g.clone()),
     };
     if solved.evaluation.is_none() {
         let cfg = simulate::Config {
@@ -60,7 +76,7 @@ pub fn solve(
         file.evaluation = summary.evaluation();
         file.evaluation_method = format!("simulated {} episodes, seed 1", cfg.episodes);
     }
-    Ok(file)
+    file
 }
 
 /// Episodes that estimate a policy no exact evaluation exists for.
@@ -101,6 +117,7 @@ impl Planner for Deterministic {
             evaluation: Some(p.evaluation),
             lower: None,
             upper: None,
+            graph: None,
         })
     }
 }
@@ -110,7 +127,14 @@ impl Planner for Exact {
         "exact"
     }
     fn rule(&self, g: &Graph, priors: &[f64], _: Option<&str>) -> Result<Solved, SolveError> {
-        let p = exact::solve(g, priors)?;
+        Ok(Exact::solved(g, exact::solve(g, priors)?))
+    }
+}
+
+impl Exact {
+    /// The exact planner's result as a rule over the part of `g` it reaches (`g` may be a
+    /// graph built on demand: the policy's states are in it).
+    pub fn solved(g: &Graph, p: exact::ExactPolicy) -> Solved {
         let branches = p
             .first_actions
             .iter()
@@ -120,16 +144,36 @@ impl Planner for Exact {
                 probability: *probability,
             })
             .collect();
-        Ok(Solved {
+        let (graph, decisions) = policy_graph(g, p.decisions);
+        Solved {
             rule: Rule::Exact {
                 branches,
-                decisions: p.decisions,
+                decisions,
             },
             evaluation: Some(p.evaluation),
             lower: None,
             upper: None,
-        })
+            graph: Some(graph),
+        }
     }
+}
+
+/// The exact rule's decisions over the part of the graph they reach, renumbered: a policy
+/// file of the size of the plan rather than of the product (the executor needs nothing
+/// else; a report outside the solved beliefs ends in giving up).
+fn policy_graph(g: &Graph, decisions: Vec<exact::Decision>) -> (Graph, Vec<exact::Decision>) {
+    let visited = decisions.iter().map(|d| d.state).collect();
+    let chosen = decisions.iter().filter_map(|d| d.action).collect();
+    let r = restrict(g, &visited, &chosen);
+    let decisions = decisions
+        .into_iter()
+        .map(|d| exact::Decision {
+            state: r.state_map[d.state].unwrap_or(d.state),
+            action: d.action.map(|a| r.action_map[a].unwrap_or(a)),
+            ..d
+        })
+        .collect();
+    (r.graph, decisions)
 }
 
 impl Planner for QLearning {
@@ -158,6 +202,7 @@ impl Planner for QLearning {
             evaluation: Some(p.evaluation),
             lower: None,
             upper: None,
+            graph: None,
         })
     }
 }
@@ -182,6 +227,7 @@ impl Planner for Pbvi {
             evaluation: None,
             lower: Some(p.lower),
             upper: Some(p.upper),
+            graph: None,
         })
     }
 }

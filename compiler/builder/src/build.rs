@@ -75,24 +75,24 @@ impl std::fmt::Display for BuildError {
 
 /// A node before numbering: removed parts, destroyed parts, tool.
 #[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
-struct Key {
+pub(crate) struct Key {
     removed: Vec<bool>,
     destroyed: Vec<bool>,
     tool: Option<usize>,
 }
 
-struct Builder<'a> {
+pub(crate) struct Builder<'a> {
     model: &'a Model,
     system: &'a System,
-    eol: Eol<'a>,
+    pub(crate) eol: Eol<'a>,
     solids: &'a [Solid],
     opts: GraphOptions,
     keys: BTreeMap<Key, usize>,
-    queue: VecDeque<Key>,
-    states: Vec<State>,
-    actions: Vec<Action>,
-    goal: usize,
-    failure: usize,
+    /// Per state id: its key (`None` for goal and failure).
+    pub(crate) key_of: Vec<Option<Key>>,
+    pub(crate) queue: VecDeque<Key>,
+    /// The graph so far: header, every state made, the actions of those expanded.
+    pub(crate) graph: Graph,
     targets: Vec<usize>,
     /// Freedom tables by (part, parts present): states differing only in the tool share them.
     free_memo: BTreeMap<(usize, Vec<bool>), (crate::eol::FreeTable, Option<usize>)>,
@@ -158,7 +158,7 @@ pub fn build(
 /// Where the selection of parts that matter starts: the targets, every part an EOL
 /// condition ties to one (`with:`) and the nuts threaded on one (`on:`), to a fixpoint. The builder adds the parts whose
 /// presence turns out to change an action of the plan (see `Builder::verify_selection`).
-fn seed_parts(model: &Model) -> Vec<bool> {
+pub(crate) fn seed_parts(model: &Model) -> Vec<bool> {
     let n = model.parts.len();
     let ties: Vec<(usize, usize)> = model
         .conditions
@@ -211,120 +211,139 @@ fn build_with(
     sym: Symmetry,
     relevant: &[bool],
 ) -> Result<Graph, BuildError> {
-    let product = model.product.as_ref();
-    let targets: Vec<usize> = product
-        .map(|p| p.targets.iter().map(|t| t.index).collect())
-        .unwrap_or_default();
-    let keep: Vec<usize> = product
-        .map(|p| p.keep.iter().map(|t| t.index).collect())
-        .unwrap_or_default();
-    let n = model.parts.len();
-    let terminal = |id: usize, t: Terminal| State {
-        id,
-        removed: vec![],
-        destroyed: vec![],
-        tool: None,
-        terminal: Some(t),
-        actions: vec![],
-    };
-    let mut b = Builder {
-        model,
-        system,
-        eol: Eol::new(model, analysis),
-        solids,
-        opts,
-        keys: BTreeMap::new(),
-        queue: VecDeque::new(),
-        states: vec![terminal(0, Terminal::Goal), terminal(1, Terminal::Failure)],
-        actions: vec![],
-        goal: 0,
-        failure: 1,
-        targets: targets.clone(),
-        free_memo: BTreeMap::new(),
-        sym,
-        relevant: relevant.to_vec(),
-        fixed: (0..n)
-            .map(|i| product.is_some_and(|p| p.fixed.iter().any(|r| r.index == i)))
-            .collect(),
-    };
-    let (start, _) = b.state(Key {
-        removed: vec![false; n],
-        destroyed: vec![false; n],
-        tool: None,
-    })?;
+    let mut b = Builder::new(model, system, analysis, solids, opts, sym, relevant);
+    b.start()?;
     while let Some(key) = b.queue.pop_front() {
         b.expand(&key)?;
     }
-    let failure_penalty = opts
-        .failure_penalty
-        .unwrap_or_else(|| targets.iter().map(|&t| model.parts[t].value_s).sum());
-    let mut graph = Graph {
-        format: FORMAT.into(),
-        version: 1,
-        product: product.map_or_else(String::new, |p| p.name.clone()),
-        system: system.name.clone(),
-        sources: vec![],
-        parts: model
-            .parts
-            .iter()
-            .enumerate()
-            .map(|(i, p)| PartInfo {
-                name: p.name.clone(),
-                value_s: p.value_s,
-                target: targets.contains(&i),
-                keep: keep.contains(&i),
-                in_plan: b.relevant[i] && !b.fixed[i],
-            })
-            .collect(),
-        tools: model.tools.iter().map(|t| t.name.clone()).collect(),
-        hidden: model
-            .conditions
-            .iter()
-            .map(|c| Hidden {
-                name: c.name.clone(),
-                kind: c.effect.kind().name().into(),
-                part: c.effect.part().index,
-                with: match &c.effect {
-                    dsm_frontend::model::Effect::Stuck { with, .. }
-                    | dsm_frontend::model::Effect::Loosened { with, .. }
-                    | dsm_frontend::model::Effect::Deformed { with, .. }
-                    | dsm_frontend::model::Effect::Damaged { with, .. } => {
-                        with.as_ref().map(|w| w.index)
-                    }
-                    dsm_frontend::model::Effect::Missing { .. } => None,
-                },
-                prior: c.prior,
-            })
-            .collect(),
-        scenarios: model
-            .scenarios
-            .iter()
-            .map(|s| ScenarioPriors {
-                name: s.name.clone(),
-                priors: model.priors(Some(s)),
-            })
-            .collect(),
-        observers: observers(model, system),
-        failure_penalty,
-        start,
-        goal: b.goal,
-        failure: b.failure,
-        states: b.states,
-        actions: b.actions,
-        symmetry: vec![],
-    };
-    if graph.has_relabels() {
-        graph.symmetry = b.sym.classes.clone();
+    Ok(b.finish())
+}
+
+impl<'a> Builder<'a> {
+    /// A builder with the graph's header made (parts, tools, hidden variables, scenarios,
+    /// observers, the price of giving up) and only the goal and failure states.
+    pub(crate) fn new(
+        model: &'a Model,
+        system: &'a System,
+        analysis: &'a Analysis,
+        solids: &'a [Solid],
+        opts: GraphOptions,
+        sym: Symmetry,
+        relevant: &[bool],
+    ) -> Builder<'a> {
+        let product = model.product.as_ref();
+        let targets: Vec<usize> = product
+            .map(|p| p.targets.iter().map(|t| t.index).collect())
+            .unwrap_or_default();
+        let keep: Vec<usize> = product
+            .map(|p| p.keep.iter().map(|t| t.index).collect())
+            .unwrap_or_default();
+        let n = model.parts.len();
+        let fixed: Vec<bool> = (0..n)
+            .map(|i| product.is_some_and(|p| p.fixed.iter().any(|r| r.index == i)))
+            .collect();
+        let terminal = |id: usize, t: Terminal| State {
+            id,
+            removed: vec![],
+            destroyed: vec![],
+            tool: None,
+            terminal: Some(t),
+            actions: vec![],
+        };
+        // Giving up costs the targets' value.
+        let failure_penalty = opts
+            .failure_penalty
+            .unwrap_or_else(|| targets.iter().map(|&t| model.parts[t].value_s).sum());
+        let graph = Graph {
+            format: FORMAT.into(),
+            version: 1,
+            product: product.map_or_else(String::new, |p| p.name.clone()),
+            system: system.name.clone(),
+            sources: vec![],
+            parts: model
+                .parts
+                .iter()
+                .enumerate()
+                .map(|(i, p)| PartInfo {
+                    name: p.name.clone(),
+                    value_s: p.value_s,
+                    target: targets.contains(&i),
+                    keep: keep.contains(&i),
+                    in_plan: relevant[i] && !fixed[i],
+                })
+                .collect(),
+            tools: model.tools.iter().map(|t| t.name.clone()).collect(),
+            hidden: model
+                .conditions
+                .iter()
+                .map(|c| Hidden {
+                    name: c.name.clone(),
+                    kind: c.effect.kind().name().into(),
+                    part: c.effect.part().index,
+                    with: match &c.effect {
+                        Effect::Stuck { with, .. }
+                        | Effect::Loosened { with, .. }
+                        | Effect::Deformed { with, .. }
+                        | Effect::Damaged { with, .. } => with.as_ref().map(|w| w.index),
+                        Effect::Missing { .. } => None,
+                    },
+                    prior: c.prior,
+                })
+                .collect(),
+            scenarios: model
+                .scenarios
+                .iter()
+                .map(|s| ScenarioPriors {
+                    name: s.name.clone(),
+                    priors: model.priors(Some(s)),
+                })
+                .collect(),
+            observers: observers(model, system),
+            failure_penalty,
+            start: 0,
+            goal: 0,
+            failure: 1,
+            states: vec![terminal(0, Terminal::Goal), terminal(1, Terminal::Failure)],
+            actions: vec![],
+            symmetry: vec![],
+        };
+        Builder {
+            model,
+            system,
+            eol: Eol::new(model, analysis),
+            solids,
+            opts,
+            keys: BTreeMap::new(),
+            key_of: vec![None, None],
+            queue: VecDeque::new(),
+            graph,
+            targets,
+            free_memo: BTreeMap::new(),
+            sym,
+            relevant: relevant.to_vec(),
+            fixed,
+        }
     }
-    // Giving up costs the targets' value.
-    for a in graph
-        .actions
-        .iter_mut()
-        .filter(|a| a.kind == ActionKind::GiveUp)
-    {
-        a.outcomes[0].reward = -failure_penalty;
+
+    /// Makes the intact product's state, the graph's start.
+    pub(crate) fn start(&mut self) -> Result<usize, BuildError> {
+        let n = self.model.parts.len();
+        let (start, _) = self.state(Key {
+            removed: vec![false; n],
+            destroyed: vec![false; n],
+            tool: None,
+        })?;
+        self.graph.start = start;
+        Ok(start)
     }
-    Ok(graph)
+
+    /// The graph, with its twin classes when outcomes rename twins.
+    pub(crate) fn finish(mut self) -> Graph {
+        if self.graph.has_relabels() {
+            self.graph.symmetry = self.sym.classes.clone();
+        }
+        self.graph
+    }
 }
 
 fn observers(model: &Model, system: &System) -> Observers {
@@ -472,7 +491,7 @@ impl Builder<'_> {
         let mut outcomes = vec![];
         for (result, next, reward, cases) in spec.outcomes {
             let (next, relabel) = match next {
-                Next::Failure => (self.failure, Relabel::default()),
+                Next::Failure => (self.graph.failure, Relabel::default()),
                 Next::Key(k) => self.state(k)?,
             };
             outcomes.push(Outcome {
@@ -483,8 +502,8 @@ impl Builder<'_> {
                 relabel,
             });
         }
-        let aid = self.actions.len();
-        self.actions.push(Action {
+        let aid = self.graph.actions.len();
+        self.graph.actions.push(Action {
             id: aid,
             state: id,
             kind: spec.kind,
@@ -494,7 +513,7 @@ impl Builder<'_> {
             motion: Some(spec.motion),
             outcomes,
         });
-        self.states[id].actions.push(aid);
+        self.graph.states[id].actions.push(aid);
         Ok(())
     }
 
@@ -508,7 +527,7 @@ impl Builder<'_> {
             .all(|&t| key.removed[t] && !key.destroyed[t])
             && !self.targets.is_empty()
         {
-            return Ok((self.goal, Relabel::default()));
+            return Ok((self.graph.goal, Relabel::default()));
         }
         let map = self.sym.canonical(&key.removed, &key.destroyed);
         let relabel = self.sym.relabel(&map, self.model.conditions.len());
@@ -516,7 +535,7 @@ impl Builder<'_> {
         if let Some(&id) = self.keys.get(&key) {
             return Ok((id, relabel));
         }
-        let id = self.states.len();
+        let id = self.graph.states.len();
         if id >= self.opts.max_states {
             return Err(BuildError::TooManyStates {
                 product: self
@@ -528,7 +547,7 @@ impl Builder<'_> {
                 cap: self.opts.max_states,
             });
         }
-        self.states.push(State {
+        self.graph.states.push(State {
             id,
             removed: ones(&key.removed),
             destroyed: ones(&key.destroyed),
@@ -537,6 +556,7 @@ impl Builder<'_> {
             actions: vec![],
         });
         self.keys.insert(key.clone(), id);
+        self.key_of.push(Some(key.clone()));
         self.queue.push_back(key);
         Ok((id, relabel))
     }
@@ -735,7 +755,7 @@ impl Builder<'_> {
         Ok(())
     }
 
-    fn expand(&mut self, key: &Key) -> Result<(), BuildError> {
+    pub(crate) fn expand(&mut self, key: &Key) -> Result<(), BuildError> {
         let id = self.keys[key];
         let specs = self.specs(key)?;
         if !self.sym.classes.is_empty() {
@@ -744,8 +764,8 @@ impl Builder<'_> {
         for spec in specs {
             self.register(id, spec)?;
         }
-        let give_up = self.actions.len();
-        self.actions.push(Action {
+        let give_up = self.graph.actions.len();
+        self.graph.actions.push(Action {
             id: give_up,
             state: id,
             kind: ActionKind::GiveUp,
@@ -755,8 +775,8 @@ impl Builder<'_> {
             motion: None,
             outcomes: vec![Outcome {
                 result: ActionResult::GaveUp,
-                next: self.failure,
-                reward: 0.0,
+                next: self.graph.failure,
+                reward: -self.graph.failure_penalty,
                 cases: vec![Case {
                     vars: vec![],
                     table: "1".into(),
@@ -765,7 +785,7 @@ impl Builder<'_> {
                 relabel: Default::default(),
             }],
         });
-        self.states[id].actions.push(give_up);
+        self.graph.states[id].actions.push(give_up);
         Ok(())
     }
 

@@ -2,12 +2,14 @@
 //! precomputed graph the runtime's solvers read (format in `dsm_runtime::model::graph`).
 //!
 //! [`eol`] turns the model's EOL operators (Table I of the paper) into conditions on
-//! hidden variables, [`build`] explores the reachable states breadth-first, and
+//! hidden variables, [`build`] explores the reachable states breadth-first ([`lazy`]: only
+//! those a planner's search expands), and
 //! [`symmetry`] keeps one state per order of interchangeable twin parts. Errors are
 //! [`build::BuildError`].
 
 pub mod build;
 pub mod eol;
+pub mod lazy;
 pub mod symmetry;
 
 pub use build::{BuildError, GraphOptions, build};

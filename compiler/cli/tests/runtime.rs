@@ -414,3 +414,114 @@ fn a_person_at_the_terminal_sees_each_action_and_the_belief() {
         "{drawing}"
     );
 }
+
+#[test]
+fn exact_policy_files_carry_only_the_part_of_the_graph_their_decisions_reach() {
+    // Every example, system and scenario: the policy's graph is the visited states, their
+    // chosen actions and give-up, and where those lead - and executing it under every truth
+    // still gives the planner's evaluation, with no belief left undecided.
+    for product in ["motor_one_lid", "motor_two_lids", "angle_grinder"] {
+        for system in ["A", "B"] {
+            let g = compile(product, system);
+            for s in &g.scenarios {
+                let file = planner::solve(&Exact, &g, Some(&s.name)).expect("solves");
+                let pg = &file.graph;
+                let what = format!("{product}/{system}/{}", s.name);
+                assert!(
+                    pg.states.len() < g.states.len() && pg.actions.len() < g.actions.len(),
+                    "{what}: {} of {} states, {} of {} actions",
+                    pg.states.len(),
+                    g.states.len(),
+                    pg.actions.len(),
+                    g.actions.len()
+                );
+                pg.validate().unwrap_or_else(|e| panic!("{what}: {e}"));
+                let dsm_runtime::policy::Rule::Exact { decisions, .. } = &file.rule else {
+                    panic!("{what}: not an exact rule");
+                };
+                let mut needed: std::collections::BTreeSet<usize> =
+                    [pg.start, pg.goal, pg.failure].into();
+                for d in decisions {
+                    needed.insert(d.state);
+                    if let Some(a) = d.action {
+                        needed.extend(pg.actions[a].outcomes.iter().map(|o| o.next));
+                    }
+                }
+                assert_eq!(
+                    needed.len(),
+                    pg.states.len(),
+                    "{what}: states no decision needs"
+                );
+                let exec = file.executor();
+                let (time, reward, _) = common::played_expectation(&exec, &file.priors);
+                assert!(
+                    (time - file.evaluation.expected_time).abs() < 1e-6
+                        && (reward - file.evaluation.total_reward).abs() < 1e-6,
+                    "{what}: played {time} s / {reward}, evaluated {:?}",
+                    file.evaluation
+                );
+                let misses = exec.misses.load(std::sync::atomic::Ordering::Relaxed);
+                assert_eq!(misses, 0, "{what}: undecided beliefs");
+            }
+        }
+    }
+}
+
+#[test]
+fn graphs_and_policies_written_as_json_gz_are_compressed_and_load_like_json() {
+    let graph = scratch("grinder.json.gz");
+    let policy = scratch("grinder-policy.json.gz");
+    let plain = scratch("grinder-policy.json");
+    let dsmc = env!("CARGO_BIN_EXE_dsmc");
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/angle_grinder.dsm");
+    let run = |args: &[&std::ffi::OsStr]| {
+        let out = Command::new(dsmc).args(args).output().expect("dsmc runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    run(&[
+        "compile".as_ref(),
+        spec.as_os_str(),
+        "--system".as_ref(),
+        "A".as_ref(),
+        "-o".as_ref(),
+        graph.as_os_str(),
+    ]);
+    let bytes = std::fs::read(&graph).expect("graph written");
+    assert_eq!(&bytes[..2], &[0x1f, 0x8b], "gzip magic");
+    for out in [&policy, &plain] {
+        run(&[
+            "solve".as_ref(),
+            graph.as_os_str(),
+            "--scenario".as_ref(),
+            "III".as_ref(),
+            "-o".as_ref(),
+            out.as_os_str(),
+        ]);
+    }
+    let (mut gz, _) = PolicyFile::load(&policy).expect("the compressed policy loads");
+    let (json, _) = PolicyFile::load(&plain).expect("the plain policy loads");
+    gz.solve_ms = json.solve_ms;
+    assert!(gz == json, "one schema, two encodings");
+    assert!(
+        std::fs::metadata(&policy).unwrap().len() * 4 < std::fs::metadata(&plain).unwrap().len()
+    );
+    // A corrupt compressed file is refused with its name, not a panic.
+    let mut cut = std::fs::read(&policy).expect("read");
+    cut.truncate(cut.len() / 2);
+    std::fs::write(&policy, cut).expect("write");
+    let out = Command::new(dsmc)
+        .args(["simulate".as_ref(), policy.as_os_str()])
+        .output()
+        .expect("dsmc runs");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("grinder-policy.json.gz") && err.contains("gzip"),
+        "{err}"
+    );
+}

@@ -9,11 +9,13 @@
 pub mod experiment;
 
 use dsm_builder::build::{self, GraphOptions};
+use dsm_builder::lazy::OnDemandError;
 use dsm_frontend::error::CheckError;
 use dsm_frontend::model::{Geometry, Model};
 use dsm_frontend::source::{Provider, SourceDb, World};
 use dsm_geometry::psi;
 use dsm_runtime::model::graph::{Graph, SourceHash};
+use dsm_runtime::policy::PolicyFile;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -113,15 +115,22 @@ pub fn compile_spec(
     }
 }
 
-/// The graph of a checked product on one system: geometry (cached), then the graph, with
-/// the hashes of every source and mesh it came from.
-pub fn compile(
-    model: &Model,
-    db: &SourceDb,
+/// A checked product made ready for the graph stage: the system, psi and the solids.
+struct Prepared<'m> {
+    system: &'m dsm_frontend::model::System,
+    analysis: psi::Analysis,
+    solids: Vec<psi::Solid>,
+    warnings: Vec<CheckError>,
+    timings: Timings,
+}
+
+/// The system named (default: the product's own), then geometry (cached).
+fn prepare<'m>(
+    model: &'m Model,
     world: &dyn Provider,
     system: Option<&str>,
     options: &CompileOptions,
-) -> Result<(Graph, Vec<CheckError>, Timings), Vec<CheckError>> {
+) -> Result<Prepared<'m>, Vec<CheckError>> {
     let available = || model.systems.iter().map(|s| s.name.clone()).collect();
     let name = system.map(str::to_string).or_else(|| {
         model
@@ -139,7 +148,7 @@ pub fn compile(
     };
     let mut timings = Timings::default();
     let t = Instant::now();
-    let (analysis, warnings, solids) = dsm_geometry::analyze_model(
+    let (analysis, mut warnings, solids) = dsm_geometry::analyze_model(
         model,
         world,
         options.geometry,
@@ -147,8 +156,32 @@ pub fn compile(
         &|| {},
     )?;
     timings.geometry = t.elapsed();
-    let mut warnings = warnings;
     warnings.extend(no_fixed_part(model, &analysis));
+    Ok(Prepared {
+        system,
+        analysis,
+        solids,
+        warnings,
+        timings,
+    })
+}
+
+/// The graph of a checked product on one system: geometry (cached), then the graph, with
+/// the hashes of every source and mesh it came from.
+pub fn compile(
+    model: &Model,
+    db: &SourceDb,
+    world: &dyn Provider,
+    system: Option<&str>,
+    options: &CompileOptions,
+) -> Result<(Graph, Vec<CheckError>, Timings), Vec<CheckError>> {
+    let Prepared {
+        system,
+        analysis,
+        solids,
+        warnings,
+        mut timings,
+    } = prepare(model, world, system, options)?;
     let t = Instant::now();
     let mut graph =
         build::build(model, system, &analysis, &solids, options.graph).map_err(|e| {
@@ -159,6 +192,115 @@ pub fn compile(
     timings.graph = t.elapsed();
     graph.sources = source_hashes(model, db, world);
     Ok((graph, warnings, timings))
+}
+
+/// A spec solved by the exact planner with the graph made as its search needs it.
+pub struct SolvedOnDemand {
+    pub db: SourceDb,
+    pub model: Model,
+    /// The policy, over the part of the graph it reaches.
+    pub file: PolicyFile,
+    pub warnings: Vec<CheckError>,
+    /// `graph` is the time to make states and search them together.
+    pub timings: Timings,
+    /// States made (expanded, or reached as an outcome of an expanded one).
+    pub states_made: usize,
+    /// States whose actions the search made and weighed.
+    pub states_expanded: usize,
+}
+
+/// Why a spec could not be solved on demand.
+pub enum SolveSpecError {
+    /// The spec did not check or its geometry failed (as [`compile_spec`] reports it).
+    Failed(Failed),
+    UnknownScenario {
+        name: String,
+        available: Vec<String>,
+    },
+    /// The graph builder or the planner refused (too many states, noisy observers, ...).
+    Solve(OnDemandError),
+}
+
+/// Check, geometry, then the exact planner's search making the graph on demand
+/// (`dsm_builder::lazy`): what `dsmc solve SPEC` does, so that memory and time follow the
+/// states the optimal policy needs rather than every reachable one. `scenario`: whose
+/// priors (`None`: the conditions' declared priors).
+pub fn solve_spec_on_demand(
+    world: &dyn Provider,
+    path: &Path,
+    system: Option<&str>,
+    scenario: Option<&str>,
+    options: &CompileOptions,
+) -> Result<SolvedOnDemand, SolveSpecError> {
+    let t = Instant::now();
+    let checked = dsm_frontend::check(path, world);
+    let check_time = t.elapsed();
+    let Some(model) = checked.model else {
+        return Err(SolveSpecError::Failed(Failed {
+            db: checked.db,
+            errors: checked.errors,
+        }));
+    };
+    let priors = match scenario {
+        None => model.priors(None),
+        Some(name) => match model.scenarios.iter().find(|s| s.name == name) {
+            Some(s) => model.priors(Some(s)),
+            None => {
+                return Err(SolveSpecError::UnknownScenario {
+                    name: name.into(),
+                    available: model.scenarios.iter().map(|s| s.name.clone()).collect(),
+                });
+            }
+        },
+    };
+    let prepared = match prepare(&model, world, system, options) {
+        Ok(p) => p,
+        Err(errors) => {
+            let mut all = checked.errors;
+            all.extend(errors);
+            return Err(SolveSpecError::Failed(Failed {
+                db: checked.db,
+                errors: all,
+            }));
+        }
+    };
+    let mut timings = prepared.timings;
+    timings.check = check_time;
+    let t = Instant::now();
+    let solved = dsm_builder::lazy::solve(
+        &model,
+        prepared.system,
+        &prepared.analysis,
+        &prepared.solids,
+        options.graph,
+        &priors,
+    )
+    .map_err(SolveSpecError::Solve)?;
+    let solve_ms = t.elapsed().as_secs_f64() * 1e3;
+    timings.graph = t.elapsed();
+    let mut graph = solved.graph;
+    graph.sources = source_hashes(&model, &checked.db, world);
+    let states_expanded = solved.policy.states_expanded;
+    let rule = dsm_runtime::planner::Exact::solved(&graph, solved.policy);
+    let file = dsm_runtime::planner::wrap("exact", &graph, scenario, priors, rule, solve_ms);
+    let mut warnings = checked.errors;
+    if prepared
+        .warnings
+        .iter()
+        .any(|w| matches!(w, CheckError::NoFixedPart { .. }))
+    {
+        warnings.retain(|f| !matches!(f, CheckError::NoFixedPart { .. }));
+    }
+    warnings.extend(prepared.warnings);
+    Ok(SolvedOnDemand {
+        db: checked.db,
+        model,
+        file,
+        warnings,
+        timings,
+        states_made: solved.states_made,
+        states_expanded,
+    })
 }
 
 /// A warning when the product clamps nothing: without a fixed part, geometry lets the plan

@@ -292,6 +292,30 @@ pub enum GraphError {
 }
 
 impl Graph {
+    /// Everything but the states and actions: what a graph cut down to part of its states
+    /// shares with the whole (`subgraph::restrict`), without copying the whole first.
+    pub fn clone_header(&self) -> Graph {
+        Graph {
+            format: self.format.clone(),
+            version: self.version,
+            product: self.product.clone(),
+            system: self.system.clone(),
+            sources: self.sources.clone(),
+            parts: self.parts.clone(),
+            tools: self.tools.clone(),
+            hidden: self.hidden.clone(),
+            scenarios: self.scenarios.clone(),
+            observers: self.observers.clone(),
+            failure_penalty: self.failure_penalty,
+            start: self.start,
+            goal: self.goal,
+            failure: self.failure,
+            states: vec![],
+            actions: vec![],
+            symmetry: self.symmetry.clone(),
+        }
+    }
+
     /// Reads a graph, refusing other formats and versions with a message that says what to
     /// do, and every graph [`Graph::validate`] refuses.
     pub fn from_json(text: &str) -> Result<Graph, GraphError> {

@@ -3,6 +3,7 @@
 //! a validator's finding (a field path and what is wrong with it). Files come from careless
 //! scripts and hostile peers alike; code past a format's validator never panics on data.
 
+use crate::model::encoding::{DecodeError, decode};
 use crate::model::limits::MAX_INPUT_BYTES;
 use std::fmt::Write as _;
 use std::io::{self, Read};
@@ -44,10 +45,24 @@ pub enum ReadError {
     TooLarge,
     #[error("not UTF-8 text")]
     NotText,
+    #[error("corrupt gzip data: {0}")]
+    Gzip(io::Error),
+}
+
+impl From<DecodeError> for ReadError {
+    fn from(e: DecodeError) -> ReadError {
+        match e {
+            DecodeError::Io(e) => ReadError::Io(e),
+            DecodeError::TooLarge => ReadError::TooLarge,
+            DecodeError::NotText => ReadError::NotText,
+            DecodeError::Gzip(e) => ReadError::Gzip(e),
+        }
+    }
 }
 
 /// A whole input file as text, refusing files over [`MAX_INPUT_BYTES`] (and endless ones
-/// such as `/dev/zero`) before they exhaust memory.
+/// such as `/dev/zero`) before they exhaust memory; gzip-compressed files
+/// ([`encoding`](crate::model::encoding)) are decompressed under the same limit.
 pub fn read_text(path: &Path) -> Result<String, ReadError> {
     read_limited(std::fs::File::open(path)?)
 }
@@ -59,7 +74,7 @@ pub fn read_limited(file: impl Read) -> Result<String, ReadError> {
     if bytes.len() as u64 > MAX_INPUT_BYTES {
         return Err(ReadError::TooLarge);
     }
-    String::from_utf8(bytes).map_err(|_| ReadError::NotText)
+    Ok(decode(bytes)?)
 }
 
 /// Decodes JSON into `T`, naming the field where decoding stopped (`states[3].id`, or

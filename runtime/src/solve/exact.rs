@@ -2,11 +2,20 @@
 //! reachable belief is a graph state plus the hidden-variable assignments still possible,
 //! so the belief MDP is finite and acyclic (each step removes a part or rules assignments
 //! out) and memoised recursion solves it to optimality.
+//!
+//! The search is depth-first branch and bound over a [`Space`]: at each belief, an action
+//! whose bound (its rewards plus each outcome state's [`Space::value_bound`]) cannot beat
+//! the best action found so far is skipped without expanding anything behind it. Values
+//! in the memo stay exact (an action that is tried is solved to the end), and a skipped
+//! action could not have been chosen (the choice needs a strictly better value), so the
+//! policy is the one the exhaustive search finds; only the work shrinks. On a space that
+//! builds states on demand this is what keeps memory to the states the search needs.
 
 use super::{Evaluation, Nondeterminism, SolveError, Stats, outcome_time, reading_branches};
 use crate::model::graph::{Graph, Outcome, Terminal};
 use crate::model::key::ActionKey;
 use crate::model::knowledge::{Knowledge, permute_priors};
+use crate::model::space::{Space, Whole};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
@@ -21,6 +30,22 @@ pub struct ExactPolicy {
     pub decisions: Vec<Decision>,
     /// Beliefs solved (memo entries), a measure of the work done.
     pub beliefs: usize,
+    /// Graph states whose actions the search looked at.
+    pub states_expanded: usize,
+}
+
+/// Why the exact planner stopped: the model is outside what it solves, or the space could
+/// not make a state it needed (the builder's error).
+#[derive(Debug, PartialEq)]
+pub enum SearchError<E> {
+    Solve(SolveError),
+    Space(E),
+}
+
+impl<E> From<SolveError> for SearchError<E> {
+    fn from(e: SolveError) -> Self {
+        SearchError::Solve(e)
+    }
 }
 
 /// In graph state `state`, knowing `knowledge`, take `action` (`None`: terminal).
@@ -44,17 +69,20 @@ pub struct Decision {
 /// A belief up to renaming of twin parts: graph state, knowledge, twin priors (as bits).
 type Key = (usize, Knowledge, Vec<u64>);
 
-struct Solver<'g> {
-    g: &'g Graph,
+struct Solver<'s, S: Space> {
+    space: &'s mut S,
     priors: Vec<f64>,
     /// Per belief (canonical naming): its value and the best action, in that naming.
     memo: BTreeMap<Key, (Stats, Option<ActionKey>)>,
     /// Beliefs on the recursion stack: reaching one again would be a cycle.
     open: std::collections::BTreeSet<Key>,
     n: usize,
-    /// The variables each action's outcomes depend on, by action id.
+    /// The variables each action's outcomes depend on, by action id (filled as actions
+    /// appear).
     action_vars: Vec<Vec<usize>>,
     twins: Twins,
+    /// States expanded, a measure of the work (and of memory on an on-demand space).
+    expanded: std::collections::BTreeSet<usize>,
 }
 
 /// The interchangeable parts of a graph compiled with symmetry, and their variables.
@@ -148,99 +176,191 @@ impl Twins {
     }
 }
 
-/// Checks that the graph's outcomes are decided by the hidden state alone.
-fn check_deterministic(g: &Graph) -> Result<(), SolveError> {
+/// Checks that the observers decide what is seen by the hidden state alone.
+fn check_observers(g: &Graph) -> Result<(), SolveError> {
     match &g.observers.feedback {
-        Some(f) if !f.is_ideal() => {
-            return Err(SolveError::NotDeterministic(Nondeterminism::NoisyObserver(
-                f.observer.clone(),
-            )));
-        }
-        Some(_) => {}
-        None => return Err(SolveError::NotDeterministic(Nondeterminism::NoFeedback)),
+        Some(f) if !f.is_ideal() => Err(SolveError::NotDeterministic(
+            Nondeterminism::NoisyObserver(f.observer.clone()),
+        )),
+        Some(_) => Ok(()),
+        None => Err(SolveError::NotDeterministic(Nondeterminism::NoFeedback)),
     }
-    for a in &g.actions {
-        if a.outcomes
-            .iter()
-            .flat_map(|o| &o.cases)
-            .any(|c| c.p != 0.0 && c.p != 1.0)
-        {
-            return Err(SolveError::NotDeterministic(Nondeterminism::Chance(
-                g.action_label(a),
-            )));
-        }
+}
+
+/// Checks that an action's outcomes are decided by the hidden state alone.
+fn check_action(g: &Graph, a: &crate::model::graph::Action) -> Result<(), SolveError> {
+    if a.outcomes
+        .iter()
+        .flat_map(|o| &o.cases)
+        .any(|c| c.p != 0.0 && c.p != 1.0)
+    {
+        return Err(SolveError::NotDeterministic(Nondeterminism::Chance(
+            g.action_label(a),
+        )));
     }
     Ok(())
 }
 
+/// One solved branch of the start readings.
+struct BranchResult {
+    p: f64,
+    readings: Vec<bool>,
+    stats: Stats,
+    action: Option<usize>,
+    beliefs: usize,
+    decisions: Vec<Decision>,
+    expanded: std::collections::BTreeSet<usize>,
+}
+
+/// The optimal policy on a compiled graph. Branches of the start readings are independent
+/// problems: solved in parallel, then combined in branch order (the result does not depend
+/// on the thread count).
 pub fn solve(g: &Graph, priors: &[f64]) -> Result<ExactPolicy, SolveError> {
-    check_deterministic(g)?;
-    let mut total = Stats::default();
-    let mut first_actions = vec![];
-    let mut beliefs = 0;
-    let mut decisions = vec![];
-    let mut branch_readings = vec![];
-    let action_vars: Vec<Vec<usize>> = g.actions.iter().map(Knowledge::action_vars).collect();
+    check_observers(g)?;
+    for a in &g.actions {
+        check_action(g, a)?;
+    }
+    let whole = Whole::new(g);
     let twins = Twins::of(g);
-    // Branches of the start readings are independent problems: solved in parallel, then
-    // combined in branch order (the result does not depend on the thread count).
-    let branches = reading_branches(g, priors)?;
-    let solved: Vec<_> = branches
+    let solved: Vec<BranchResult> = reading_branches(g, priors)?
         .into_par_iter()
         .enumerate()
         .map(|(branch, (p, post, readings))| {
-            let mut s = Solver {
-                g,
-                priors: post.clone(),
-                memo: BTreeMap::new(),
-                open: Default::default(),
-                n: g.hidden.len(),
-                action_vars: action_vars.clone(),
-                twins: twins.clone(),
+            let mut space = Whole {
+                graph: g,
+                bound: whole.bound.clone(),
             };
-            let (stats, action) = s.value(g.start, Knowledge::default(), post);
-            (
-                p,
-                readings,
-                stats,
-                action,
-                s.memo.len(),
-                s.reachable(branch),
-            )
+            solve_branch(&mut space, &twins, branch, p, post, readings)
         })
-        .collect();
-    for (p, readings, stats, action, memo, reachable) in solved {
-        branch_readings.push(readings);
-        beliefs += memo;
-        total.mix(p, &stats);
-        first_actions.push((p, action));
-        decisions.extend(reachable);
+        .collect::<Result<_, SearchError<std::convert::Infallible>>>()
+        .map_err(|e| match e {
+            SearchError::Solve(e) => e,
+            SearchError::Space(never) => match never {},
+        })?;
+    Ok(assemble(solved))
+}
+
+/// The optimal policy on a space that makes states on demand: the branches one after the
+/// other on the one space, so that each reuses the states the others made.
+pub fn solve_in<S: Space>(
+    space: &mut S,
+    priors: &[f64],
+) -> Result<ExactPolicy, SearchError<S::Error>> {
+    check_observers(space.graph())?;
+    let twins = Twins::of(space.graph());
+    let branches = reading_branches(space.graph(), priors)?;
+    let mut solved = vec![];
+    for (branch, (p, post, readings)) in branches.into_iter().enumerate() {
+        solved.push(solve_branch(space, &twins, branch, p, post, readings)?);
     }
-    Ok(ExactPolicy {
-        evaluation: total.evaluation(),
-        first_actions,
-        branch_readings,
+    Ok(assemble(solved))
+}
+
+fn solve_branch<S: Space>(
+    space: &mut S,
+    twins: &Twins,
+    branch: usize,
+    p: f64,
+    post: Vec<f64>,
+    readings: Vec<bool>,
+) -> Result<BranchResult, SearchError<S::Error>> {
+    let n = space.graph().hidden.len();
+    let start = space.graph().start;
+    let mut s = Solver {
+        space,
+        priors: post.clone(),
+        memo: BTreeMap::new(),
+        open: Default::default(),
+        n,
+        action_vars: vec![],
+        twins: twins.clone(),
+        expanded: Default::default(),
+    };
+    let (stats, action) = s.value(start, Knowledge::default(), post)?;
+    let decisions = s.reachable(branch)?;
+    Ok(BranchResult {
+        p,
+        readings,
+        stats,
+        action,
+        beliefs: s.memo.len(),
         decisions,
-        beliefs,
+        expanded: s.expanded,
     })
 }
 
-impl Solver<'_> {
+fn assemble(solved: Vec<BranchResult>) -> ExactPolicy {
+    let mut total = Stats::default();
+    let mut policy = ExactPolicy {
+        evaluation: Evaluation::default(),
+        first_actions: vec![],
+        branch_readings: vec![],
+        decisions: vec![],
+        beliefs: 0,
+        states_expanded: 0,
+    };
+    let mut expanded = std::collections::BTreeSet::new();
+    for b in solved {
+        policy.branch_readings.push(b.readings);
+        policy.beliefs += b.beliefs;
+        total.mix(b.p, &b.stats);
+        policy.first_actions.push((b.p, b.action));
+        policy.decisions.extend(b.decisions);
+        expanded.extend(b.expanded);
+    }
+    policy.evaluation = total.evaluation();
+    policy.states_expanded = expanded.len();
+    policy
+}
+
+/// An outcome of an action as the search weighs it: its probability, reward, next state,
+/// time, and the knowledge and priors after it.
+struct Step {
+    p: f64,
+    reward: f64,
+    next: usize,
+    time: f64,
+    after: Knowledge,
+    priors: Vec<f64>,
+}
+
+impl<S: Space> Solver<'_, S> {
+    fn g(&self) -> &Graph {
+        self.space.graph()
+    }
+
+    /// The state's actions, made on demand (and checked to be deterministic once).
+    fn expand(&mut self, state: usize) -> Result<(), SearchError<S::Error>> {
+        if !self.expanded.insert(state) {
+            return Ok(());
+        }
+        self.space.expand(state).map_err(SearchError::Space)?;
+        let g = self.space.graph();
+        for &ai in &g.states[state].actions {
+            check_action(g, &g.actions[ai])?;
+        }
+        while self.action_vars.len() < g.actions.len() {
+            self.action_vars
+                .push(Knowledge::action_vars(&g.actions[self.action_vars.len()]));
+        }
+        Ok(())
+    }
+
     /// The decisions of the solved policy, walking its outcomes from the start in the
     /// graph's own naming (the one the runtime follows).
-    fn reachable(&mut self, branch: usize) -> Vec<Decision> {
+    fn reachable(&mut self, branch: usize) -> Result<Vec<Decision>, SearchError<S::Error>> {
         let mut out = vec![];
         let mut seen = std::collections::BTreeSet::new();
-        let mut stack = vec![(self.g.start, Knowledge::default(), self.priors.clone())];
+        let mut stack = vec![(self.g().start, Knowledge::default(), self.priors.clone())];
         while let Some((state, k, priors)) = stack.pop() {
-            if self.g.states[state].terminal.is_some() {
+            if self.g().states[state].terminal.is_some() {
                 continue;
             }
             let twin = self.twins.prior_key(&priors);
             if !seen.insert((state, k.clone(), twin)) {
                 continue;
             }
-            let (_, action) = self.value(state, k.clone(), priors.clone());
+            let (_, action) = self.value(state, k.clone(), priors.clone())?;
             out.push(Decision {
                 branch,
                 state,
@@ -255,18 +375,18 @@ impl Solver<'_> {
                 action,
             });
             let Some(ai) = action else { continue };
-            let a = &self.g.actions[ai];
             let Some(kk) = k.extended(&self.action_vars[ai]) else {
                 continue;
             };
-            for o in a.outcomes.iter().rev() {
+            let outcomes = self.g().actions[ai].outcomes.clone();
+            for o in outcomes.iter().rev() {
                 let (p, after, next_priors) = self.step(&kk, o, &priors);
                 if p > 0.0 {
                     stack.push((o.next, after, next_priors));
                 }
             }
         }
-        out
+        Ok(out)
     }
 
     /// P(outcome), the knowledge after it (renamed as the outcome says) and the priors in
@@ -274,11 +394,11 @@ impl Solver<'_> {
     fn step(&self, kk: &Knowledge, o: &Outcome, priors: &[f64]) -> (f64, Knowledge, Vec<f64>) {
         let (p, after) = kk.observe(o, priors, self.n);
         if o.relabel.is_identity() {
-            return (p, after.relevant(self.g, o.next), priors.to_vec());
+            return (p, after.relevant(self.g(), o.next), priors.to_vec());
         }
         // Rename first: the next state's removed parts are named the new way.
         let map = o.relabel.var_map(self.n);
-        let after = after.permuted(&map).relevant(self.g, o.next);
+        let after = after.permuted(&map).relevant(self.g(), o.next);
         (p, after, permute_priors(priors, &map))
     }
 
@@ -287,22 +407,61 @@ impl Solver<'_> {
         if self.twins.classes.is_empty() {
             return (
                 (state, k.clone(), vec![]),
-                (0..self.g.parts.len()).collect(),
+                (0..self.g().parts.len()).collect(),
                 priors.to_vec(),
             );
         }
-        let (parts, vars) = self.twins.canonical(self.g, state, k, priors);
+        let (parts, vars) = self.twins.canonical(self.g(), state, k, priors);
         let kc = k.permuted(&vars);
         let pc = permute_priors(priors, &vars);
         let twin = self.twins.prior_key(&pc);
         ((state, kc, twin), parts, pc)
     }
 
+    /// The outcomes of action `ai` with positive probability from (state, kk, priors), or
+    /// `None` when the action cannot be part of an optimal plan: a certain outcome that
+    /// removes nothing and teaches nothing (at most the tool changes) would only loop, and
+    /// one that returns to a belief on the recursion stack is a cycle.
+    fn steps(&self, state: usize, ai: usize, kk: &Knowledge, pc: &[f64]) -> Option<Vec<Step>> {
+        let g = self.g();
+        let a = &g.actions[ai];
+        let mut out = vec![];
+        for o in &a.outcomes {
+            let (p, after, next_priors) = self.step(kk, o, pc);
+            if p <= 0.0 {
+                continue;
+            }
+            let live = g.states[o.next].terminal.is_none();
+            let same_parts = live && g.states[o.next].removed == g.states[state].removed;
+            let cycle = live
+                && self
+                    .open
+                    .contains(&self.key(o.next, &after, &next_priors).0);
+            if (same_parts && after == *kk && p >= 1.0 - 1e-12) || cycle {
+                return None;
+            }
+            out.push(Step {
+                p,
+                reward: o.reward,
+                next: o.next,
+                time: outcome_time(g, a.kind, a.part, o.result, o.reward),
+                after,
+                priors: next_priors,
+            });
+        }
+        Some(out)
+    }
+
     /// The value of a belief and the best action in the caller's naming.
-    fn value(&mut self, state: usize, k: Knowledge, priors: Vec<f64>) -> (Stats, Option<usize>) {
-        match self.g.states[state].terminal {
-            Some(Terminal::Goal) => return (Stats::GOAL, None),
-            Some(Terminal::Failure) => return (Stats::FAILURE, None),
+    fn value(
+        &mut self,
+        state: usize,
+        k: Knowledge,
+        priors: Vec<f64>,
+    ) -> Result<(Stats, Option<usize>), SearchError<S::Error>> {
+        match self.g().states[state].terminal {
+            Some(Terminal::Goal) => return Ok((Stats::GOAL, None)),
+            Some(Terminal::Failure) => return Ok((Stats::FAILURE, None)),
             None => {}
         }
         let (key, parts, pc) = self.key(state, &k, &priors);
@@ -316,55 +475,45 @@ impl Solver<'_> {
             })
         };
         if let Some((stats, a)) = self.memo.get(&key).cloned() {
-            return (stats, back(self.g, a));
+            return Ok((stats, back(self.g(), a)));
         }
+        self.expand(state)?;
         self.open.insert(key.clone());
         let kc = key.1.clone();
         let mut best: Option<(Stats, usize)> = None;
-        for &ai in &self.g.states[state].actions {
-            let a = &self.g.actions[ai];
+        let actions = self.g().states[state].actions.clone();
+        for ai in actions {
             let Some(kk) = kc.extended(&self.action_vars[ai]) else {
                 continue;
             };
-            let mut stats = Stats::default();
-            let mut useless = false;
-            for o in &a.outcomes {
-                let (p, after, next_priors) = self.step(&kk, o, &pc);
-                if p <= 0.0 {
+            let Some(steps) = self.steps(state, ai, &kk, &pc) else {
+                continue;
+            };
+            // Bound: no better than every outcome's best case. A skipped action could
+            // not have been chosen: that takes a value above the best by 1e-9.
+            if let Some((b, _)) = best {
+                let bound: f64 = steps
+                    .iter()
+                    .map(|s| s.p * (s.reward + self.space.value_bound(s.next)))
+                    .sum();
+                if bound <= b.value + 1e-9 {
                     continue;
                 }
-                // A certain outcome that removes nothing and teaches nothing (at most the tool
-                // changes) cannot be part of an optimal plan; it would only loop.
-                let same_parts = self.g.states[o.next].removed == self.g.states[state].removed
-                    && self.g.states[o.next].terminal.is_none();
-                let cycle = self.g.states[o.next].terminal.is_none()
-                    && self
-                        .open
-                        .contains(&self.key(o.next, &after, &next_priors).0);
-                if (same_parts && after == kk && p >= 1.0 - 1e-12) || cycle {
-                    useless = true;
-                    break;
-                }
-                let (next, _) = self.value(o.next, after, next_priors);
-                stats.add(
-                    p,
-                    o.reward,
-                    outcome_time(self.g, a.kind, a.part, o.result, o.reward),
-                    &next,
-                );
             }
-            if useless {
-                continue;
+            let mut stats = Stats::default();
+            for s in steps {
+                let (next, _) = self.value(s.next, s.after, s.priors)?;
+                stats.add(s.p, s.reward, s.time, &next);
             }
             if best.is_none_or(|(b, _)| stats.value > b.value + 1e-9) {
                 best = Some((stats, ai));
             }
         }
         let result = best.map_or((Stats::FAILURE, None), |(s, a)| {
-            (s, Some(ActionKey::of(&self.g.actions[a])))
+            (s, Some(ActionKey::of(&self.g().actions[a])))
         });
         self.open.remove(&key);
         self.memo.insert(key, result);
-        (result.0, back(self.g, result.1))
+        Ok((result.0, back(self.g(), result.1)))
     }
 }

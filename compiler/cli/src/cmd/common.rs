@@ -143,7 +143,7 @@ pub fn read(path: &Path) -> Result<String, String> {
 /// an interrupted write never leaves a half-written file. The temporary name is unique
 /// (process, time, a counter; created exclusively), so concurrent writers of one path
 /// never share one: the last rename wins with a whole file.
-pub fn write_atomic(path: &Path, contents: &str) -> std::io::Result<()> {
+pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let dir = path
@@ -174,7 +174,7 @@ pub fn write_atomic(path: &Path, contents: &str) -> std::io::Result<()> {
         }
     };
     let written = f
-        .write_all(contents.as_bytes())
+        .write_all(contents)
         .and_then(|()| f.sync_all())
         .and_then(|()| std::fs::rename(&tmp, path));
     if written.is_err() {
@@ -183,9 +183,10 @@ pub fn write_atomic(path: &Path, contents: &str) -> std::io::Result<()> {
     written
 }
 
-/// [`write_atomic`], saying `error: cannot write PATH: ...` (exit 1) when it fails.
+/// [`write_atomic`], saying `error: cannot write PATH: ...` (exit 1) when it fails;
+/// gzip-compressed when the path ends in `.gz` (`graph.json.gz`, docs/model.md).
 pub fn write_output(path: &Path, contents: &str) -> Result<(), ExitCode> {
-    write_atomic(path, contents)
+    write_atomic(path, &dsm_runtime::model::encoding::encode(path, contents))
         .map_err(|e| fail(format_args!("cannot write {}: {e}", path.display())))
 }
 
@@ -226,7 +227,13 @@ pub fn load_policy(path: &Path) -> Result<(PolicyFile, String), ExitCode> {
     PolicyFile::load(path).map_err(fail)
 }
 
-/// A graph from a compiled file (`.json`), or compiled now from a `.dsm` spec with psi
+/// A compiled graph (`.json`, or compressed `.json.gz`) rather than a spec.
+pub fn is_graph_file(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e == "json" || dsm_runtime::model::encoding::is_compressed(path))
+}
+
+/// A graph from a compiled file (`.json` or `.json.gz`), or compiled now from a `.dsm` spec with psi
 /// cached beside it. Findings are shown only when compilation fails: commands that solve
 /// on the fly report the solve, and `dsmc compile` is where warnings are read.
 pub fn graph_of(
@@ -235,7 +242,7 @@ pub fn graph_of(
     geometry: dsm_geometry::psi::Options,
     graph: GraphOptions,
 ) -> Result<Graph, ExitCode> {
-    if input.extension().is_some_and(|e| e == "json") {
+    if is_graph_file(input) {
         return load_graph(input).map_err(fail);
     }
     let options = dsm_pipeline::CompileOptions {

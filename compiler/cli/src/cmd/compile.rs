@@ -14,7 +14,8 @@ pub struct Args {
     /// The robot cell; default: the product's `system`.
     #[arg(long)]
     system: Option<String>,
-    /// Where to write the graph; default: FILE.SYSTEM.graph.json beside the spec.
+    /// Where to write the graph; default: FILE.SYSTEM.graph.json beside the spec. A path
+    /// ending in `.gz` (`g.json.gz`) is written gzip-compressed.
     #[arg(short, long)]
     output: Option<PathBuf>,
     /// States beyond this are an error, not an out-of-memory.

@@ -60,7 +60,7 @@ fn fmt_one(file: &Path, check_only: bool) -> Result<bool, FmtError> {
     if check_only {
         return Ok(false);
     }
-    write_atomic(file, &formatted).map_err(|e| FmtError::Io(e.to_string()))?;
+    write_atomic(file, formatted.as_bytes()).map_err(|e| FmtError::Io(e.to_string()))?;
     Ok(true)
 }
 

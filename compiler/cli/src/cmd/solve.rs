@@ -2,9 +2,11 @@
 //! file solved under a scenario's priors; the policy summarised, optionally written.
 
 use super::common::{
-    GeometryArgs, PlannerKind, fail, graph_of, print_json, read, usage, write_json, write_output,
+    GeometryArgs, PlannerKind, cache_dir, fail, graph_of, is_graph_file, print_json, read,
+    render_failure, usage, write_json, write_output,
 };
 use dsm_builder::build::GraphOptions;
+use dsm_pipeline::SolveSpecError;
 use dsm_runtime::planner;
 use dsm_runtime::policy::{PolicyFile, Progress, Rule};
 use dsm_runtime::solve::qlearning;
@@ -44,6 +46,10 @@ pub struct Args {
     /// Compiling a .dsm: act on every part, also those that cannot matter for the targets.
     #[arg(long)]
     all_parts: bool,
+    /// Exact planner on a .dsm: build the whole reachable graph first instead of only the
+    /// states the search needs (same policy; for comparison and export).
+    #[arg(long)]
+    full_graph: bool,
     #[command(flatten)]
     geometry: GeometryArgs,
 }
@@ -62,6 +68,13 @@ impl Args {
             all_parts: self.all_parts,
             ..GraphOptions::default()
         };
+        if matches!(self.planner, PlannerKind::Exact)
+            && !is_graph_file(&self.input)
+            && !self.symmetry
+            && !self.full_graph
+        {
+            return self.solve_on_demand(opts);
+        }
         let g = match graph_of(
             &self.input,
             self.system.as_deref(),
@@ -103,8 +116,62 @@ impl Args {
                 return code;
             }
         }
+        self.report(&file, None);
+        ExitCode::SUCCESS
+    }
+
+    /// The exact planner on a spec, the graph made as its search needs it.
+    fn solve_on_demand(&self, graph: GraphOptions) -> ExitCode {
+        let options = dsm_pipeline::CompileOptions {
+            geometry: self.geometry.options(),
+            graph,
+            cache_dir: cache_dir(&self.input, true),
+        };
+        let scenario = self.scenario.as_deref();
+        let solved = match dsm_pipeline::solve_spec_on_demand(
+            crate::world(),
+            &self.input,
+            self.system.as_deref(),
+            scenario,
+            &options,
+        ) {
+            Ok(s) => s,
+            Err(SolveSpecError::Failed(f)) => {
+                render_failure(&f);
+                return ExitCode::from(1);
+            }
+            Err(SolveSpecError::UnknownScenario { name, available }) => {
+                return usage(format_args!(
+                    "no scenario `{name}` (scenarios: {})",
+                    available.join(", ")
+                ));
+            }
+            Err(SolveSpecError::Solve(e)) => return fail(e),
+        };
+        if let Some(out) = &self.output {
+            if let Err(code) = write_output(out, &solved.file.to_json()) {
+                return code;
+            }
+        }
+        self.report(
+            &solved.file,
+            Some((solved.states_made, solved.states_expanded)),
+        );
+        ExitCode::SUCCESS
+    }
+
+    /// The summary line, or the documented JSON; `states`: (made, expanded) when the graph
+    /// was made on demand.
+    fn report(&self, file: &PolicyFile, states: Option<(usize, usize)>) {
+        let g = &file.graph;
+        let scenario = self.scenario.as_deref();
         if self.json {
-            print_json(&policy_summary(&file));
+            let mut v = policy_summary(file);
+            if let Some((made, expanded)) = states {
+                v["states_made"] = serde_json::json!(made);
+                v["states_expanded"] = serde_json::json!(expanded);
+            }
+            print_json(&v);
         } else {
             let e = file.evaluation;
             let bounds = match (file.lower, file.upper) {
@@ -123,8 +190,12 @@ impl Args {
                 e.value,
                 file.evaluation_method,
             );
+            if let Some((made, expanded)) = states {
+                println!(
+                    "on demand: {made} states made, {expanded} expanded (`--full-graph` builds every reachable one)"
+                );
+            }
         }
-        ExitCode::SUCCESS
     }
 
     /// `dsmc solve MODEL.pomdp --planner pbvi`: a Cassandra file solved at its start belief.

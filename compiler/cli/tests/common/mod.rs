@@ -46,6 +46,26 @@ pub fn compile_with(product: &str, system: &str, opts: GraphOptions) -> Result<G
     })
 }
 
+/// The exact policy of an example product, its graph made on demand (as `dsmc solve SPEC`
+/// does); panics when it does not solve.
+pub fn solve_on_demand(
+    product: &str,
+    system: &str,
+    scenario: Option<&str>,
+) -> dsm_pipeline::SolvedOnDemand {
+    let rel = Path::new("examples").join(format!("{product}.dsm"));
+    let provider = Rooted(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
+    let options = dsm_pipeline::CompileOptions {
+        geometry: GEOMETRY,
+        graph: GraphOptions::default(),
+        cache_dir: None,
+    };
+    match dsm_pipeline::solve_spec_on_demand(&provider, &rel, Some(system), scenario, &options) {
+        Ok(s) => s,
+        Err(_) => panic!("{product}/{system}: does not solve on demand"),
+    }
+}
+
 pub struct Rooted(std::path::PathBuf);
 
 impl dsm_frontend::source::Provider for Rooted {
