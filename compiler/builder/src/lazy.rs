@@ -144,12 +144,16 @@ pub fn solve(
 ///
 /// Every way on ends in one of three ways. Giving up costs the failure penalty F. Finding a
 /// target missing costs at least one attempt on it. Reaching the goal removes every target
-/// present - each at least its cheapest removal - and before each target every part that
-/// holds it whatever else is gone and whatever the hidden conditions (psi with only the
-/// two present, which other parts can only restrict further): such a part must be removed
-/// or cut, at least the cheaper of the two. Parts that must give way to a part that must
-/// itself stay whole (a target or a `keep` part) are needed in turn; a part that may be
-/// cut needs nothing cleared behind it. So the value is at most -min(F, missing, needed).
+/// present, whole. A part that must leave whole - a target, a `keep` part, or one no cutting
+/// tool of the system takes, unless it may turn out missing - needs gone first every part
+/// that holds it whatever else is gone and whatever the hidden conditions (psi with only
+/// the two and the parts that never leave present, which more parts can only restrict);
+/// those are needed in turn, each at
+/// least the cheaper of its removal and its cut; a part that may be cut needs nothing
+/// cleared behind it. Every needed part takes a tool that separates it, and every tool
+/// other than the mounted one takes a change: at least the smallest set of tools that
+/// covers the needed parts, less the mounted one. So the value is at most
+/// -min(F, missing, needed + changes).
 struct Bound {
     failure_penalty: f64,
     /// Per part: the least a removal or a cut of it costs (infinite when no tool of the
@@ -157,8 +161,14 @@ struct Bound {
     least: Vec<f64>,
     /// Per part: the least an attempt on it costs (what finding it missing costs).
     attempt: Vec<f64>,
-    /// Per part: whether it must stay whole (target or `keep`).
+    /// Per part: whether it must leave whole (target, `keep`, or uncuttable and never
+    /// missing), so that what holds it must go first.
     whole: Vec<bool>,
+    /// Per part: the system's tools that separate it, as bits over `system.tools`.
+    tools: Vec<u32>,
+    /// Per bit of `tools`: the tool's index in the model.
+    tool_index: Vec<usize>,
+    t_change: f64,
     targets: Vec<usize>,
     /// Targets that may be missing.
     may_be_missing: Vec<bool>,
@@ -175,17 +185,28 @@ impl Bound {
         let targets: Vec<usize> = product
             .map(|p| p.targets.iter().map(|t| t.index).collect())
             .unwrap_or_default();
-        let whole: Vec<bool> = (0..n)
+        let protected: Vec<bool> = (0..n)
             .map(|i| product.is_some_and(|p| p.targets.iter().chain(&p.keep).any(|r| r.index == i)))
             .collect();
+        let may_be_missing: Vec<bool> = (0..n).map(|i| b.eol.missing_var(i).is_some()).collect();
         let mut least = vec![f64::INFINITY; n];
         let mut attempt = vec![f64::INFINITY; n];
+        let mut cuttable = vec![false; n];
+        // More tools than bits would only weaken the change count: those are left out of it.
+        let mut tools = vec![0u32; n];
+        let tool_index: Vec<usize> = system.tools.iter().map(|t| t.index).take(16).collect();
         for (i, part) in model.parts.iter().enumerate() {
-            for t in &system.tools {
+            for (bit, t) in system.tools.iter().enumerate() {
                 let tool = &model.tools[t.index];
                 if !tool.separates_part(i, part) {
                     continue;
                 }
+                if bit < tool_index.len() {
+                    tools[i] |= 1 << bit;
+                } else {
+                    tools[i] = u32::MAX;
+                }
+                let whole = protected[i];
                 let time = match tool.time {
                     ActionTime::Fixed { seconds } => seconds,
                     ActionTime::FromSpeed { speed_mm_s } if !tool.motion.is_destructive() => {
@@ -195,7 +216,8 @@ impl Bound {
                     _ => 0.0,
                 };
                 if tool.motion.is_destructive() {
-                    if !whole[i] {
+                    if !whole {
+                        cuttable[i] = true;
                         least[i] = least[i].min(time + system.t_place_s + part.value_s);
                     }
                 } else {
@@ -204,24 +226,35 @@ impl Bound {
                 }
             }
         }
+        for i in (0..n).filter(|&i| may_be_missing[i]) {
+            least[i] = least[i].min(attempt[i]);
+        }
+        let targets_set: Vec<bool> = (0..n).map(|i| targets.contains(&i)).collect();
+        // A target's holders are needed on the way to the goal even if it may be missing
+        // (finding it missing is failure, bounded apart).
+        let whole: Vec<bool> = (0..n)
+            .map(|i| targets_set[i] || ((protected[i] || !cuttable[i]) && !may_be_missing[i]))
+            .collect();
         let actable: Vec<bool> = (0..n).map(|i| b.graph.parts[i].in_plan).collect();
+        // Parts that never leave (clamped, or outside the plan) are in every state: what
+        // holds a part against them holds it in every state too.
+        let stays: Vec<bool> = actable.iter().map(|a| !a).collect();
         let holds = (0..n)
             .map(|i| {
                 if !whole[i] {
                     return vec![];
                 }
                 (0..n)
-                    .filter(|&j| j != i)
+                    .filter(|&j| j != i && actable[j])
                     .filter(|&j| {
-                        let mut pair = vec![false; n];
-                        pair[i] = true;
-                        pair[j] = true;
-                        b.eol.free_table(i, &pair).is_ok_and(|t| t.never())
+                        let mut with = stays.clone();
+                        with[i] = true;
+                        with[j] = true;
+                        b.eol.free_table(i, &with).is_ok_and(|t| t.never())
                     })
                     .collect()
             })
             .collect();
-        let may_be_missing = (0..n).map(|i| b.eol.missing_var(i).is_some()).collect();
         Bound {
             failure_penalty: b.graph.failure_penalty,
             least,
@@ -231,7 +264,28 @@ impl Bound {
             may_be_missing,
             holds,
             actable,
+            tools,
+            tool_index,
+            t_change: system.t_change_s,
         }
+    }
+
+    /// The fewest tool changes that can take every part in `needed` (a bit set over the
+    /// system's tools per part), with `mounted` on: the smallest set of tools meeting every
+    /// part's, less the mounted one if it is in it.
+    fn changes(&self, needed: &[usize], mounted: Option<usize>) -> usize {
+        let k = self.tool_index.len();
+        if needed.iter().any(|&j| self.tools[j] == u32::MAX) || k > 16 {
+            return 0;
+        }
+        let on = mounted
+            .and_then(|m| self.tool_index.iter().position(|&t| t == m))
+            .map_or(0u32, |b| 1 << b);
+        (0u32..1 << k)
+            .filter(|set| needed.iter().all(|&j| self.tools[j] & set != 0))
+            .map(|set| set.count_ones() as usize - usize::from(set & on != 0))
+            .min()
+            .unwrap_or(0)
     }
 
     fn value(&self, s: &State) -> f64 {
@@ -253,10 +307,12 @@ impl Bound {
             }
         }
         let mut cost = 0.0;
+        let mut list = vec![];
         while let Some(i) = todo.pop() {
             if std::mem::replace(&mut needed[i], true) {
                 continue;
             }
+            list.push(i);
             // A part that cannot be acted on never leaves: the goal is out of reach.
             cost += if self.actable[i] {
                 self.least[i]
@@ -271,6 +327,9 @@ impl Bound {
                         .filter(|&j| present(j) && !needed[j]),
                 );
             }
+        }
+        if cost.is_finite() {
+            cost += self.t_change * self.changes(&list, s.tool) as f64;
         }
         -self.failure_penalty.min(missing).min(cost)
     }

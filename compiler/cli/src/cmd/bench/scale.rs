@@ -37,6 +37,8 @@ struct Row {
     policy_bytes: usize,
     /// Expected time of the exact policy per scenario.
     times: Vec<(String, f64)>,
+    /// Per scenario, solved with the graph made on demand: states expanded, states made.
+    on_demand: Vec<(usize, usize)>,
 }
 
 pub fn scale(specs: &[PathBuf], geometry: Options, plot: Option<&Path>) -> ExitCode {
@@ -47,9 +49,14 @@ pub fn scale(specs: &[PathBuf], geometry: Options, plot: Option<&Path>) -> ExitC
     };
     let mut rows = vec![];
     for k in BRACKETS {
-        let (graph, ms, mb) = measured(|| compile_bracket_row(k, &options));
+        let (provider, path) = bracket_row_sources(k);
+        let (graph, ms, mb) = measured(|| compile_in(&provider, &path, &options));
         match graph {
-            Ok(g) => rows.push(solved(format!("bracket_row k={k}"), g, ms, mb)),
+            Ok(g) => {
+                let mut row = solved(format!("bracket_row k={k}"), g, ms, mb);
+                row.on_demand = on_demand(&provider, &path, &row.times, &options);
+                rows.push(row);
+            }
             Err(e) => {
                 eprintln!("error: bracket_row k={k}: {e}");
                 return ExitCode::from(1);
@@ -61,7 +68,11 @@ pub fn scale(specs: &[PathBuf], geometry: Options, plot: Option<&Path>) -> ExitC
             dsm_pipeline::compile_spec(crate::world(), spec, None, &options).map(|c| c.graph)
         });
         match compiled {
-            Ok(g) => rows.push(solved(spec.display().to_string(), g, ms, mb)),
+            Ok(g) => {
+                let mut row = solved(spec.display().to_string(), g, ms, mb);
+                row.on_demand = on_demand(crate::world(), spec, &row.times, &options);
+                rows.push(row);
+            }
             Err(f) => {
                 super::super::common::render_failure(&f);
                 return ExitCode::from(1);
@@ -79,16 +90,46 @@ pub fn scale(specs: &[PathBuf], geometry: Options, plot: Option<&Path>) -> ExitC
     ExitCode::SUCCESS
 }
 
-/// The k-bracket product, its meshes and spec held in memory, compiled.
-pub fn compile_bracket_row(k: usize, options: &CompileOptions) -> Result<Graph, String> {
+/// The k-bracket product's meshes and spec in memory, and the spec's path.
+fn bracket_row_sources(k: usize) -> (MemProvider, PathBuf) {
     let parts = bracket_row(k);
     let mut provider = MemProvider::default();
     for p in &parts {
         provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
     }
     let spec = bracket_row_spec(&parts, "m", &PRIORS);
-    let provider = provider.with("bracket_row.dsm", spec);
-    let checked = dsm_frontend::check(Path::new("bracket_row.dsm"), &provider);
+    (
+        provider.with("bracket_row.dsm", spec),
+        PathBuf::from("bracket_row.dsm"),
+    )
+}
+
+/// Per scenario of `times` (the whole graph's exact results), the on-demand solve's
+/// (states expanded, states made); it must find the same expected time.
+fn on_demand(
+    world: &dyn dsm_frontend::source::Provider,
+    path: &Path,
+    times: &[(String, f64)],
+    options: &CompileOptions,
+) -> Vec<(usize, usize)> {
+    times
+        .iter()
+        .filter_map(|(s, t)| {
+            let solved =
+                dsm_pipeline::solve_spec_on_demand(world, path, None, Some(s), options).ok()?;
+            let same = (solved.file.evaluation.expected_time - t).abs() < 1e-6;
+            same.then_some((solved.states_expanded, solved.states_made))
+        })
+        .collect()
+}
+
+/// A spec compiled from `provider` (errors as one line).
+fn compile_in(
+    provider: &MemProvider,
+    path: &Path,
+    options: &CompileOptions,
+) -> Result<Graph, String> {
+    let checked = dsm_frontend::check(path, provider);
     let messages = |e: &[dsm_frontend::error::CheckError]| {
         e.iter()
             .map(|e| e.diagnostic().message)
@@ -96,7 +137,7 @@ pub fn compile_bracket_row(k: usize, options: &CompileOptions) -> Result<Graph, 
             .join("; ")
     };
     let model = checked.model.ok_or_else(|| messages(&checked.errors))?;
-    dsm_pipeline::compile(&model, &checked.db, &provider, None, options)
+    dsm_pipeline::compile(&model, &checked.db, provider, None, options)
         .map(|(g, _, _)| g)
         .map_err(|e| messages(&e))
 }
@@ -134,17 +175,26 @@ fn solved(name: String, g: Graph, compile_ms: f64, compile_mb: Option<f64>) -> R
         graph_bytes: g.to_json().len(),
         policy_bytes,
         times,
+        on_demand: vec![],
     }
 }
 
 fn print_table(rows: &[Row]) {
     println!(
-        "| product | parts | in plan | states | actions | compile (ms) | compile peak (MB) | exact solve, all scenarios (ms) | solve peak (MB) | graph (KB) | largest policy (KB) | expected time per scenario (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| product | parts | in plan | states | actions | compile (ms) | compile peak (MB) | exact solve, all scenarios (ms) | solve peak (MB) | graph (KB) | largest policy (KB) | expected time per scenario (s) | on demand: states expanded / made per scenario |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in rows {
         let times: Vec<String> = r.times.iter().map(|(s, t)| format!("{s} {t:.1}")).collect();
+        let lazy: Vec<String> = if r.on_demand.len() == r.times.len() {
+            r.on_demand
+                .iter()
+                .map(|(e, m)| format!("{e} / {m}"))
+                .collect()
+        } else {
+            vec!["differs from the whole graph's policy".into()]
+        };
         println!(
-            "| {} | {} | {} | {} | {} | {:.0} | {} | {:.0} | {} | {:.0} | {:.0} | {} |",
+            "| {} | {} | {} | {} | {} | {:.0} | {} | {:.0} | {} | {:.0} | {:.0} | {} | {} |",
             r.name,
             r.parts,
             r.in_plan,
@@ -156,7 +206,8 @@ fn print_table(rows: &[Row]) {
             mb_cell(r.solve_mb),
             r.graph_bytes as f64 / 1e3,
             r.policy_bytes as f64 / 1e3,
-            times.join(", ")
+            times.join(", "),
+            lazy.join(", ")
         );
     }
     if rows.iter().all(|r| r.solve_mb.is_none()) {
