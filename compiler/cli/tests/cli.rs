@@ -757,3 +757,60 @@ fn a_graph_with_a_field_out_of_range_is_refused_naming_the_file_and_field() {
         text(&out.stderr)
     );
 }
+
+#[test]
+fn solving_a_spec_on_demand_reports_its_states_and_keeps_the_state_cap() {
+    let ws = workspace();
+    let out = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--system",
+            "B",
+            "--scenario",
+            "III",
+            "--json",
+        ],
+        &ws,
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let (made, expanded) = (v["states_made"].as_u64(), v["states_expanded"].as_u64());
+    assert!(
+        matches!((made, expanded), (Some(m), Some(e)) if e <= m && m < 572),
+        "{v}"
+    );
+    let full = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--system",
+            "B",
+            "--scenario",
+            "III",
+            "--json",
+            "--full-graph",
+        ],
+        &ws,
+    );
+    let w: serde_json::Value = serde_json::from_slice(&full.stdout).expect("json");
+    assert_eq!(v["total_reward"], w["total_reward"]);
+    assert!(w.get("states_made").is_none(), "{w}");
+    let capped = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--system",
+            "B",
+            "--max-states",
+            "20",
+        ],
+        &ws,
+    );
+    assert_eq!(capped.status.code(), Some(1));
+    let e = text(&capped.stderr);
+    assert!(
+        e.contains("motor_two_lids") && e.contains("--max-states") && e.contains("20"),
+        "{e}"
+    );
+}

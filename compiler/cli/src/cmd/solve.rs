@@ -46,6 +46,10 @@ pub struct Args {
     /// Compiling a .dsm: act on every part, also those that cannot matter for the targets.
     #[arg(long)]
     all_parts: bool,
+    /// Compiling a .dsm: states beyond this are an error, not an out-of-memory (on demand:
+    /// states made).
+    #[arg(long, default_value_t = 200_000)]
+    max_states: usize,
     /// Exact planner on a .dsm: build the whole reachable graph first instead of only the
     /// states the search needs (same policy; for comparison and export).
     #[arg(long)]
@@ -66,6 +70,7 @@ impl Args {
         let opts = GraphOptions {
             symmetry: self.symmetry,
             all_parts: self.all_parts,
+            max_states: self.max_states,
             ..GraphOptions::default()
         };
         if matches!(self.planner, PlannerKind::Exact)
