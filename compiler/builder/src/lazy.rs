@@ -12,9 +12,11 @@ use crate::symmetry::Symmetry;
 use dsm_frontend::model::{ActionTime, Model, System};
 use dsm_geometry::psi::{Analysis, Solid};
 use dsm_runtime::model::graph::{Graph, State};
+use dsm_runtime::model::knowledge::Knowledge;
 use dsm_runtime::model::space::Space;
 use dsm_runtime::solve::SolveError;
 use dsm_runtime::solve::exact::{self, ExactPolicy, SearchError};
+use std::collections::BTreeMap;
 
 /// A graph that grows as a planner expands its states.
 pub struct OnDemand<'a> {
@@ -80,8 +82,8 @@ impl Space for OnDemand<'_> {
         result
     }
 
-    fn value_bound(&self, s: usize) -> f64 {
-        self.bound.value(&self.b.graph.states[s])
+    fn value_bound(&self, s: usize, k: &Knowledge, priors: &[f64]) -> f64 {
+        self.bound.value(&self.b.graph.states[s], k, priors)
     }
 }
 
@@ -176,7 +178,28 @@ struct Bound {
     holds: Vec<Vec<usize>>,
     /// Parts that can be acted on (in the plan, not clamped).
     actable: Vec<bool>,
+    /// Per part: the least a cut of it costs (infinite when it may not or cannot be cut).
+    cut: Vec<f64>,
+    /// Whether part j is free to leave while part k (which j holds) is still there, with
+    /// only the parts that never leave beside them: by `(j, k)`; `(t, t)` for a target
+    /// alone. What the hidden conditions make of a needed part's cost.
+    leaves: BTreeMap<(usize, usize), Leaves>,
 }
+
+/// Whether a part can leave whole at the moment it must, as a function of the conditions.
+#[derive(Clone, Copy, Debug)]
+enum Leaves {
+    Always,
+    Never,
+    /// Free exactly when variable `var` is false (a stuck nut on its bolt).
+    UnlessTrue(usize),
+    /// Depends on several variables: bounded by its cheapest way whatever they are.
+    Depends,
+}
+
+/// Beyond this many points the distribution of a bound's cost is not tabulated: the bound
+/// falls back to every part's cheapest way.
+const MAX_POINTS: usize = 4096;
 
 impl Bound {
     fn new(b: &Builder<'_>, model: &Model, system: &System) -> Bound {
@@ -192,6 +215,7 @@ impl Bound {
         let mut least = vec![f64::INFINITY; n];
         let mut attempt = vec![f64::INFINITY; n];
         let mut cuttable = vec![false; n];
+        let mut cut = vec![f64::INFINITY; n];
         // More tools than bits would only weaken the change count: those are left out of it.
         let mut tools = vec![0u32; n];
         let tool_index: Vec<usize> = system.tools.iter().map(|t| t.index).take(16).collect();
@@ -218,7 +242,8 @@ impl Bound {
                 if tool.motion.is_destructive() {
                     if !whole {
                         cuttable[i] = true;
-                        least[i] = least[i].min(time + system.t_place_s + part.value_s);
+                        cut[i] = cut[i].min(time + system.t_place_s + part.value_s);
+                        least[i] = least[i].min(cut[i]);
                     }
                 } else {
                     least[i] = least[i].min(time + system.t_place_s);
@@ -254,7 +279,29 @@ impl Bound {
                     })
                     .collect()
             })
-            .collect();
+            .collect::<Vec<Vec<usize>>>();
+        let leaves_with = |j: usize, k: usize| {
+            let mut with = stays.clone();
+            with[j] = true;
+            with[k] = true;
+            match b.eol.free_table(j, &with) {
+                Ok(t) if t.never() => Leaves::Never,
+                Ok(t) if t.table.iter().all(|&f| f) => Leaves::Always,
+                Ok(t) if t.vars.len() == 1 && t.table == [true, false] => {
+                    Leaves::UnlessTrue(t.vars[0])
+                }
+                _ => Leaves::Depends,
+            }
+        };
+        let mut leaves = BTreeMap::new();
+        for &t in &targets {
+            leaves.insert((t, t), leaves_with(t, t));
+        }
+        for (k, held_by) in holds.iter().enumerate() {
+            for &j in held_by {
+                leaves.insert((j, k), leaves_with(j, k));
+            }
+        }
         Bound {
             failure_penalty: b.graph.failure_penalty,
             least,
@@ -267,6 +314,8 @@ impl Bound {
             tools,
             tool_index,
             t_change: system.t_change_s,
+            cut,
+            leaves,
         }
     }
 
@@ -288,49 +337,102 @@ impl Bound {
             .unwrap_or(0)
     }
 
-    fn value(&self, s: &State) -> f64 {
+    /// The bound for state `s` knowing `k`, untouched variables at `priors`: the cost of
+    /// each needed part depends on the conditions where a condition decides whether it can
+    /// leave whole (a stuck nut must be cut), and the expectation is taken over the
+    /// untouched variables - of the minimum with giving up, per assignment, which is what
+    /// keeps it a bound.
+    fn value(&self, s: &State, k: &Knowledge, priors: &[f64]) -> f64 {
         if s.terminal.is_some() {
             return 0.0;
         }
         let present = |i: usize| !s.removed.contains(&i);
-        let mut needed = vec![false; self.least.len()];
-        let mut todo: Vec<usize> = self
+        let n = self.least.len();
+        let mut needed = vec![false; n];
+        // (part, the needed part it must make way for; itself for a target).
+        let mut todo: Vec<(usize, usize)> = self
             .targets
             .iter()
             .copied()
             .filter(|&t| present(t))
+            .map(|t| (t, t))
             .collect();
-        let mut missing = f64::INFINITY;
-        for &t in &todo {
+        let mut give_up = self.failure_penalty;
+        for &(t, _) in &todo {
             if self.may_be_missing[t] {
-                missing = missing.min(self.attempt[t]);
+                give_up = give_up.min(self.attempt[t]);
             }
         }
-        let mut cost = 0.0;
+        let mut fixed_cost = 0.0;
+        // Per untouched variable: the cost it adds when false, and when true.
+        let mut by_var: BTreeMap<usize, (f64, f64)> = BTreeMap::new();
         let mut list = vec![];
-        while let Some(i) = todo.pop() {
+        while let Some((i, parent)) = todo.pop() {
             if std::mem::replace(&mut needed[i], true) {
                 continue;
             }
             list.push(i);
-            // A part that cannot be acted on never leaves: the goal is out of reach.
-            cost += if self.actable[i] {
-                self.least[i]
-            } else {
-                f64::INFINITY
-            };
+            if !self.actable[i] {
+                // A part that cannot be acted on never leaves: the goal is out of reach.
+                fixed_cost = f64::INFINITY;
+                continue;
+            }
+            let leaves = self
+                .leaves
+                .get(&(i, parent))
+                .copied()
+                .unwrap_or(Leaves::Depends);
+            match leaves {
+                Leaves::Never => fixed_cost += self.cut[i],
+                Leaves::Always | Leaves::Depends => fixed_cost += self.least[i],
+                Leaves::UnlessTrue(v) => match settled(k, v) {
+                    Some(true) => fixed_cost += self.cut[i],
+                    Some(false) => fixed_cost += self.least[i],
+                    None if k.vars.contains(&v) => fixed_cost += self.least[i],
+                    None => {
+                        let e = by_var.entry(v).or_insert((0.0, 0.0));
+                        e.0 += self.least[i];
+                        e.1 += self.cut[i];
+                    }
+                },
+            }
             if self.whole[i] {
                 todo.extend(
                     self.holds[i]
                         .iter()
                         .copied()
-                        .filter(|&j| present(j) && !needed[j]),
+                        .filter(|&j| present(j) && !needed[j])
+                        .map(|j| (j, i)),
                 );
             }
         }
-        if cost.is_finite() {
-            cost += self.t_change * self.changes(&list, s.tool) as f64;
+        if fixed_cost.is_finite() {
+            fixed_cost += self.t_change * self.changes(&list, s.tool) as f64;
         }
-        -self.failure_penalty.min(missing).min(cost)
+        // The cost's distribution over the untouched variables (independent priors).
+        let mut points: Vec<(f64, f64)> = vec![(fixed_cost, 1.0)];
+        for (&v, &(if_false, if_true)) in &by_var {
+            let q = priors.get(v).copied().unwrap_or(0.0);
+            let mut next = Vec::with_capacity(points.len() * 2);
+            for &(c, p) in &points {
+                if q < 1.0 {
+                    next.push((c + if_false, p * (1.0 - q)));
+                }
+                if q > 0.0 {
+                    next.push((c + if_true, p * q));
+                }
+            }
+            points = next;
+            if points.len() > MAX_POINTS {
+                let cheapest: f64 = by_var.values().map(|(f, t)| f.min(*t)).sum();
+                return -give_up.min(fixed_cost + cheapest);
+            }
+        }
+        -points.iter().map(|&(c, p)| p * give_up.min(c)).sum::<f64>()
     }
+}
+
+/// A variable's value when `k` has settled it.
+fn settled(k: &Knowledge, v: usize) -> Option<bool> {
+    k.fixed.iter().find(|f| f.0 == v).map(|f| f.1)
 }

@@ -108,7 +108,8 @@ fn check_bound(g: &Graph) {
         bound[g.start]
     );
     let whole = Whole::new(g);
-    assert_eq!(whole.value_bound(g.goal), 0.0);
+    let k = dsm_runtime::model::knowledge::Knowledge::default();
+    assert_eq!(whole.value_bound(g.goal, &k, &g.scenarios[0].priors), 0.0);
 }
 
 #[test]

@@ -5,6 +5,7 @@
 //! reachable one (issue "Real size", on-demand states).
 
 use crate::model::graph::{Graph, Terminal};
+use crate::model::knowledge::Knowledge;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -17,10 +18,10 @@ pub trait Space {
     /// Makes state `s`'s actions, and the states their outcomes lead to, part of the graph.
     /// Expanding a state twice does nothing.
     fn expand(&mut self, s: usize) -> Result<(), Self::Error>;
-    /// An upper bound on the total reward (at most 0) of any way on from state `s`, under
-    /// any hidden assignment: what lets a search skip an action that cannot beat the best
-    /// one found. Goal and failure are worth 0.
-    fn value_bound(&self, s: usize) -> f64;
+    /// An upper bound on the expected total reward (at most 0) of any way on from state
+    /// `s`, knowing `k` with the untouched variables at `priors`: what lets a search skip
+    /// an action that cannot beat the best one found. Goal and failure are worth 0.
+    fn value_bound(&self, s: usize, k: &Knowledge, priors: &[f64]) -> f64;
 }
 
 /// A compiled graph as a space: whole already, bounded by its best case.
@@ -48,7 +49,7 @@ impl Space for Whole<'_> {
     fn expand(&mut self, _: usize) -> Result<(), Self::Error> {
         Ok(())
     }
-    fn value_bound(&self, s: usize) -> f64 {
+    fn value_bound(&self, s: usize, _: &Knowledge, _: &[f64]) -> f64 {
         self.bound.get(s).copied().unwrap_or(0.0)
     }
 }

@@ -480,35 +480,58 @@ impl<S: Space> Solver<'_, S> {
         self.expand(state)?;
         self.open.insert(key.clone());
         let kc = key.1.clone();
-        let mut best: Option<(Stats, usize)> = None;
         let actions = self.g().states[state].actions.clone();
-        for ai in actions {
+        // Every action worth weighing, with its bound: the rewards plus each outcome
+        // state's bound under the knowledge after it.
+        let mut candidates = vec![];
+        for (pos, &ai) in actions.iter().enumerate() {
             let Some(kk) = kc.extended(&self.action_vars[ai]) else {
                 continue;
             };
             let Some(steps) = self.steps(state, ai, &kk, &pc) else {
                 continue;
             };
-            // Bound: no better than every outcome's best case. A skipped action could
-            // not have been chosen: that takes a value above the best by 1e-9.
-            if let Some((b, _)) = best {
-                let bound: f64 = steps
-                    .iter()
-                    .map(|s| s.p * (s.reward + self.space.value_bound(s.next)))
-                    .sum();
-                if bound <= b.value + 1e-9 {
-                    continue;
-                }
+            let bound: f64 = steps
+                .iter()
+                .map(|s| s.p * (s.reward + self.space.value_bound(s.next, &s.after, &s.priors)))
+                .sum();
+            candidates.push((pos, ai, steps, bound));
+        }
+        // The most promising first, so that the best is found early and the bounds skip
+        // the rest. The choice does not depend on this order: the highest value, and of
+        // values within 1e-9 of it the action first in the state's list. A skipped action
+        // could not have been chosen: its bound is below the best found by more than
+        // 1e-9, or at most 1e-9 above it while it comes later in the list.
+        candidates.sort_by(|x, y| y.3.total_cmp(&x.3).then(x.0.cmp(&y.0)));
+        let mut solved: Vec<(usize, Stats, usize)> = vec![];
+        let mut best: Option<(f64, usize)> = None;
+        for (pos, ai, steps, bound) in candidates {
+            if let Some((v, at)) = best
+                && (bound < v - 1e-9 || (bound <= v + 1e-9 && pos > at))
+            {
+                continue;
             }
             let mut stats = Stats::default();
             for s in steps {
                 let (next, _) = self.value(s.next, s.after, s.priors)?;
                 stats.add(s.p, s.reward, s.time, &next);
             }
-            if best.is_none_or(|(b, _)| stats.value > b.value + 1e-9) {
-                best = Some((stats, ai));
+            if best.is_none_or(|(v, at)| {
+                stats.value > v + 1e-9 || (stats.value >= v - 1e-9 && pos < at)
+            }) {
+                best = Some((stats.value, pos));
             }
+            solved.push((pos, stats, ai));
         }
+        let top = solved
+            .iter()
+            .map(|x| x.1.value)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let best = solved
+            .into_iter()
+            .filter(|x| x.1.value >= top - 1e-9)
+            .min_by_key(|x| x.0)
+            .map(|(_, stats, ai)| (stats, ai));
         let result = best.map_or((Stats::FAILURE, None), |(s, a)| {
             (s, Some(ActionKey::of(&self.g().actions[a])))
         });
