@@ -2,10 +2,12 @@
 //! the runtime executes, and what it is worth).
 
 use crate::model::graph::Graph;
-use crate::policy::{Alpha, Branch, FORMAT, PolicyFile, QRow, Rule, VERSION, feasible_string};
+use crate::policy::{
+    Alpha, Branch, FORMAT, PolicyFile, QRow, Rule, StateRow, VERSION, feasible_string,
+};
 use crate::pomdp::flatten;
 use crate::simulate;
-use crate::solve::{Evaluation, SolveError, deterministic, exact, pbvi, qlearning};
+use crate::solve::{Evaluation, SolveError, deterministic, exact, expectation, pbvi, qlearning};
 use std::time::Instant;
 
 pub trait Planner {
@@ -68,7 +70,10 @@ pub const SIMULATED_EVALUATION: usize = 2000;
 
 pub struct Deterministic;
 pub struct Exact;
+/// The paper's method: Q-learning on the expectation-MDP, acting with the filter.
 pub struct QLearning(pub qlearning::Config);
+/// Q-learning over (graph state, filter knowledge): the belief problem, sampled.
+pub struct BeliefQLearning(pub qlearning::Config);
 pub struct Pbvi {
     pub gamma: f64,
     pub config: pbvi::Config,
@@ -80,6 +85,7 @@ pub fn by_name(name: &str, q: qlearning::Config, gamma: f64) -> Option<Box<dyn P
         "deterministic" => Some(Box::new(Deterministic)),
         "exact" => Some(Box::new(Exact)),
         "qlearning" => Some(Box::new(QLearning(q))),
+        "belief-qlearning" => Some(Box::new(BeliefQLearning(q))),
         "pbvi" => Some(Box::new(Pbvi {
             gamma,
             config: pbvi::Config::default(),
@@ -88,7 +94,13 @@ pub fn by_name(name: &str, q: qlearning::Config, gamma: f64) -> Option<Box<dyn P
     }
 }
 
-pub const NAMES: [&str; 4] = ["deterministic", "exact", "qlearning", "pbvi"];
+pub const NAMES: [&str; 5] = [
+    "deterministic",
+    "exact",
+    "qlearning",
+    "belief-qlearning",
+    "pbvi",
+];
 
 impl Planner for Deterministic {
     fn name(&self) -> &'static str {
@@ -135,6 +147,33 @@ impl Planner for Exact {
 impl Planner for QLearning {
     fn name(&self) -> &'static str {
         "qlearning"
+    }
+    fn rule(&self, g: &Graph, priors: &[f64], _: Option<&str>) -> Result<Solved, SolveError> {
+        let p = expectation::solve(g, priors, self.0)?;
+        let rows =
+            p.q.iter()
+                .filter(|(_, row)| row.iter().any(|x| x.2 > 0))
+                .map(|(state, row)| StateRow {
+                    state: *state,
+                    actions: row.clone(),
+                })
+                .collect();
+        Ok(Solved {
+            rule: Rule::ExpectationQlearning {
+                episodes: self.0.episodes,
+                seed: self.0.seed,
+                rows,
+            },
+            evaluation: expectation::exactly_evaluable(g).then_some(p.evaluation),
+            lower: None,
+            upper: None,
+        })
+    }
+}
+
+impl Planner for BeliefQLearning {
+    fn name(&self) -> &'static str {
+        "belief-qlearning"
     }
     fn rule(&self, g: &Graph, priors: &[f64], _: Option<&str>) -> Result<Solved, SolveError> {
         let p = qlearning::solve(g, priors, self.0)?;

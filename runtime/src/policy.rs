@@ -16,6 +16,7 @@ use crate::pomdp::flat_label;
 use crate::solve::Evaluation;
 use crate::solve::deterministic::plan;
 use crate::solve::exact::{Decision, Twins};
+use crate::solve::expectation::ExpectationPolicy;
 use crate::solve::qlearning::QPolicy;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -54,7 +55,14 @@ pub enum Rule {
         branches: Vec<Branch>,
         decisions: Vec<Decision>,
     },
-    /// The learnt Q-table over (graph state, knowledge).
+    /// The paper's method: the Q-table of the expectation-MDP, one row per graph state,
+    /// executed on the filter's most likely state with preq (`solve::expectation`).
+    ExpectationQlearning {
+        episodes: usize,
+        seed: u64,
+        rows: Vec<StateRow>,
+    },
+    /// `belief-qlearning`: the learnt Q-table over (graph state, knowledge).
     Qlearning {
         episodes: usize,
         seed: u64,
@@ -85,6 +93,13 @@ pub struct QRow {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub fixed: Vec<(usize, bool)>,
     /// (action, Q value, visits).
+    pub actions: Vec<(usize, f64, u32)>,
+}
+
+/// One graph state's row of the expectation-MDP's Q-table: (action, Q value, visits).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StateRow {
+    pub state: usize,
     pub actions: Vec<(usize, f64, u32)>,
 }
 
@@ -128,6 +143,27 @@ pub fn feasible_string(k: &Knowledge) -> String {
         .iter()
         .map(|&f| if f { '1' } else { '0' })
         .collect()
+}
+
+/// A stored Q row (`rule.rows[i].actions`): actions of its state, finite values.
+fn check_row(
+    g: &Graph,
+    i: usize,
+    state: usize,
+    actions: &[(usize, f64, u32)],
+) -> Result<(), Invalid> {
+    for (j, &(a, q, _)) in actions.iter().enumerate() {
+        let field = || format!("rule.rows[{i}].actions[{j}]");
+        check::index(field, a, g.actions.len(), "action")?;
+        if g.actions[a].state != state {
+            return Err(Invalid::new(
+                field(),
+                format!("action {a} is not one of state {state}'s"),
+            ));
+        }
+        check::finite(field, q, MAX_MAGNITUDE)?;
+    }
+    Ok(())
 }
 
 /// A stored knowledge table (`field`.known_vars, .feasible, .fixed) that fits the graph.
@@ -289,6 +325,12 @@ impl PolicyFile {
                     }
                 }
             }
+            Rule::ExpectationQlearning { rows, .. } => {
+                for (i, r) in rows.iter().enumerate() {
+                    check::index(|| format!("rule.rows[{i}].state"), r.state, ns, "state")?;
+                    check_row(g, i, r.state, &r.actions)?;
+                }
+            }
             Rule::Qlearning { rows, .. } => {
                 for (i, r) in rows.iter().enumerate() {
                     check::index(|| format!("rule.rows[{i}].state"), r.state, ns, "state")?;
@@ -371,6 +413,7 @@ impl PolicyFile {
         let mut exact = BTreeMap::new();
         let mut q = BTreeMap::new();
         let mut flat_keys = BTreeMap::new();
+        let mut expectation = ExpectationPolicy::default();
         match &self.rule {
             Rule::Exact { decisions, .. } => {
                 for d in decisions {
@@ -394,6 +437,12 @@ impl PolicyFile {
                     );
                 }
             }
+            Rule::ExpectationQlearning { rows, .. } => {
+                expectation = ExpectationPolicy::new(
+                    g,
+                    rows.iter().map(|r| (r.state, r.actions.clone())).collect(),
+                );
+            }
             Rule::Pbvi { .. } => {
                 for a in &g.actions {
                     flat_keys
@@ -410,6 +459,7 @@ impl PolicyFile {
                 q,
                 evaluation: Evaluation::default(),
             },
+            expectation,
             flat_keys,
             misses: std::sync::atomic::AtomicUsize::new(0),
             twins: Twins::of(g),
@@ -477,6 +527,7 @@ pub struct Executor<'p> {
     exact: BTreeMap<(usize, usize, Knowledge, Vec<u64>), Option<usize>>,
     twins: Twins,
     q: QPolicy,
+    expectation: ExpectationPolicy,
     flat_keys: BTreeMap<String, ActionKey>,
     /// Beliefs the exact rule had no decision for (the baseline decided instead).
     pub misses: std::sync::atomic::AtomicUsize,
@@ -524,6 +575,10 @@ impl Executor<'_> {
                         self.replan(s, progress)
                     }
                 }
+            }
+            Rule::ExpectationQlearning { .. } => {
+                let k = progress.knowledge.with_facts(&progress.facts(g));
+                self.expectation.act(g, s, &k, &progress.priors)
             }
             Rule::Qlearning { .. } => {
                 let k = progress

@@ -306,6 +306,7 @@ fn build_with(
             .collect(),
         observers: observers(model, system),
         failure_penalty,
+        give_up: Default::default(),
         start,
         goal: b.goal,
         failure: b.failure,

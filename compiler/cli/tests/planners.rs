@@ -146,3 +146,97 @@ fn q_learning_is_seeded_and_never_beats_the_exact_planner() {
         );
     }
 }
+
+/// The states the expectation-MDP reaches from the start when `act` chooses.
+fn mdp_reachable(g: &Graph, priors: &[f64], act: impl Fn(usize) -> Option<usize>) -> Vec<usize> {
+    use dsm_runtime::solve::expectation::marginals;
+    let p = marginals(g, priors);
+    let (mut seen, mut stack) = (std::collections::BTreeSet::new(), vec![g.start]);
+    while let Some(s) = stack.pop() {
+        if g.states[s].terminal.is_some() || !seen.insert(s) {
+            continue;
+        }
+        let Some(a) = act(s) else { continue };
+        for (o, &q) in g.actions[a].outcomes.iter().zip(&p[a]) {
+            if q > 0.0 {
+                stack.push(o.next);
+            }
+        }
+    }
+    seen.into_iter().collect()
+}
+
+#[test]
+fn the_paper_s_q_learning_learns_the_expectation_mdp_s_optimal_policy() {
+    use dsm_runtime::solve::expectation::{solve, value_iteration};
+    use dsm_runtime::solve::qlearning::Config;
+    // The paper's settings (gamma 0.99, 5,000 episodes); the two-lid motor on system A has
+    // 60 graph states.
+    let g = compile("motor_two_lids", "A");
+    for s in ["II", "IV"] {
+        let p = priors(&g, s);
+        let vi = value_iteration(&g, &p, 0.99);
+        let best = |st: usize| -> Option<usize> {
+            vi[st]
+                .iter()
+                .copied()
+                .fold(None, |b: Option<(usize, f64)>, x| match b {
+                    Some(b) if b.1 >= x.1 - 1e-12 => Some(b),
+                    _ => Some(x),
+                })
+                .map(|x| x.0)
+        };
+        let learnt = solve(&g, &p, Config::default()).expect("learns");
+        for st in mdp_reachable(&g, &p, best) {
+            let (want, got) = (best(st), learnt.greedy_action(st));
+            // Sampled estimates cannot order actions within a second of each other (screw1
+            // and screw2 in II differ by 0.01 s); beyond that the choices must agree.
+            let q = |a: Option<usize>| vi[st].iter().find(|x| Some(x.0) == a).map(|x| x.1);
+            assert!(
+                want == got || (q(want).zip(q(got))).is_some_and(|(a, b)| (a - b).abs() < 1.0),
+                "{s}, state {}: value iteration {:?} ({:?}), Q-learning {:?} ({:?})",
+                g.state_label(&g.states[st]),
+                want.map(|a| g.action_label(&g.actions[a])),
+                q(want),
+                got.map(|a| g.action_label(&g.actions[a])),
+                q(got),
+            );
+        }
+    }
+}
+
+#[test]
+fn the_paper_s_q_learning_mills_the_single_lid_from_scenario_iv_not_iii() {
+    use dsm_runtime::model::knowledge::Knowledge;
+    use dsm_runtime::solve::expectation::solve;
+    use dsm_runtime::solve::qlearning::Config;
+    let g = compile("motor_one_lid", "B");
+    let first = |s: &str| {
+        let p = priors(&g, s);
+        let q = solve(&g, &p, Config::default()).expect("learns");
+        let a = q
+            .act(&g, g.start, &Knowledge::default(), &p)
+            .expect("an action");
+        (g.action_label(&g.actions[a]), q.evaluation)
+    };
+    let (iii, q3) = first("III");
+    assert!(
+        iii.starts_with("remove screw"),
+        "III: keeps unscrewing, got {iii}"
+    );
+    let e3 = exact::solve(&g, &priors(&g, "III"))
+        .expect("exact")
+        .evaluation;
+    assert!(
+        q3.expected_time > e3.expected_time + 50.0 && q3.std_time > 10.0,
+        "III: the expectation-MDP's policy {q3:?} against the optimum {e3:?}"
+    );
+    for s in ["IV", "V"] {
+        let (a, e) = first(s);
+        assert_eq!(a, "destroy lid (mill)", "{s}");
+        assert!(
+            e.std_time < 1e-3 && (e.success_probability - 1.0).abs() < 1e-9,
+            "{s}: {e:?}"
+        );
+    }
+}

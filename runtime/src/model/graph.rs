@@ -42,6 +42,9 @@ pub struct Graph {
     pub observers: Observers,
     /// The reward of giving up: the targets' value is lost.
     pub failure_penalty: f64,
+    /// When a planner may give up (the product's `give_up`, or `dsmc solve --give-up`).
+    #[serde(default, skip_serializing_if = "GiveUp::is_economic")]
+    pub give_up: GiveUp,
     pub start: usize,
     pub goal: usize,
     pub failure: usize,
@@ -51,6 +54,45 @@ pub struct Graph {
     /// members of a class first, and outcomes rename members to keep it so.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub symmetry: Vec<Vec<usize>>,
+}
+
+/// When giving up is a choice (docs/model.md, "give up"). The action is in the graph either
+/// way; the mode is applied by the planners and the runtime at solve and execution time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GiveUp {
+    /// Never chosen while another action can still make progress; taken only when none can.
+    Never,
+    /// Only once the goal cannot be reached from what is known (the baseline's test: no
+    /// plan under the most nominal consistent assignment): the paper's behaviour.
+    Unreachable,
+    /// Whenever its penalty (the targets' value) is cheaper than going on, on expectation.
+    #[default]
+    Economic,
+}
+
+impl GiveUp {
+    pub fn is_economic(&self) -> bool {
+        *self == GiveUp::Economic
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GiveUp::Never => "never",
+            GiveUp::Unreachable => "unreachable",
+            GiveUp::Economic => "economic",
+        }
+    }
+
+    /// The mode a name on the command line or in a spec stands for.
+    pub fn from_name(name: &str) -> Option<GiveUp> {
+        match name {
+            "never" => Some(GiveUp::Never),
+            "unreachable" => Some(GiveUp::Unreachable),
+            "economic" => Some(GiveUp::Economic),
+            _ => None,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -3,8 +3,10 @@
 //! so the belief MDP is finite and acyclic (each step removes a part or rules assignments
 //! out) and memoised recursion solves it to optimality.
 
-use super::{Evaluation, Nondeterminism, SolveError, Stats, outcome_time, reading_branches};
-use crate::model::graph::{Graph, Outcome, Terminal};
+use super::{
+    Evaluation, Nondeterminism, SolveError, Stats, give_up, outcome_time, reading_branches,
+};
+use crate::model::graph::{ActionKind, Graph, Outcome, Terminal};
 use crate::model::key::ActionKey;
 use crate::model::knowledge::{Knowledge, permute_priors};
 use rayon::prelude::*;
@@ -321,8 +323,13 @@ impl Solver<'_> {
         self.open.insert(key.clone());
         let kc = key.1.clone();
         let mut best: Option<(Stats, usize)> = None;
-        for &ai in &self.g.states[state].actions {
+        for ai in give_up::last(self.g, state) {
             let a = &self.g.actions[ai];
+            if a.kind == ActionKind::GiveUp
+                && !give_up::allowed(self.g, state, &kc, &pc, best.is_some())
+            {
+                continue;
+            }
             let Some(kk) = kc.extended(&self.action_vars[ai]) else {
                 continue;
             };

@@ -3,6 +3,8 @@
 
 pub mod deterministic;
 pub mod exact;
+pub mod expectation;
+pub mod give_up;
 pub mod pbvi;
 pub mod qlearning;
 

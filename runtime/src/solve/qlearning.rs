@@ -1,11 +1,12 @@
-//! The paper's planner (Sec. VI): tabular Q-learning on the expectation-MDP. Episodes draw
-//! the hidden conditions from the scenario's priors, so transition probabilities are the
-//! priors marginalised by sampling; the agent's state is the graph state plus what the
-//! Bayesian filter has established (with deterministic observations the filter's most
-//! likely state is exact). Seeded: the same seed gives the same table.
+//! `belief-qlearning`: tabular Q-learning over beliefs. Each episode draws the hidden
+//! conditions from the scenario's priors once and keeps them, and the agent's state is the
+//! graph state plus what the filter has established (the assignments still consistent with
+//! the outcomes). It learns the belief problem - with enough episodes the exact planner's
+//! optimum - not the paper's expectation-MDP (that is `expectation.rs`, `qlearning`).
+//! Seeded: the same seed gives the same table.
 
 use super::deterministic::plan;
-use super::{Evaluation, SolveError, Stats, outcome_time};
+use super::{Evaluation, SolveError, Stats, give_up, outcome_time};
 use crate::model::graph::{Action, ActionKind, Graph, Outcome, Terminal};
 use crate::model::knowledge::Knowledge;
 use crate::model::limits::{MAX_ENUMERATED_VARS, step_limit};
@@ -39,28 +40,41 @@ type Key = (usize, Knowledge);
 
 /// The actions worth trying in a belief: the paper's preq with delta = 0 under what the
 /// filter knows - some chance of removing a part (or reaching a terminal) - plus giving up.
+/// Giving up is offered as the graph's `give_up` mode says (`give_up::allowed`).
 fn available(g: &Graph, s: usize, k: &Knowledge, priors: &[f64]) -> Vec<usize> {
     let n = g.hidden.len();
     let removed = &g.states[s].removed;
-    g.states[s]
-        .actions
-        .iter()
-        .copied()
-        .filter(|&ai| {
-            let a = &g.actions[ai];
-            if a.kind == ActionKind::GiveUp {
-                return true;
-            }
-            let Some(kk) = k.extended(&Knowledge::action_vars(a)) else {
-                return false;
-            };
-            a.outcomes.iter().any(|o| {
-                let progress =
-                    g.states[o.next].terminal.is_some() || g.states[o.next].removed != *removed;
-                progress && kk.observe(o, priors, n).0 > 0.0
-            })
-        })
-        .collect()
+    let mut out: Vec<usize> = vec![];
+    for ai in give_up::last(g, s) {
+        let a = &g.actions[ai];
+        let ok = if a.kind == ActionKind::GiveUp {
+            give_up::allowed(g, s, k, priors, !out.is_empty())
+        } else {
+            progress_possible(g, a, k, priors, n, removed)
+        };
+        if ok {
+            out.push(ai);
+        }
+    }
+    out
+}
+
+/// Some outcome of `a` that changes the parts (or ends the episode) is possible under `k`.
+fn progress_possible(
+    g: &Graph,
+    a: &Action,
+    k: &Knowledge,
+    priors: &[f64],
+    n: usize,
+    removed: &[usize],
+) -> bool {
+    let Some(kk) = k.extended(&Knowledge::action_vars(a)) else {
+        return false;
+    };
+    a.outcomes.iter().any(|o| {
+        let progress = g.states[o.next].terminal.is_some() || g.states[o.next].removed != *removed;
+        progress && kk.observe(o, priors, n).0 > 0.0
+    })
 }
 
 pub struct QPolicy {
@@ -91,7 +105,7 @@ fn sample_outcome<'g>(
 }
 
 /// What the filter knows after seeing outcome `o` of `a` from knowledge `k`.
-fn learn(g: &Graph, k: &Knowledge, a: &Action, o: &Outcome) -> Knowledge {
+pub(crate) fn learn(g: &Graph, k: &Knowledge, a: &Action, o: &Outcome) -> Knowledge {
     let n = g.hidden.len();
     k.extended(&Knowledge::action_vars(a))
         .unwrap_or_else(|| k.clone())

@@ -103,6 +103,7 @@ pub fn cap_graph() -> dsm_runtime::model::graph::Graph {
             direct: vec![],
         },
         failure_penalty: 100.0,
+        give_up: Default::default(),
         start: 2,
         goal: 0,
         failure: 1,

@@ -67,8 +67,10 @@ pub enum PlannerKind {
     Deterministic,
     /// Optimal over the belief space, for deterministic outcomes and observations.
     Exact,
-    /// The paper's method: tabular Q-learning on the expectation-MDP.
+    /// The paper's method: tabular Q-learning on the expectation-MDP, acting with the filter.
     Qlearning,
+    /// Tabular Q-learning over beliefs (graph state and what the filter knows).
+    BeliefQlearning,
     /// Point-based value iteration on the flat POMDP, with lower and upper bounds.
     Pbvi,
 }
@@ -81,6 +83,7 @@ impl PlannerKind {
             PlannerKind::Deterministic => Box::new(planner::Deterministic),
             PlannerKind::Exact => Box::new(planner::Exact),
             PlannerKind::Qlearning => Box::new(planner::QLearning(q)),
+            PlannerKind::BeliefQlearning => Box::new(planner::BeliefQLearning(q)),
             PlannerKind::Pbvi => Box::new(planner::Pbvi {
                 gamma,
                 config: Default::default(),

@@ -37,10 +37,11 @@ fn graphs(specs: &[PathBuf]) -> Result<Vec<Graph>, ExitCode> {
 
 /// The planners every product is measured with (PBVI's flat model is benchmarked by the
 /// symmetry family, where it stays tractable).
-const PLANNERS: [PlannerKind; 3] = [
+const PLANNERS: [PlannerKind; 4] = [
     PlannerKind::Deterministic,
     PlannerKind::Exact,
     PlannerKind::Qlearning,
+    PlannerKind::BeliefQlearning,
 ];
 
 fn planner_of(kind: PlannerKind) -> Box<dyn Planner> {
