@@ -206,6 +206,9 @@ impl Planner for Pbvi {
         "pbvi"
     }
     fn rule(&self, g: &Graph, _: &[f64], scenario: Option<&str>) -> Result<Solved, SolveError> {
+        if !g.give_up.is_economic() {
+            return Err(SolveError::GiveUpFlat(g.give_up.name()));
+        }
         let m = flatten(g, scenario, self.gamma)?;
         let p = pbvi::solve(&m, self.config)?;
         Ok(Solved {

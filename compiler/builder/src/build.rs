@@ -3,7 +3,7 @@
 
 use crate::eol::{Eol, MAX_VARS_PER_PART};
 use crate::symmetry::Symmetry;
-use dsm_frontend::model::{ActionTime, Effect, Model, ObserverMode, System};
+use dsm_frontend::model::{ActionTime, Effect, GiveUpMode, Model, ObserverMode, System};
 use dsm_geometry::mesh::V3;
 use dsm_geometry::psi::{Analysis, Solid};
 use dsm_runtime::model::graph::*;
@@ -306,7 +306,11 @@ fn build_with(
             .collect(),
         observers: observers(model, system),
         failure_penalty,
-        give_up: Default::default(),
+        give_up: match product.and_then(|p| p.give_up) {
+            Some(GiveUpMode::Never) => GiveUp::Never,
+            Some(GiveUpMode::Unreachable) => GiveUp::Unreachable,
+            Some(GiveUpMode::Economic) | None => GiveUp::Economic,
+        },
         start,
         goal: b.goal,
         failure: b.failure,
@@ -991,7 +995,8 @@ impl Builder<'_> {
                     .filter(|j| self.targets.contains(j))
                     .collect();
                 let cut = if targets.is_empty() { &freed } else { &targets };
-                toolpath_mm(self.solids, cut, &d) / feed_mm_s
+                let path = toolpath(self.solids, i, cut, &d);
+                path.passes(tool.depth_mm) * path.length_mm / feed_mm_s
             }
         };
         let mut removed = key.removed.clone();
@@ -1061,26 +1066,114 @@ fn round3(v: V3) -> [f64; 3] {
     })
 }
 
-/// The milling toolpath: the outline of what the cut must free (`cut`), projected along the
-/// approach `d`: the perimeter of the projection's convex hull. (Not yet clipped to the
-/// milled part, nor multiplied by depth passes: a screw milled to free a lid costs the
-/// lid's outline - a known deviation from the paper, see docs/model.md.)
-fn toolpath_mm(solids: &[Solid], cut: &[usize], d: &V3) -> f64 {
+/// One pass of a milling toolpath and the depth it must go down.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Toolpath {
+    /// The outline of the cut: the milled part's section where it holds what the cut frees.
+    pub length_mm: f64,
+    /// The milled part's thickness along the approach.
+    pub thickness_mm: f64,
+}
+
+impl Toolpath {
+    /// Passes of at most `depth` each through the thickness; one without a depth.
+    pub fn passes(&self, depth: Option<f64>) -> f64 {
+        match depth {
+            Some(d) if d > 0.0 && self.thickness_mm > 0.0 => {
+                (self.thickness_mm / d - 1e-9).ceil().max(1.0)
+            }
+            _ => 1.0,
+        }
+    }
+}
+
+/// The milling toolpath for cutting part `milled` out along approach `d` to free `cut`
+/// (docs/model.md): both are projected onto the plane across `d`, and the path follows the
+/// outline of the milled part's projection clipped to that of the freed parts (convex hulls):
+/// where the milled part holds them. A screw milled to free a lid costs the screw's own
+/// outline; a lid milled to free a rotor, the rotor's. When the two do not overlap (a part
+/// holding another from the side), the milled part's whole outline. The depth is the milled
+/// part's extent along `d`.
+pub fn toolpath(solids: &[Solid], milled: usize, cut: &[usize], d: &V3) -> Toolpath {
     let u = d
         .cross(&if d.x.abs() < 0.9 { V3::x() } else { V3::y() })
         .normalize();
     let w = d.cross(&u);
-    let points: Vec<(f64, f64)> = cut
+    let project = |parts: &[usize]| -> Vec<(f64, f64)> {
+        parts
+            .iter()
+            .flat_map(|&j| {
+                solids[j]
+                    .mesh
+                    .vertices
+                    .iter()
+                    .map(|p| (p.dot(&u), p.dot(&w)))
+            })
+            .collect()
+    };
+    let own = hull(project(&[milled]));
+    let freed = hull(project(cut));
+    let section = clip(&own, &freed);
+    let outline = if area(&section) > 1e-9 { section } else { own };
+    let along: Vec<f64> = solids[milled]
+        .mesh
+        .vertices
         .iter()
-        .flat_map(|&j| {
-            solids[j]
-                .mesh
-                .vertices
-                .iter()
-                .map(|p| (p.dot(&u), p.dot(&w)))
-        })
+        .map(|p| p.dot(d))
         .collect();
-    perimeter(&hull(points))
+    let thickness = along.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        - along.iter().copied().fold(f64::INFINITY, f64::min);
+    Toolpath {
+        length_mm: perimeter(&outline),
+        thickness_mm: if thickness.is_finite() {
+            thickness
+        } else {
+            0.0
+        },
+    }
+}
+
+/// The intersection of two convex polygons (counter-clockwise), by clipping `subject`
+/// against every edge of `clip` (Sutherland-Hodgman).
+fn clip(subject: &[(f64, f64)], clipper: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    if clipper.len() < 3 {
+        return vec![];
+    }
+    let side = |a: (f64, f64), b: (f64, f64), p: (f64, f64)| {
+        (b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0)
+    };
+    let mut out = subject.to_vec();
+    for k in 0..clipper.len() {
+        let (a, b) = (clipper[k], clipper[(k + 1) % clipper.len()]);
+        let input = std::mem::take(&mut out);
+        for m in 0..input.len() {
+            let (p, q) = (input[m], input[(m + 1) % input.len()]);
+            let (sp, sq) = (side(a, b, p), side(a, b, q));
+            if sp >= 0.0 {
+                out.push(p);
+            }
+            if (sp >= 0.0) != (sq >= 0.0) {
+                let t = sp / (sp - sq);
+                out.push((p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1)));
+            }
+        }
+        if out.is_empty() {
+            break;
+        }
+    }
+    out
+}
+
+/// The area of a simple polygon (shoelace), unsigned.
+fn area(poly: &[(f64, f64)]) -> f64 {
+    (0..poly.len())
+        .map(|k| {
+            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+            a.0 * b.1 - b.0 * a.1
+        })
+        .sum::<f64>()
+        .abs()
+        / 2.0
 }
 
 fn perimeter(poly: &[(f64, f64)]) -> f64 {
@@ -1128,7 +1221,34 @@ fn hull(mut p: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
 
 #[cfg(test)]
 mod tests {
-    use super::{hull, perimeter};
+    use super::{Toolpath, area, clip, hull, perimeter};
+
+    #[test]
+    fn a_square_clipped_by_a_smaller_one_inside_is_the_smaller_one() {
+        let big = hull(vec![(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)]);
+        let small = hull(vec![(2.0, 2.0), (4.0, 2.0), (4.0, 4.0), (2.0, 4.0)]);
+        assert!((perimeter(&clip(&big, &small)) - 8.0).abs() < 1e-9);
+        assert!((perimeter(&clip(&small, &big)) - 8.0).abs() < 1e-9);
+        // Half overlapping: a 5 x 10 rectangle.
+        let right = hull(vec![(5.0, 0.0), (15.0, 0.0), (15.0, 10.0), (5.0, 10.0)]);
+        let half = clip(&big, &right);
+        assert!((area(&half) - 50.0).abs() < 1e-9 && (perimeter(&half) - 30.0).abs() < 1e-9);
+        // Apart: nothing.
+        let far = hull(vec![(20.0, 0.0), (30.0, 0.0), (30.0, 10.0)]);
+        assert!(area(&clip(&big, &far)) < 1e-12);
+    }
+
+    #[test]
+    fn passes_round_up_the_thickness_over_the_depth() {
+        let t = Toolpath {
+            length_mm: 10.0,
+            thickness_mm: 14.0,
+        };
+        assert_eq!(t.passes(None), 1.0);
+        assert_eq!(t.passes(Some(5.0)), 3.0);
+        assert_eq!(t.passes(Some(7.0)), 2.0);
+        assert_eq!(t.passes(Some(20.0)), 1.0);
+    }
 
     fn hull_perimeter(p: Vec<(f64, f64)>) -> f64 {
         perimeter(&hull(p))

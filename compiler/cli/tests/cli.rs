@@ -757,3 +757,85 @@ fn a_graph_with_a_field_out_of_range_is_refused_naming_the_file_and_field() {
         text(&out.stderr)
     );
 }
+
+#[test]
+fn give_up_and_delta_are_solve_options() {
+    let solve = |extra: &[&str]| {
+        let mut a = vec!["solve", "--directions", "256", "--json"];
+        a.extend_from_slice(extra);
+        let out = dsmc(&a, &workspace());
+        assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).expect("JSON")
+    };
+    let two_lids = |planner: &str, mode: &str| {
+        solve(&[
+            "examples/motor_two_lids.dsm",
+            "--scenario",
+            "V",
+            "--planner",
+            planner,
+            "--give-up",
+            mode,
+        ])
+    };
+    // Two-lid motor, every screw stuck with prior 0.8, no mill: giving up economically
+    // stops at once; only when unreachable, the exact policy is the baseline's (the paper:
+    // "both planners perform equally well"); never, it unscrews whatever it can first.
+    let economic = two_lids("exact", "economic");
+    assert_eq!(economic["first_action"], "give up");
+    assert_eq!(economic["give_up"], "economic");
+    let unreachable = two_lids("exact", "unreachable");
+    let baseline = two_lids("deterministic", "unreachable");
+    assert_eq!(unreachable["give_up"], "unreachable");
+    let close = |a: &serde_json::Value, b: &serde_json::Value, key: &str| {
+        let (x, y) = (
+            a[key].as_f64().expect("number"),
+            b[key].as_f64().expect("number"),
+        );
+        assert!((x - y).abs() < 1e-9, "{key}: {x} vs {y}");
+    };
+    close(&unreachable, &baseline, "expected_time");
+    close(&unreachable, &baseline, "success_probability");
+    let never = two_lids("exact", "never");
+    assert!(
+        never["expected_time"].as_f64() > unreachable["expected_time"].as_f64(),
+        "{never} vs {unreachable}"
+    );
+    // The flat model cannot tell when the goal became unreachable.
+    let pbvi = dsmc(
+        &[
+            "solve",
+            "examples/motor_two_lids.dsm",
+            "--directions",
+            "256",
+            "--planner",
+            "pbvi",
+            "--give-up",
+            "unreachable",
+        ],
+        &workspace(),
+    );
+    assert_eq!(pbvi.status.code(), Some(1));
+    assert!(text(&pbvi.stderr).contains("--give-up economic"));
+    // --delta: a screw stuck with prior 0.15 succeeds with 0.85; at delta 0.9 no screw may
+    // be tried, and the mill is all that is left.
+    let one_lid = |delta: &str| {
+        solve(&[
+            "examples/motor_one_lid.dsm",
+            "--scenario",
+            "III",
+            "--planner",
+            "deterministic",
+            "--delta",
+            delta,
+        ])
+    };
+    assert_eq!(one_lid("0")["first_action"], "remove screw1 (screwdriver)");
+    assert_eq!(one_lid("0.9")["first_action"], "destroy lid (mill)");
+    let bad = dsmc(
+        &["solve", "examples/motor_one_lid.dsm", "--delta", "1.5"],
+        &workspace(),
+    );
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(text(&bad.stderr).contains("not a probability in [0, 1)"));
+}

@@ -14,7 +14,8 @@ fn grid(product: &str, system: &str) -> Vec<Row> {
     };
     let (rows, skipped) = experiment::run(&[compile(product, system)], &cfg);
     assert!(skipped.is_empty(), "{skipped:?}");
-    assert_eq!(rows.len(), 15, "5 scenarios x 3 planners");
+    let main = rows.iter().filter(|r| !r.planner.ends_with("(economic)"));
+    assert_eq!(main.count(), 15, "5 scenarios x 3 planners");
     rows
 }
 
@@ -59,11 +60,18 @@ fn claims_on_the_single_lid_motor_with_milling() {
 #[test]
 fn claims_on_the_two_lid_motor() {
     let rows = grid("motor_two_lids", "A");
-    // 4. Moderate doubt: still try the doubtful screw first; high doubt: the small lid.
-    assert_eq!(
-        cell(&rows, "II", "exact").first_action,
-        "remove screw1 (screwdriver)"
-    );
+    // 4. Moderate doubt: still try the doubtful screw (screw2, which the baseline leaves for
+    //    second) first; high doubt: the small lid.
+    for s in ["II", "III"] {
+        assert_eq!(
+            cell(&rows, s, "exact").first_action,
+            "remove screw2 (screwdriver)"
+        );
+        assert_eq!(
+            cell(&rows, s, "deterministic").first_action,
+            "remove screw1 (screwdriver)"
+        );
+    }
     let high = &cell(&rows, "IV", "exact").first_action;
     assert!(
         ["screw3", "screw4", "screw5"]
@@ -88,20 +96,21 @@ fn claims_on_the_two_lid_motor() {
 #[test]
 fn claims_on_the_angle_grinder_without_milling() {
     let rows = grid("angle_grinder", "A");
-    // 5. No alternative strategy: the baseline is already optimal, and the success
-    //    probability every planner reports falls with the stuck prior. (In V, with 7.6 %
-    //    success left, the exact policy gives up at once rather than spend 48 s first:
-    //    the paper's planners could not give up.)
+    // 5. No alternative strategy: the baseline is already optimal (giving up only when the
+    //    goal is unreachable, the paper's rule and the experiment's default), and the
+    //    success probability every planner reports falls with the stuck prior. Giving up
+    //    economically, the exact policy gives up at once in V (7.6 % success left): reported
+    //    beside it as `exact (economic)`.
     let mut last = 1.1;
     for s in ["I", "II", "III", "IV", "V"] {
         let (d, e) = (cell(&rows, s, "deterministic"), cell(&rows, s, "exact"));
+        assert!((d.total_reward - e.total_reward).abs() < 1e-9, "{s}");
         if s == "V" {
+            let economic = cell(&rows, s, "exact (economic)");
             assert!(
-                e.total_reward > d.total_reward && e.first_action == "give up",
-                "{e:?}"
+                economic.total_reward > e.total_reward && economic.first_action == "give up",
+                "{economic:?}"
             );
-        } else {
-            assert!((d.total_reward - e.total_reward).abs() < 1e-9, "{s}");
         }
         for p in ["deterministic", "qlearning", "exact"] {
             let r = cell(&rows, s, p);
@@ -124,14 +133,16 @@ fn the_outputs_are_the_documented_files() {
     assert!(csv.starts_with(
         "system,scenario,planner,mean_time,std_time,p50,p90,success_rate,destroyed_value,solve_ms\n"
     ));
-    assert_eq!(csv.lines().count(), 16);
+    // A header, then one line per row: 15 cells, and those where giving up economically
+    // would change the result once more.
+    assert_eq!(csv.lines().count(), rows.len() + 1);
     let svg = experiment::plot(&rows, "B").expect("plots");
     assert!(
         svg.contains("scenario V") && svg.contains("qlearning"),
         "labels and legend"
     );
     let md = experiment::markdown(&rows, &[]);
-    assert_eq!(md.lines().count(), 17);
+    assert_eq!(md.lines().count(), rows.len() + 2);
 }
 
 #[test]

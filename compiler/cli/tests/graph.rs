@@ -261,3 +261,85 @@ fn exported_pomdp_reads_back_the_same() {
     let back = dsm_runtime::pomdp::parse(&flat.to_text()).expect("parses");
     assert_eq!(back, flat);
 }
+
+/// Serves the workspace but with `examples/cells.dsm` replaced: the same products with
+/// another mill.
+struct CellsOverlay(common::Rooted, String);
+
+impl dsm_frontend::source::Provider for CellsOverlay {
+    fn read(&self, path: &std::path::Path) -> std::io::Result<String> {
+        if path.ends_with("cells.dsm") {
+            return Ok(self.1.clone());
+        }
+        self.0.read(path)
+    }
+    fn exists(&self, path: &std::path::Path) -> bool {
+        self.0.exists(path)
+    }
+    fn read_bytes(&self, path: &std::path::Path) -> std::io::Result<Vec<u8>> {
+        self.0.read_bytes(path)
+    }
+}
+
+/// The time of destroying `part` with the mill, the same in every state that offers it.
+fn mill_time(g: &Graph, part: &str) -> f64 {
+    let times: Vec<f64> = g
+        .actions
+        .iter()
+        .filter(|a| g.action_label(a) == format!("destroy {part} (mill)"))
+        .map(|a| a.time_s)
+        .collect();
+    assert!(!times.is_empty(), "{part} is milled somewhere");
+    assert!(
+        times.iter().all(|t| (t - times[0]).abs() < 1e-9),
+        "{part}: {times:?}"
+    );
+    times[0]
+}
+
+#[test]
+fn the_mill_follows_the_milled_part_where_it_holds_what_it_frees() {
+    // The single-lid motor's meshes: screws with a 9 mm head (a 28.3 mm circle, 21.5 mm
+    // long), a lid of radius 55 mm and 14 mm thickness, the rotor of radius 28 mm under it.
+    // Milling a screw out to free the lid follows the screw's outline; milling the lid to
+    // free the rotor follows the rotor's (the lid's section where it holds the rotor), not
+    // the lid's 345 mm rim. The mill feeds at 4 mm/s, one pass without a `depth`.
+    let g = compile("motor_one_lid", "B");
+    let (screw, lid) = (mill_time(&g, "screw1") * 4.0, mill_time(&g, "lid") * 4.0);
+    assert!((27.5..28.3).contains(&screw), "screw path {screw} mm");
+    assert!((174.0..176.0).contains(&lid), "lid path {lid} mm");
+    // With `depth: 5 mm` the screw takes ceil(21.5 / 5) = 5 passes, the lid ceil(14 / 5) = 3.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let cells = std::fs::read_to_string(root.join("examples/cells.dsm")).expect("cells");
+    let deeper = cells.replace("feed: 4 mm/s", "feed: 4 mm/s\n  depth: 5 mm");
+    assert_ne!(deeper, cells, "the mill has a feed");
+    let provider = CellsOverlay(common::Rooted::new(root), deeper);
+    let checked = dsm_frontend::check(
+        std::path::Path::new("examples/motor_one_lid.dsm"),
+        &provider,
+    );
+    let model = checked.model.expect("checks");
+    let (g, _, _) = dsm_pipeline::compile(
+        &model,
+        &checked.db,
+        &provider,
+        Some("B"),
+        &dsm_pipeline::CompileOptions {
+            geometry: dsm_geometry::psi::Options {
+                sampled: 512,
+                tolerance_mm: 0.1,
+            },
+            graph: Default::default(),
+            cache_dir: None,
+        },
+    )
+    .map_err(|e| {
+        format!(
+            "{:?}",
+            e.iter().map(|e| e.diagnostic().message).collect::<Vec<_>>()
+        )
+    })
+    .expect("compiles");
+    assert!((mill_time(&g, "screw1") * 4.0 / 5.0 - screw).abs() < 1e-6);
+    assert!((mill_time(&g, "lid") * 4.0 / 3.0 - lid).abs() < 1e-6);
+}

@@ -80,12 +80,28 @@ fn at_high_uncertainty_the_single_lid_motor_mills_the_lid_with_zero_variance() {
 
 #[test]
 fn the_two_lid_motor_tries_the_doubtful_screw_then_commits_to_the_small_lid() {
+    // The doubt sits on screw2; the baseline tries screw1 first (declaration order), so
+    // trying the doubtful screw first is a choice, and it pays.
     let g = compile("motor_two_lids", "A");
-    assert_eq!(
-        first_action(&g, "II"),
-        "remove screw1 (screwdriver)",
-        "moderate doubt: try it first"
-    );
+    for s in ["II", "III"] {
+        assert_eq!(
+            first_action(&g, s),
+            "remove screw2 (screwdriver)",
+            "{s}: moderate doubt, try it first"
+        );
+        let p = priors(&g, s);
+        let d = deterministic::solve(&g, &p).expect("deterministic");
+        assert_eq!(
+            d.first_action.map(|a| g.action_label(&g.actions[a])),
+            Some("remove screw1 (screwdriver)".into())
+        );
+        let e = exact::solve(&g, &p).expect("exact").evaluation;
+        assert!(
+            e.total_reward > d.evaluation.total_reward + 1.0,
+            "{s}: {e:?} vs {:?}",
+            d.evaluation
+        );
+    }
     let high = first_action(&g, "IV");
     assert!(
         [
@@ -206,12 +222,17 @@ fn the_paper_s_q_learning_learns_the_expectation_mdp_s_optimal_policy() {
 }
 
 #[test]
-fn the_paper_s_q_learning_mills_the_single_lid_from_scenario_iv_not_iii() {
+fn the_paper_s_q_learning_mills_the_single_lid_one_scenario_after_the_exact_planner() {
+    // The expectation-MDP cannot tell a screw found stuck from one not yet tried, so it keeps
+    // unscrewing at stuck priors where the optimal policy already mills the lid off: on the
+    // single-lid motor (system B) the exact planner mills from IV (prior 0.3), the paper's
+    // method from V (0.5). (With the toolpath along the freed parts' outline - before
+    // milling a stuck screw cost 7 s instead of 86 s - both switched one scenario earlier.)
     use dsm_runtime::model::knowledge::Knowledge;
     use dsm_runtime::solve::expectation::solve;
     use dsm_runtime::solve::qlearning::Config;
     let g = compile("motor_one_lid", "B");
-    let first = |s: &str| {
+    let learnt = |s: &str| {
         let p = priors(&g, s);
         let q = solve(&g, &p, Config::default()).expect("learns");
         let a = q
@@ -219,24 +240,29 @@ fn the_paper_s_q_learning_mills_the_single_lid_from_scenario_iv_not_iii() {
             .expect("an action");
         (g.action_label(&g.actions[a]), q.evaluation)
     };
-    let (iii, q3) = first("III");
-    assert!(
-        iii.starts_with("remove screw"),
-        "III: keeps unscrewing, got {iii}"
-    );
-    let e3 = exact::solve(&g, &priors(&g, "III"))
-        .expect("exact")
-        .evaluation;
-    assert!(
-        q3.expected_time > e3.expected_time + 50.0 && q3.std_time > 10.0,
-        "III: the expectation-MDP's policy {q3:?} against the optimum {e3:?}"
-    );
-    for s in ["IV", "V"] {
-        let (a, e) = first(s);
-        assert_eq!(a, "destroy lid (mill)", "{s}");
+    for s in ["III", "IV"] {
+        let (a, q) = learnt(s);
         assert!(
-            e.std_time < 1e-3 && (e.success_probability - 1.0).abs() < 1e-9,
-            "{s}: {e:?}"
+            a.starts_with("remove screw"),
+            "{s}: keeps unscrewing, got {a}"
         );
+        let e = exact::solve(&g, &priors(&g, s)).expect("exact").evaluation;
+        assert!(
+            q.total_reward <= e.total_reward + 1e-9,
+            "{s}: {q:?} vs {e:?}"
+        );
+        if s == "IV" {
+            assert_eq!(first_action(&g, s), "destroy lid (mill)");
+            assert!(
+                q.expected_time > e.expected_time + 50.0 && q.std_time > 10.0,
+                "IV: the expectation-MDP's policy {q:?} against the optimum {e:?}"
+            );
+        }
     }
+    let (a, e) = learnt("V");
+    assert_eq!(a, "destroy lid (mill)", "V");
+    assert!(
+        e.std_time < 1e-3 && (e.success_probability - 1.0).abs() < 1e-9,
+        "V: {e:?}"
+    );
 }

@@ -122,6 +122,13 @@ pub enum CheckError {
         first: Loc,
         message: String,
     },
+    /// Warning: `p_fn` / `p_tn`, read as the complements of `p_tp` / `p_fp` of the detected
+    /// condition; the paper's O_missing names the part detector's rates the other way.
+    ComplementRate {
+        at: Loc,
+        key: &'static str,
+        instead: &'static str,
+    },
     ObserverCannotDetect {
         at: Loc,
         mode: &'static str,
@@ -243,6 +250,7 @@ impl CheckError {
                 | CheckError::ThinPart { .. }
                 | CheckError::Interpenetration { .. }
                 | CheckError::SuspectUnits { .. }
+                | CheckError::ComplementRate { .. }
         )
     }
 
@@ -436,6 +444,16 @@ impl CheckError {
                     .also(*first, "disagrees with this one")
                     .hint("p_tp + p_fn = 1 and p_tn + p_fp = 1: give one rate of each pair")
             }
+            ComplementRate { at, key, instead } => Diagnostic::warning(
+                "complement-rate",
+                format!(
+                    "`{key}` is read as 1 - `{instead}` of the detected condition; the paper's O_missing means another event by p_FN and p_TN"
+                ),
+            )
+            .at(*at, "a complement rate")
+            .hint(format!(
+                "give `{instead}` instead: p_tp = P(report | the condition holds), p_fp = P(report | it does not); a missing-part camera's p_FN in the paper is our p_fp, its p_TN our p_tp"
+            )),
             ObserverCannotDetect { at, mode, detects } => Diagnostic::error(
                 "observer-cannot-detect",
                 format!("an `{mode}` observer cannot detect `{detects}`"),

@@ -102,6 +102,35 @@ pub struct Product {
     pub at: Loc,
     /// The robot cell commands use when none is named.
     pub system: Option<SystemRef>,
+    /// When a plan may give up (`give_up:`); `None`: economic, the default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub give_up: Option<GiveUpMode>,
+}
+
+/// When giving up is a choice (docs/model.md): never while some action can still make
+/// progress, only once the goal is unreachable (the paper), or whenever it pays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GiveUpMode {
+    Never,
+    Unreachable,
+    Economic,
+}
+
+impl GiveUpMode {
+    pub const ALL: [GiveUpMode; 3] = [
+        GiveUpMode::Never,
+        GiveUpMode::Unreachable,
+        GiveUpMode::Economic,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GiveUpMode::Never => "never",
+            GiveUpMode::Unreachable => "unreachable",
+            GiveUpMode::Economic => "economic",
+        }
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -187,6 +216,10 @@ pub struct Tool {
     pub time: ActionTime,
     /// How far a pulled part travels before it counts as removed (pull motions only).
     pub pull_distance_mm: Option<f64>,
+    /// Destructive tools: the depth of one pass; a cut through a part of thickness t takes
+    /// ceil(t / depth) passes. `None`: one pass, whatever the thickness.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub depth_mm: Option<f64>,
 }
 
 impl Tool {

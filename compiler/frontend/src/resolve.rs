@@ -62,7 +62,7 @@ pub fn resolve(
             product: product.map_or(Some(None), |p| p.map(Some))?,
         })
     };
-    let Some(model) = whole().filter(|_| cx.errors.is_empty()) else {
+    let Some(model) = whole().filter(|_| !cx.errors.iter().any(CheckError::is_error)) else {
         return (None, cx.errors);
     };
     crate::checks::whole_product(&mut cx, &model, &by_kind);
@@ -633,6 +633,7 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
             "speed",
             "pull_distance",
             "feed",
+            "depth",
         ],
     );
     let motions: Vec<&'static str> = Motion::ALL.iter().map(|m| m.name()).collect();
@@ -676,6 +677,20 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
         }
         (_, None) => Some(None),
     };
+    let depth_mm = match p.get("depth") {
+        Some(v) if motion.is_destructive() => At::of(&p, v)
+            .positive(cx, Dimension::Length, false)
+            .map(Some),
+        Some(v) => {
+            At::of(&p, v).wrong(
+                cx,
+                "no `depth` on a non-destructive tool",
+                Some("`depth` is the depth of one milling or cutting pass".into()),
+            );
+            None
+        }
+        None => Some(None),
+    };
     Some(Tool {
         name: d.name.name.clone(),
         motion,
@@ -684,6 +699,7 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
         p_success: p_success?,
         time: time?,
         pull_distance_mm: pull_distance_mm?,
+        depth_mm: depth_mm?,
     })
 }
 
@@ -807,6 +823,13 @@ fn rate_pair(
     complement: &'static str,
 ) -> Option<f64> {
     let ideal = if key == "p_tp" { 1.0 } else { 0.0 };
+    if let Some(c) = p.get(complement) {
+        cx.err(CheckError::ComplementRate {
+            at: p.loc(c.key.span),
+            key: complement,
+            instead: key,
+        });
+    }
     let direct = p.get(key).map(|v| (v, At::of(p, v).probability(cx)));
     let comp = p.get(complement).map(|v| (v, At::of(p, v).probability(cx)));
     match (direct, comp) {
@@ -1003,8 +1026,15 @@ fn product(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Product> {
         cx,
         file,
         d,
-        &["title", "targets", "keep", "fixed", "system"],
+        &["title", "targets", "keep", "fixed", "system", "give_up"],
     );
+    let modes: Vec<&'static str> = GiveUpMode::ALL.iter().map(|m| m.name()).collect();
+    let give_up = match p.get("give_up") {
+        Some(g) => At::of(&p, g)
+            .word(cx, "give-up mode", &modes)
+            .map(|w| GiveUpMode::ALL.into_iter().find(|m| m.name() == w)),
+        None => Some(None),
+    };
     let title = match p.get("title") {
         Some(t) => Some(At::of(&p, t).string(cx).map(str::to_string)),
         None => Some(None),
@@ -1063,5 +1093,6 @@ fn product(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Product> {
         fixed: fixed.into_iter().map(|(i, n, _)| Ref::new(i, n)).collect(),
         at: p.name_loc(),
         system: system?,
+        give_up: give_up?,
     })
 }

@@ -4,7 +4,7 @@
 //! SVG box plots.
 
 use dsm_geometry::plot::PlotError;
-use dsm_runtime::model::graph::Graph;
+use dsm_runtime::model::graph::{GiveUp, Graph};
 use dsm_runtime::planner::{self, Planner};
 use dsm_runtime::policy::PolicyFile;
 use dsm_runtime::simulate;
@@ -20,6 +20,11 @@ pub struct Config {
     pub seed: u64,
     /// Q-learning's training episodes (the paper's 5,000 by default).
     pub q_episodes: usize,
+    /// When the plans may give up: `unreachable` reproduces the paper (its planners give up
+    /// only when nothing can reach the goal). Under another mode, every cell where giving
+    /// up economically changes the policy's worth is reported a second time, as
+    /// `PLANNER (economic)`.
+    pub give_up: GiveUp,
 }
 
 impl Default for Config {
@@ -30,6 +35,7 @@ impl Default for Config {
             episodes: 1000,
             seed: 1,
             q_episodes: 5000,
+            give_up: GiveUp::Unreachable,
         }
     }
 }
@@ -96,9 +102,28 @@ pub fn run(graphs: &[Graph], cfg: &Config) -> (Vec<Row>, Vec<Skipped>) {
                     skipped.push(skip(format!("no planner `{name}`")));
                     continue;
                 };
-                match planner::solve(p.as_ref(), g, Some(sc)) {
-                    Ok(file) => rows.push(row(&file, cfg)),
-                    Err(e) => skipped.push(skip(e.to_string())),
+                let mut graph = g.clone();
+                graph.give_up = cfg.give_up;
+                let file = match planner::solve(p.as_ref(), &graph, Some(sc)) {
+                    Ok(file) => file,
+                    Err(e) => {
+                        skipped.push(skip(e.to_string()));
+                        continue;
+                    }
+                };
+                rows.push(row(&file, cfg));
+                if cfg.give_up != GiveUp::Economic {
+                    graph.give_up = GiveUp::Economic;
+                    if let Ok(other) = planner::solve(p.as_ref(), &graph, Some(sc)) {
+                        let (a, b) = (&file.evaluation, &other.evaluation);
+                        if (a.total_reward - b.total_reward).abs() > 1e-6
+                            || (a.expected_time - b.expected_time).abs() > 1e-6
+                        {
+                            let mut r = row(&other, cfg);
+                            r.planner = format!("{name} (economic)");
+                            rows.push(r);
+                        }
+                    }
                 }
             }
         }

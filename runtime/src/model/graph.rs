@@ -785,6 +785,40 @@ impl Graph {
         p_success > delta
     }
 
+    /// The graph without the removals that fail preq(a) = T(removed | state, a) > delta under
+    /// `priors` (`dsmc solve --delta`): the paper's action filter at a threshold above the
+    /// compile-time delta = 0. Actions are renumbered; every state keeps giving up.
+    pub fn with_preq(&self, priors: &[f64], delta: f64) -> Graph {
+        let keep: Vec<bool> = self
+            .actions
+            .iter()
+            .map(|a| self.preq(a, priors, delta))
+            .collect();
+        let mut id = vec![usize::MAX; self.actions.len()];
+        let mut g = self.clone();
+        g.actions = self
+            .actions
+            .iter()
+            .filter(|a| keep[a.id])
+            .cloned()
+            .enumerate()
+            .map(|(new, mut a)| {
+                id[a.id] = new;
+                a.id = new;
+                a
+            })
+            .collect();
+        for s in &mut g.states {
+            s.actions = s
+                .actions
+                .iter()
+                .filter(|&&a| keep[a])
+                .map(|&a| id[a])
+                .collect();
+        }
+        g
+    }
+
     /// Whether outcomes rename parts (compiled with symmetry): planners that do not follow
     /// renamings refuse such graphs.
     pub fn has_relabels(&self) -> bool {

@@ -107,6 +107,11 @@ pub enum SolveError {
     /// Point-based planning needs a discount below 1.
     #[error("discount {0} must be below 1 for point-based planning")]
     Discount(f64),
+    /// The flat model has no beliefs to tell when the goal became unreachable.
+    #[error(
+        "giving up `{0}` needs a belief-aware planner; the flat model (pbvi, the .pomdp export) gives up economically: pass `--give-up economic`"
+    )]
+    GiveUpFlat(&'static str),
     /// The planner does not follow the renamings of a graph compiled with symmetry.
     #[error("{SYMMETRIC}")]
     Symmetric,

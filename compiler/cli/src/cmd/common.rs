@@ -61,6 +61,36 @@ pub fn finite_reward(s: &str) -> Result<f64, String> {
     }
 }
 
+/// `--give-up`: when a plan may give up (docs/model.md).
+#[derive(Clone, Copy, PartialEq, Eq, Debug, ValueEnum)]
+pub enum GiveUpArg {
+    /// Never while another action can still make progress.
+    Never,
+    /// Only once the goal cannot be reached from what is known (the paper).
+    Unreachable,
+    /// Whenever the penalty is cheaper than going on, on expectation.
+    Economic,
+}
+
+impl GiveUpArg {
+    pub fn mode(self) -> dsm_runtime::model::graph::GiveUp {
+        use dsm_runtime::model::graph::GiveUp;
+        match self {
+            GiveUpArg::Never => GiveUp::Never,
+            GiveUpArg::Unreachable => GiveUp::Unreachable,
+            GiveUpArg::Economic => GiveUp::Economic,
+        }
+    }
+}
+
+/// `--delta`: a probability threshold in [0, 1).
+pub fn threshold(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..1.0).contains(&v) => Ok(v),
+        _ => Err(format!("`{s}` is not a probability in [0, 1)")),
+    }
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, Debug, ValueEnum)]
 pub enum PlannerKind {
     /// The paper's baseline: plan on the nominal model, replan on contradictions.

@@ -1,7 +1,7 @@
 //! `dsmc experiment`: the paper's Fig. 6 on any product, every system x scenario x planner
 //! solved and simulated; results as CSV, markdown and box plots.
 
-use super::common::{GeometryArgs, graph_of, list, usage, write_output};
+use super::common::{GeometryArgs, GiveUpArg, graph_of, list, usage, write_output};
 use dsm_builder::build::GraphOptions;
 use dsm_geometry::psi::Options;
 use dsm_pipeline::experiment::{self, Config};
@@ -32,6 +32,10 @@ pub struct Args {
     q_episodes: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// When the plans may give up; `unreachable` (the default) is the paper's. Cells where
+    /// giving up economically changes the result are reported again as `PLANNER (economic)`.
+    #[arg(long, value_enum, default_value_t = GiveUpArg::Unreachable)]
+    give_up: GiveUpArg,
     /// Where results.csv, results.md and the plots go; default: experiment-PRODUCT/.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -55,6 +59,7 @@ impl Args {
             episodes: self.episodes,
             q_episodes: self.q_episodes,
             seed: self.seed,
+            give_up: self.give_up.mode(),
             ..Config::default()
         };
         let planners = list(Some(&self.planners));
@@ -111,8 +116,10 @@ impl Args {
             (
                 out.join("results.md"),
                 format!(
-                    "# {product}: {} episodes per cell, seed {}\n\n{table}",
-                    cfg.episodes, cfg.seed
+                    "# {product}: {} episodes per cell, seed {}, give up: {}\n\n{table}",
+                    cfg.episodes,
+                    cfg.seed,
+                    cfg.give_up.name()
                 ),
             ),
         ];

@@ -2,7 +2,8 @@
 //! file solved under a scenario's priors; the policy summarised, optionally written.
 
 use super::common::{
-    GeometryArgs, PlannerKind, fail, graph_of, print_json, read, usage, write_json, write_output,
+    GeometryArgs, GiveUpArg, PlannerKind, fail, graph_of, print_json, read, threshold, usage,
+    write_json, write_output,
 };
 use dsm_builder::build::GraphOptions;
 use dsm_runtime::planner;
@@ -33,6 +34,14 @@ pub struct Args {
     /// default 0.99, or higher where the graph needs it for stalling not to pay.
     #[arg(long)]
     gamma: Option<f64>,
+    /// When the plan may give up: never, unreachable (the paper) or economic; default: the
+    /// product's `give_up`, else economic.
+    #[arg(long, value_enum)]
+    give_up: Option<GiveUpArg>,
+    /// The paper's preq threshold: leave out removals whose chance of success under the
+    /// scenario's priors is at most this (the graph is compiled with 0).
+    #[arg(long, value_parser = threshold)]
+    delta: Option<f64>,
     /// Write the policy (with its evaluation) as JSON.
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -62,7 +71,7 @@ impl Args {
             all_parts: self.all_parts,
             ..GraphOptions::default()
         };
-        let g = match graph_of(
+        let mut g = match graph_of(
             &self.input,
             self.system.as_deref(),
             self.geometry.options(),
@@ -72,6 +81,12 @@ impl Args {
             Err(code) => return code,
         };
         let scenario = self.scenario.as_deref();
+        if let Some(mode) = self.give_up {
+            g.give_up = mode.mode();
+        }
+        if let (Some(delta), Some(priors)) = (self.delta, g.priors(scenario)) {
+            g = g.with_preq(&priors, delta);
+        }
         if g.priors(scenario).is_none() {
             let names: Vec<&str> = g.scenarios.iter().map(|s| s.name.as_str()).collect();
             return usage(format_args!(
@@ -206,6 +221,7 @@ pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
         "upper": file.upper,
         "evaluation_method": file.evaluation_method,
         "first_action": first,
+        "give_up": g.give_up.name(),
         "solve_ms": file.solve_ms,
     });
     if let Rule::Exact {

@@ -48,6 +48,12 @@ pub fn compile_with(product: &str, system: &str, opts: GraphOptions) -> Result<G
 
 pub struct Rooted(std::path::PathBuf);
 
+impl Rooted {
+    pub fn new(root: std::path::PathBuf) -> Rooted {
+        Rooted(root)
+    }
+}
+
 impl dsm_frontend::source::Provider for Rooted {
     fn read(&self, path: &Path) -> std::io::Result<String> {
         FsProvider.read(&self.0.join(path))
