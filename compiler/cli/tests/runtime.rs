@@ -37,33 +37,64 @@ fn rollout(file: &PolicyFile, holds: &[&str]) -> Vec<String> {
 }
 
 #[test]
-fn the_motor_with_a_stuck_screw_mills_the_lid_after_the_failed_attempt() {
+fn the_motor_with_a_stuck_screw_mills_that_screw_out_after_the_failed_attempt() {
     // Sec. VII, first rollout: the policy tries the screw, the pose check sees it did not
-    // move, and the policy switches to milling the lid instead of trying the other screws.
-    let file = solved("motor_one_lid", "B", "II", &Exact);
-    let steps = rollout(&file, &["screw1_stuck"]);
-    assert_eq!(
-        steps[..2],
-        [
-            "remove screw1 (screwdriver) -> not_moved",
-            "destroy lid (mill) -> destroyed"
-        ]
-    );
-    assert!(steps[2..].iter().all(|s| !s.contains("screw")), "{steps:?}");
-    // With every screw sound the same policy unscrews all four.
-    let sound = rollout(&file, &[]);
-    assert_eq!(
-        sound.iter().filter(|s| s.contains("screwdriver")).count(),
-        4
-    );
+    // move, and the policy switches to milling. The paper's agent mills the lid off; ours
+    // mills the stuck screw out: with the toolpath along the milled part's section
+    // (docs/model.md) that costs the screw's outline, 7 s, and 1 s of value, against 44 s
+    // and the lid's 120 s. Every planner, the paper's Q-learning included, does the same.
+    for p in [
+        &Exact as &dyn Planner,
+        &Deterministic,
+        &QLearning(Default::default()),
+    ] {
+        let file = solved("motor_one_lid", "B", "II", p);
+        let steps = rollout(&file, &["screw1_stuck"]);
+        let tried = steps
+            .iter()
+            .position(|s| s == "remove screw1 (screwdriver) -> not_moved")
+            .unwrap_or_else(|| panic!("{}: {steps:?}", p.name()));
+        assert!(
+            steps[tried..]
+                .iter()
+                .any(|s| s == "destroy screw1 (mill) -> destroyed"),
+            "{}: {steps:?}",
+            p.name()
+        );
+        assert!(
+            steps.iter().all(|s| !s.contains("destroy lid")),
+            "{}: {steps:?}",
+            p.name()
+        );
+        assert!(
+            steps[tried + 1..]
+                .iter()
+                .all(|s| !s.starts_with("remove screw1")),
+            "{}: never tried again: {steps:?}",
+            p.name()
+        );
+        // With every screw sound the same policy unscrews all four.
+        let sound = rollout(&file, &[]);
+        assert_eq!(
+            sound.iter().filter(|s| s.contains("screwdriver")).count(),
+            4,
+            "{}",
+            p.name()
+        );
+    }
 }
 
 #[test]
 fn the_angle_grinder_never_unscrews_the_screw_the_camera_found_missing() {
-    // Sec. VII, second rollout: the inspection finds screw 2 missing; no planner tries it.
-    // Not our Q-learner: keyed on beliefs, at 5,000-50,000 episodes it still tries the
-    // missing screw on 6-8 of 8 seeds (docs/planners.md), so it is left out here.
-    for p in [&Exact as &dyn Planner, &Deterministic] {
+    // Sec. VII, second rollout: the inspection finds screw 2 missing; no planner tries it -
+    // the paper's Q-learning neither: it acts on the most likely state, where the missing
+    // screw counts as removed. (`belief-qlearning`, keyed on beliefs, still tries it on 6-8
+    // of 8 seeds at 5,000-50,000 episodes, docs/planners.md, so it is left out here.)
+    for p in [
+        &Exact as &dyn Planner,
+        &Deterministic,
+        &QLearning(Default::default()),
+    ] {
         let file = solved("angle_grinder", "A", "III", p);
         let steps = rollout(&file, &["screw2_missing"]);
         assert!(

@@ -163,28 +163,35 @@ pub fn planners(specs: &[PathBuf]) -> ExitCode {
             "\npeak memory: n/a in this build; to count it: `cargo run --release -p dsmc --features bench-alloc -- bench planners SPEC...`"
         );
     }
-    println!("\n## Q-learning's gap to the optimum by training episodes (scenario IV, seed 1)\n");
     println!(
-        "| product / system | episodes | expected time (s) | total reward | exact optimum | gap | train (ms) |\n|---|---|---|---|---|---|---|"
+        "\n## Q-learning's gap to the optimum by training episodes (scenario IV, seed 1): the paper's (expectation-MDP) and over beliefs\n"
+    );
+    println!(
+        "| product / system | learner | episodes | expected time (s) | total reward | exact optimum | gap | train (ms) |\n|---|---|---|---|---|---|---|---|"
     );
     for g in &graphs {
         let Ok(best) = planner::solve(&planner::Exact, g, Some("IV")) else {
             continue;
         };
         for episodes in [250, 500, 1000, 2000, 5000, 10_000, 20_000] {
-            let q = planner::QLearning(qlearning::Config {
+            let cfg = qlearning::Config {
                 episodes,
                 ..Default::default()
-            });
-            if let (Ok(file), ms, _) = measured(|| planner::solve(&q, g, Some("IV"))) {
-                let (r, b) = (file.evaluation.total_reward, best.evaluation.total_reward);
-                println!(
-                    "| {} / {} | {episodes} | {:.1} | {r:.1} | {b:.1} | {:.1} | {ms:.0} |",
-                    g.product,
-                    g.system,
-                    file.evaluation.expected_time,
-                    b - r
-                );
+            };
+            let learners: [&dyn Planner; 2] =
+                [&planner::QLearning(cfg), &planner::BeliefQLearning(cfg)];
+            for q in learners {
+                if let (Ok(file), ms, _) = measured(|| planner::solve(q, g, Some("IV"))) {
+                    let (r, b) = (file.evaluation.total_reward, best.evaluation.total_reward);
+                    println!(
+                        "| {} / {} | {} | {episodes} | {:.1} | {r:.1} | {b:.1} | {:.1} | {ms:.0} |",
+                        g.product,
+                        g.system,
+                        q.name(),
+                        file.evaluation.expected_time,
+                        b - r
+                    );
+                }
             }
         }
     }
