@@ -785,3 +785,28 @@ fn thousands_of_mutated_protocol_messages_never_panic_and_errors_name_a_field() 
     let replies = String::from_utf8(out).expect("utf-8");
     assert!(replies.lines().count() > 100, "{replies}");
 }
+
+#[test]
+fn an_expectation_q_table_is_validated_row_by_row() {
+    // The paper's planner stores one Q row per graph state; a row naming another state's
+    // action, or a non-finite value, is refused with the field.
+    let mut g = cap_graph();
+    g.hidden[0].prior = 0.25;
+    let file = planner::solve(&planner::QLearning(Default::default()), &g, None).expect("solves");
+    assert_eq!(file.planner, "qlearning");
+    let text = file.to_json();
+    assert_eq!(PolicyFile::from_json(&text).expect("reads back"), file);
+    let mut v: Value = serde_json::from_str(&text).expect("json");
+    assert_eq!(v["rule"]["kind"], "expectation_qlearning");
+    v["rule"]["rows"][0]["actions"][0][0] = Value::from(2);
+    let err = PolicyFile::from_json(&v.to_string())
+        .expect_err("refused")
+        .to_string();
+    assert!(err.contains("rule.rows[0].actions[0]"), "{err}");
+    let mut v: Value = serde_json::from_str(&text).expect("json");
+    v["rule"]["rows"][0]["state"] = Value::from(99);
+    let err = PolicyFile::from_json(&v.to_string())
+        .expect_err("refused")
+        .to_string();
+    assert!(err.contains("rule.rows[0].state"), "{err}");
+}
