@@ -172,7 +172,8 @@ fn dsmc() -> Command {
 
 #[test]
 fn simulate_prints_the_documented_json_and_refuses_unknown_conditions() {
-    let policy = policy_file("sim.policy.json", "motor_one_lid", "B", "III");
+    // Scenario IV: the optimal policy mills the lid off at once, whatever the truth.
+    let policy = policy_file("sim.policy.json", "motor_one_lid", "B", "IV");
     let out = dsmc()
         .args(["simulate", "--episodes", "300", "--seed", "5", "--json"])
         .arg(&policy)
@@ -255,8 +256,9 @@ fn a_killed_run_resumes_from_its_journal_without_losing_a_step() {
     assert_eq!(first["label"], "remove screw1 (screwdriver)");
     answer(&mut stdin, &first["step"], "not_moved");
     // The next request proves the report was journalled; then the power goes.
+    // Screw1 is stuck: the policy unscrews the others, then mills screw1 out (7 s).
     let second = until(&mut stdout, "action");
-    assert_eq!(second["label"], "destroy lid (mill)");
+    assert_eq!(second["label"], "remove screw2 (screwdriver)");
     child.kill().expect("killed");
     let _ = child.wait();
 
@@ -357,7 +359,13 @@ fn the_python_client_drives_a_run_over_tcp() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("client summary");
     assert_eq!(v["success"], true);
-    assert_eq!(v["steps"][1], "destroy lid (mill)");
+    assert_eq!(v["steps"][1], "remove screw2 (screwdriver)");
+    assert!(
+        v["steps"]
+            .as_array()
+            .is_some_and(|s| s.iter().any(|x| x == "destroy screw1 (mill)")),
+        "{v}"
+    );
     assert!(server.wait().expect("exits").success());
 }
 
@@ -422,7 +430,7 @@ fn a_person_at_the_terminal_sees_each_action_and_the_belief() {
         .stdin
         .take()
         .expect("stdin")
-        .write_all(b"huh\nn\nd\nm\n")
+        .write_all(b"huh\nn\nm\nm\nm\nd\nm\nm\n")
         .expect("answers");
     let out = child.wait_with_output().expect("ends");
     assert!(out.status.success());
@@ -436,12 +444,16 @@ fn a_person_at_the_terminal_sees_each_action_and_the_belief() {
         "an unknown answer is explained: {text}"
     );
     assert!(text.contains("P(screw1_stuck) = 1.000"), "{text}");
-    assert!(text.contains("step 1: destroy lid (mill)"), "{text}");
+    assert!(
+        text.contains("step 1: remove screw2 (screwdriver)"),
+        "{text}"
+    );
+    assert!(text.contains("step 4: destroy screw1 (mill)"), "{text}");
     assert!(text.contains("expected remaining"), "{text}");
-    assert!(text.trim_end().ends_with("destroyed [lid]"), "{text}");
+    assert!(text.trim_end().ends_with("destroyed [screw1]"), "{text}");
     let drawing = std::fs::read_to_string(&svg).expect("timeline written");
     assert!(
-        drawing.starts_with("<svg") && drawing.matches("<rect").count() == 3,
+        drawing.starts_with("<svg") && drawing.matches("<rect").count() == 7,
         "{drawing}"
     );
 }
