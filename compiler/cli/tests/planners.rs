@@ -259,6 +259,24 @@ fn the_paper_s_q_learning_mills_the_single_lid_one_scenario_after_the_exact_plan
             );
         }
     }
+    // That is the expectation-MDP's own optimum, not a training artefact: by value iteration
+    // unscrewing is worth -221.11 in IV against the mill's -221.66 (discounted), and the
+    // mill is best in V. (The margin in IV is small: `dsmc bench planners` shows the learner
+    // milling at 500-1,000 and 20,000 episodes, unscrewing at 2,000-10,000.)
+    use dsm_runtime::solve::expectation::value_iteration;
+    for (s, mills) in [("IV", false), ("V", true)] {
+        let vi = value_iteration(&g, &priors(&g, s), 0.99);
+        let best = vi[g.start]
+            .iter()
+            .copied()
+            .fold(None, |b: Option<(usize, f64)>, x| match b {
+                Some(b) if b.1 >= x.1 - 1e-12 => Some(b),
+                _ => Some(x),
+            })
+            .expect("actions");
+        let label = g.action_label(&g.actions[best.0]);
+        assert_eq!(label == "destroy lid (mill)", mills, "{s}: {label}");
+    }
     let (a, e) = learnt("V");
     assert_eq!(a, "destroy lid (mill)", "V");
     assert!(
