@@ -9,9 +9,9 @@
 
 use crate::build::{BuildError, Builder, GraphOptions, seed_parts};
 use crate::symmetry::Symmetry;
-use dsm_frontend::model::{ActionTime, Model, System};
+use dsm_frontend::model::{ActionTime, GiveUpMode, Model, System};
 use dsm_geometry::psi::{Analysis, Solid};
-use dsm_runtime::model::graph::{Graph, State};
+use dsm_runtime::model::graph::{GiveUp, Graph, State};
 use dsm_runtime::model::knowledge::Knowledge;
 use dsm_runtime::model::space::Space;
 use dsm_runtime::solve::SolveError;
@@ -108,14 +108,34 @@ pub enum OnDemandError {
 /// The exact policy of a product on a system for `priors`, the graph made as the search
 /// needs it. Starts from the parts that matter on their face (`seed_parts`, or every part
 /// with `all_parts`) and starts again with more when an expanded state shows they matter.
+/// `give_up` overrides the product's mode. Under `unreachable`, whether the goal can still
+/// be reached is a question about the whole graph (the baseline's plan), so the graph is
+/// built whole first.
 pub fn solve(
     model: &Model,
     system: &System,
     analysis: &Analysis,
     solids: &[Solid],
     opts: GraphOptions,
+    give_up: Option<GiveUp>,
     priors: &[f64],
 ) -> Result<Solved, OnDemandError> {
+    let mode = give_up.unwrap_or(match model.product.as_ref().and_then(|p| p.give_up) {
+        Some(GiveUpMode::Never) => GiveUp::Never,
+        Some(GiveUpMode::Unreachable) => GiveUp::Unreachable,
+        Some(GiveUpMode::Economic) | None => GiveUp::Economic,
+    });
+    if mode == GiveUp::Unreachable {
+        let mut graph = crate::build::build(model, system, analysis, solids, opts)
+            .map_err(OnDemandError::Build)?;
+        graph.give_up = mode;
+        let policy = exact::solve(&graph, priors).map_err(OnDemandError::Solve)?;
+        return Ok(Solved {
+            policy,
+            states_made: graph.states.len(),
+            graph,
+        });
+    }
     let mut relevant = if opts.all_parts {
         vec![true; model.parts.len()]
     } else {
@@ -124,6 +144,7 @@ pub fn solve(
     loop {
         let mut space = OnDemand::new(model, system, analysis, solids, opts, &relevant)
             .map_err(OnDemandError::Build)?;
+        space.b.graph.give_up = mode;
         match exact::solve_in(&mut space, priors) {
             Ok(policy) => {
                 let states_made = space.states();

@@ -14,7 +14,7 @@ use dsm_frontend::error::CheckError;
 use dsm_frontend::model::{Geometry, Model};
 use dsm_frontend::source::{Provider, SourceDb, World};
 use dsm_geometry::psi;
-use dsm_runtime::model::graph::{Graph, SourceHash};
+use dsm_runtime::model::graph::{GiveUp, Graph, SourceHash};
 use dsm_runtime::policy::PolicyFile;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -224,12 +224,14 @@ pub enum SolveSpecError {
 /// Check, geometry, then the exact planner's search making the graph on demand
 /// (`dsm_builder::lazy`): what `dsmc solve SPEC` does, so that memory and time follow the
 /// states the optimal policy needs rather than every reachable one. `scenario`: whose
-/// priors (`None`: the conditions' declared priors).
+/// priors (`None`: the conditions' declared priors); `give_up`: the mode, overriding the
+/// product's.
 pub fn solve_spec_on_demand(
     world: &dyn Provider,
     path: &Path,
     system: Option<&str>,
     scenario: Option<&str>,
+    give_up: Option<GiveUp>,
     options: &CompileOptions,
 ) -> Result<SolvedOnDemand, SolveSpecError> {
     let t = Instant::now();
@@ -273,6 +275,7 @@ pub fn solve_spec_on_demand(
         &prepared.analysis,
         &prepared.solids,
         options.graph,
+        give_up,
         &priors,
     )
     .map_err(SolveSpecError::Solve)?;

@@ -42,6 +42,9 @@ pub struct Graph {
     pub observers: Observers,
     /// The reward of giving up: the targets' value is lost.
     pub failure_penalty: f64,
+    /// When a planner may give up (the product's `give_up`, or `dsmc solve --give-up`).
+    #[serde(default, skip_serializing_if = "GiveUp::is_economic")]
+    pub give_up: GiveUp,
     pub start: usize,
     pub goal: usize,
     pub failure: usize,
@@ -51,6 +54,45 @@ pub struct Graph {
     /// members of a class first, and outcomes rename members to keep it so.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub symmetry: Vec<Vec<usize>>,
+}
+
+/// When giving up is a choice (docs/model.md, "give up"). The action is in the graph either
+/// way; the mode is applied by the planners and the runtime at solve and execution time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GiveUp {
+    /// Never chosen while another action can still make progress; taken only when none can.
+    Never,
+    /// Only once the goal cannot be reached from what is known (the baseline's test: no
+    /// plan under the most nominal consistent assignment): the paper's behaviour.
+    Unreachable,
+    /// Whenever its penalty (the targets' value) is cheaper than going on, on expectation.
+    #[default]
+    Economic,
+}
+
+impl GiveUp {
+    pub fn is_economic(&self) -> bool {
+        *self == GiveUp::Economic
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GiveUp::Never => "never",
+            GiveUp::Unreachable => "unreachable",
+            GiveUp::Economic => "economic",
+        }
+    }
+
+    /// The mode a name on the command line or in a spec stands for.
+    pub fn from_name(name: &str) -> Option<GiveUp> {
+        match name {
+            "never" => Some(GiveUp::Never),
+            "unreachable" => Some(GiveUp::Unreachable),
+            "economic" => Some(GiveUp::Economic),
+            _ => None,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -307,6 +349,7 @@ impl Graph {
             scenarios: self.scenarios.clone(),
             observers: self.observers.clone(),
             failure_penalty: self.failure_penalty,
+            give_up: self.give_up,
             start: self.start,
             goal: self.goal,
             failure: self.failure,
@@ -765,6 +808,40 @@ impl Graph {
             p_success += weight * moved.iter().map(|o| o.probability(&h)).sum::<f64>();
         }
         p_success > delta
+    }
+
+    /// The graph without the removals that fail preq(a) = T(removed | state, a) > delta under
+    /// `priors` (`dsmc solve --delta`): the paper's action filter at a threshold above the
+    /// compile-time delta = 0. Actions are renumbered; every state keeps giving up.
+    pub fn with_preq(&self, priors: &[f64], delta: f64) -> Graph {
+        let keep: Vec<bool> = self
+            .actions
+            .iter()
+            .map(|a| self.preq(a, priors, delta))
+            .collect();
+        let mut id = vec![usize::MAX; self.actions.len()];
+        let mut g = self.clone();
+        g.actions = self
+            .actions
+            .iter()
+            .filter(|a| keep[a.id])
+            .cloned()
+            .enumerate()
+            .map(|(new, mut a)| {
+                id[a.id] = new;
+                a.id = new;
+                a
+            })
+            .collect();
+        for s in &mut g.states {
+            s.actions = s
+                .actions
+                .iter()
+                .filter(|&&a| keep[a])
+                .map(|&a| id[a])
+                .collect();
+        }
+        g
     }
 
     /// Whether outcomes rename parts (compiled with symmetry): planners that do not follow

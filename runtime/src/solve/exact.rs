@@ -11,8 +11,10 @@
 //! policy is the one the exhaustive search finds; only the work shrinks. On a space that
 //! builds states on demand this is what keeps memory to the states the search needs.
 
-use super::{Evaluation, Nondeterminism, SolveError, Stats, outcome_time, reading_branches};
-use crate::model::graph::{Graph, Outcome, Terminal};
+use super::{
+    Evaluation, Nondeterminism, SolveError, Stats, give_up, outcome_time, reading_branches,
+};
+use crate::model::graph::{ActionKind, Graph, Outcome, Terminal};
 use crate::model::key::ActionKey;
 use crate::model::knowledge::{Knowledge, permute_priors};
 use crate::model::space::{Space, Whole};
@@ -484,7 +486,13 @@ impl<S: Space> Solver<'_, S> {
         // Every action worth weighing, with its bound: the rewards plus each outcome
         // state's bound under the knowledge after it.
         let mut candidates = vec![];
+        let mut give_ups = vec![];
         for (pos, &ai) in actions.iter().enumerate() {
+            // Giving up is weighed last, when the graph's mode allows it (give_up.rs).
+            if self.g().actions[ai].kind == ActionKind::GiveUp {
+                give_ups.push((pos, ai));
+                continue;
+            }
             let Some(kk) = kc.extended(&self.action_vars[ai]) else {
                 continue;
             };
@@ -503,6 +511,16 @@ impl<S: Space> Solver<'_, S> {
         // could not have been chosen: its bound is below the best found by more than
         // 1e-9, or at most 1e-9 above it while it comes later in the list.
         candidates.sort_by(|x, y| y.3.total_cmp(&x.3).then(x.0.cmp(&y.0)));
+        let alternative = !candidates.is_empty();
+        for (pos, ai) in give_ups {
+            if !give_up::allowed(self.g(), state, &kc, &pc, alternative) {
+                continue;
+            }
+            if let Some(steps) = self.steps(state, ai, &kc, &pc) {
+                let bound = steps.iter().map(|s| s.p * s.reward).sum();
+                candidates.push((pos, ai, steps, bound));
+            }
+        }
         let mut solved: Vec<(usize, Stats, usize)> = vec![];
         let mut best: Option<(f64, usize)> = None;
         for (pos, ai, steps, bound) in candidates {

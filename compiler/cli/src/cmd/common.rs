@@ -61,14 +61,46 @@ pub fn finite_reward(s: &str) -> Result<f64, String> {
     }
 }
 
+/// `--give-up`: when a plan may give up (docs/model.md).
+#[derive(Clone, Copy, PartialEq, Eq, Debug, ValueEnum)]
+pub enum GiveUpArg {
+    /// Never while another action can still make progress.
+    Never,
+    /// Only once the goal cannot be reached from what is known (the paper).
+    Unreachable,
+    /// Whenever the penalty is cheaper than going on, on expectation.
+    Economic,
+}
+
+impl GiveUpArg {
+    pub fn mode(self) -> dsm_runtime::model::graph::GiveUp {
+        use dsm_runtime::model::graph::GiveUp;
+        match self {
+            GiveUpArg::Never => GiveUp::Never,
+            GiveUpArg::Unreachable => GiveUp::Unreachable,
+            GiveUpArg::Economic => GiveUp::Economic,
+        }
+    }
+}
+
+/// `--delta`: a probability threshold in [0, 1).
+pub fn threshold(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..1.0).contains(&v) => Ok(v),
+        _ => Err(format!("`{s}` is not a probability in [0, 1)")),
+    }
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, Debug, ValueEnum)]
 pub enum PlannerKind {
     /// The paper's baseline: plan on the nominal model, replan on contradictions.
     Deterministic,
     /// Optimal over the belief space, for deterministic outcomes and observations.
     Exact,
-    /// The paper's method: tabular Q-learning on the expectation-MDP.
+    /// The paper's method: tabular Q-learning on the expectation-MDP, acting with the filter.
     Qlearning,
+    /// Tabular Q-learning over beliefs (graph state and what the filter knows).
+    BeliefQlearning,
     /// Point-based value iteration on the flat POMDP, with lower and upper bounds.
     Pbvi,
 }
@@ -81,6 +113,7 @@ impl PlannerKind {
             PlannerKind::Deterministic => Box::new(planner::Deterministic),
             PlannerKind::Exact => Box::new(planner::Exact),
             PlannerKind::Qlearning => Box::new(planner::QLearning(q)),
+            PlannerKind::BeliefQlearning => Box::new(planner::BeliefQLearning(q)),
             PlannerKind::Pbvi => Box::new(planner::Pbvi {
                 gamma,
                 config: Default::default(),

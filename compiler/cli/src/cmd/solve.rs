@@ -2,8 +2,8 @@
 //! file solved under a scenario's priors; the policy summarised, optionally written.
 
 use super::common::{
-    GeometryArgs, PlannerKind, cache_dir, fail, graph_of, is_graph_file, print_json, read,
-    render_failure, usage, write_json, write_output,
+    GeometryArgs, GiveUpArg, PlannerKind, cache_dir, fail, graph_of, is_graph_file, print_json,
+    read, render_failure, threshold, usage, write_json, write_output,
 };
 use dsm_builder::build::GraphOptions;
 use dsm_pipeline::SolveSpecError;
@@ -35,6 +35,14 @@ pub struct Args {
     /// default 0.99, or higher where the graph needs it for stalling not to pay.
     #[arg(long)]
     gamma: Option<f64>,
+    /// When the plan may give up: never, unreachable (the paper) or economic; default: the
+    /// product's `give_up`, else economic.
+    #[arg(long, value_enum)]
+    give_up: Option<GiveUpArg>,
+    /// The paper's preq threshold: leave out removals whose chance of success under the
+    /// scenario's priors is at most this (the graph is compiled with 0).
+    #[arg(long, value_parser = threshold)]
+    delta: Option<f64>,
     /// Write the policy (with its evaluation) as JSON.
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -77,10 +85,11 @@ impl Args {
             && !is_graph_file(&self.input)
             && !self.symmetry
             && !self.full_graph
+            && self.delta.is_none()
         {
             return self.solve_on_demand(opts);
         }
-        let g = match graph_of(
+        let mut g = match graph_of(
             &self.input,
             self.system.as_deref(),
             self.geometry.options(),
@@ -90,6 +99,12 @@ impl Args {
             Err(code) => return code,
         };
         let scenario = self.scenario.as_deref();
+        if let Some(mode) = self.give_up {
+            g.give_up = mode.mode();
+        }
+        if let (Some(delta), Some(priors)) = (self.delta, g.priors(scenario)) {
+            g = g.with_preq(&priors, delta);
+        }
         if g.priors(scenario).is_none() {
             let names: Vec<&str> = g.scenarios.iter().map(|s| s.name.as_str()).collect();
             return usage(format_args!(
@@ -138,6 +153,7 @@ impl Args {
             &self.input,
             self.system.as_deref(),
             scenario,
+            self.give_up.map(GiveUpArg::mode),
             &options,
         ) {
             Ok(s) => s,
@@ -282,6 +298,7 @@ pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
         "upper": file.upper,
         "evaluation_method": file.evaluation_method,
         "first_action": first,
+        "give_up": g.give_up.name(),
         "solve_ms": file.solve_ms,
     });
     if let Rule::Exact {

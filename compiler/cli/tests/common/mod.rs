@@ -60,13 +60,26 @@ pub fn solve_on_demand(
         graph: GraphOptions::default(),
         cache_dir: None,
     };
-    match dsm_pipeline::solve_spec_on_demand(&provider, &rel, Some(system), scenario, &options) {
+    match dsm_pipeline::solve_spec_on_demand(
+        &provider,
+        &rel,
+        Some(system),
+        scenario,
+        None,
+        &options,
+    ) {
         Ok(s) => s,
         Err(_) => panic!("{product}/{system}: does not solve on demand"),
     }
 }
 
 pub struct Rooted(std::path::PathBuf);
+
+impl Rooted {
+    pub fn new(root: std::path::PathBuf) -> Rooted {
+        Rooted(root)
+    }
+}
 
 impl dsm_frontend::source::Provider for Rooted {
     fn read(&self, path: &Path) -> std::io::Result<String> {

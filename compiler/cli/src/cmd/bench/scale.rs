@@ -116,7 +116,8 @@ fn on_demand(
         .iter()
         .filter_map(|(s, t)| {
             let solved =
-                dsm_pipeline::solve_spec_on_demand(world, path, None, Some(s), options).ok()?;
+                dsm_pipeline::solve_spec_on_demand(world, path, None, Some(s), None, options)
+                    .ok()?;
             let same = (solved.file.evaluation.expected_time - t).abs() < 1e-6;
             same.then_some((solved.states_expanded, solved.states_made))
         })
