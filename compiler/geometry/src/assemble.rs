@@ -202,13 +202,8 @@ pub fn thin_parts(solids: &[Solid], locs: &[Option<Loc>], tolerance: f64) -> Vec
         .zip(locs)
         .filter(|(s, _)| s.mesh.topology().is_closed())
         .filter(|(s, _)| {
-            let v = s.mesh.volume().abs();
-            let mesh = if s.mesh.volume() < 0.0 {
-                s.mesh.clone().flipped()
-            } else {
-                s.mesh.clone()
-            };
-            mesh.eroded(tolerance).volume() < 0.2 * v
+            let mesh = s.mesh.oriented();
+            mesh.eroded(tolerance).volume() < 0.2 * mesh.volume()
         })
         .map(|(s, at)| CheckError::ThinPart {
             at: *at,

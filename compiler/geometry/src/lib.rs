@@ -4,9 +4,11 @@
 pub mod assemble;
 pub mod cache;
 pub mod directions;
+pub mod erode;
 pub mod facts;
 pub mod features;
 pub mod mesh;
+pub mod orient;
 pub mod plot;
 pub mod psi;
 pub mod report;

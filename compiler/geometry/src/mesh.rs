@@ -2,7 +2,7 @@
 //! welding, placing, and checking that a mesh is fit for psi.
 
 use dsm_frontend::model::{Geometry, Placement};
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Rotation3, Vector3};
 use std::collections::BTreeMap;
 use std::fmt;
 
@@ -344,63 +344,6 @@ impl Mesh {
         self.triangles.iter_mut().for_each(|t| t.swap(1, 2));
         self
     }
-
-    /// The mesh moved inwards by `d` along its faces' normals: every face plane moves by
-    /// `d` (a mitred offset: corners move along the bisector far enough that adjacent faces
-    /// stay `d` away), so a part shrunk this way keeps holes their size and makes touching
-    /// faces exactly `d` apart. Valid for `d` well below the smallest feature.
-    pub fn eroded(&self, d: f64) -> Mesh {
-        let mut normals: Vec<Vec<V3>> = vec![vec![]; self.vertices.len()];
-        for t in &self.triangles {
-            let n = self.normal(*t);
-            if n == V3::zeros() {
-                continue;
-            }
-            for &i in t {
-                let list = &mut normals[i as usize];
-                if !list.iter().any(|m| m.dot(&n) > 1.0 - 1e-9) {
-                    list.push(n);
-                }
-            }
-        }
-        let vertices = self
-            .vertices
-            .iter()
-            .zip(&normals)
-            .map(|(v, ns)| v - mitre(ns) * d)
-            .collect();
-        Mesh {
-            vertices,
-            triangles: self.triangles.clone(),
-        }
-    }
-}
-
-/// The offset direction `m` with `n . m = 1` for every face normal `n` at a vertex, in the
-/// least-squares, minimum-norm sense (a pseudo-inverse, so smooth vertices stay stable).
-fn mitre(normals: &[V3]) -> V3 {
-    if normals.is_empty() {
-        return V3::zeros();
-    }
-    let mut a = Matrix3::zeros();
-    let mut b = V3::zeros();
-    for n in normals {
-        a += n * n.transpose();
-        b += n;
-    }
-    let eig = a.symmetric_eigen();
-    let max = eig.eigenvalues.max();
-    let mut m = V3::zeros();
-    for k in 0..3 {
-        let l = eig.eigenvalues[k];
-        if l > max * 1e-3 {
-            let e = eig.eigenvectors.column(k);
-            m += e * (e.dot(&b) / l);
-        }
-    }
-    // A very sharp edge would move far; cap the mitre like a CAD offset does.
-    let len = m.norm();
-    if len > 3.0 { m * (3.0 / len) } else { m }
 }
 
 pub fn rotation(p: &Placement) -> Rotation3<f64> {

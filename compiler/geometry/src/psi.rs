@@ -179,13 +179,10 @@ fn to_parry(m: &Mesh, oriented: bool) -> Option<TriMesh> {
 }
 
 fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
-    let closed = s.mesh.topology().is_closed();
-    // Inside-out meshes would grow under erosion; the signed volume tells, closed or nearly.
-    let mesh = if s.mesh.volume() < 0.0 {
-        s.mesh.clone().flipped()
-    } else {
-        s.mesh.clone()
-    };
+    // Erosion moves faces along their normals: every face must face out, whatever the
+    // file's winding (double-sided faces once, patches turned by ray parity).
+    let mesh = s.mesh.oriented();
+    let closed = mesh.topology().is_closed();
     let (lo, hi) = mesh.aabb();
     let eroded = mesh.eroded(tolerance / 2.0);
     let (moving_lo, moving_hi) = eroded.aabb();

@@ -368,7 +368,7 @@ pub fn surfaces_cross(a: &Mesh, offset: &V3, b: &Mesh, eps: f64) -> bool {
     false
 }
 
-fn bounds(p: &[V3; 3]) -> (V3, V3) {
+pub(crate) fn bounds(p: &[V3; 3]) -> (V3, V3) {
     (p[0].inf(&p[1]).inf(&p[2]), p[0].sup(&p[1]).sup(&p[2]))
 }
 
@@ -416,7 +416,7 @@ fn triangles_cross(a: &[V3; 3], b: &[V3; 3], eps: f64) -> bool {
 }
 
 /// A uniform 3D grid over triangle boxes.
-struct Grid3 {
+pub(crate) struct Grid3 {
     lo: V3,
     cell: V3,
     dims: [usize; 3],
@@ -424,7 +424,7 @@ struct Grid3 {
 }
 
 impl Grid3 {
-    fn new(boxes: &[(V3, V3)]) -> Grid3 {
+    pub(crate) fn new(boxes: &[(V3, V3)]) -> Grid3 {
         let lo = boxes
             .iter()
             .fold(V3::repeat(f64::INFINITY), |a, b| a.inf(&b.0));
@@ -468,7 +468,11 @@ impl Grid3 {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    fn candidates<'g>(&'g self, lo: &V3, hi: &V3) -> impl Iterator<Item = &'g usize> + 'g {
+    pub(crate) fn candidates<'g>(
+        &'g self,
+        lo: &V3,
+        hi: &V3,
+    ) -> impl Iterator<Item = &'g usize> + 'g {
         let (r0, r1) = (self.index(lo), self.index(hi));
         (r0[2]..=r1[2]).flat_map(move |z| {
             (r0[1]..=r1[1]).flat_map(move |y| {

@@ -545,14 +545,10 @@ fn asap_beams_psi_is_rotation_covariant() {
     t.assert_clean("asap_beam_assembly under 3 seeded placements");
 }
 
-/// Not yet: the LACK meshes are open and inconsistently wound, so erosion (which offsets a
-/// vertex along the normals of its faces) does not keep the tolerance gap at every vertex;
-/// as is, touching faces sit exactly on each other and come out free, rotated the round-off
-/// decides (90 verdicts along contact directions differ; none is a false free - the legs
-/// and the top only touch). Erosion that holds on open meshes is open work (issue
-/// "Geometric truth under any placement", item 3); run with `--ignored` to see it.
+/// The LACK meshes are open, store every face twice (once per winding) and meet at
+/// T-junctions: the test that erosion does not depend on the file's winding
+/// (`Mesh::oriented`) and keeps touching faces a tolerance apart whatever the placement.
 #[test]
-#[ignore = "erosion of open, inconsistently wound meshes (issue 15, item 3)"]
 fn lack_table_psi_is_rotation_covariant() {
     let mut t = Tally::default();
     check_covariance(lack_runs(), &mut t);
