@@ -683,3 +683,198 @@ fn a_cube_slides_out_of_a_notch_whose_cubes_meet_along_an_edge() {
         }
     }
 }
+
+/// Cells of `SIDE`-mm voxels as one mesh per piece, one vertex per grid point (so cells of
+/// one piece that meet at an edge share it, as voxel exports do), placed by `p`.
+fn voxel_piece(cells: &[[i32; 3]], p: &Placement) -> Mesh {
+    const SIDE: f64 = 10.0;
+    let set: std::collections::BTreeSet<[i32; 3]> = cells.iter().copied().collect();
+    let mut faces = vec![];
+    for c in &set {
+        let lo = c.map(|x| x as f64 * SIDE);
+        let hi = c.map(|x| (x + 1) as f64 * SIDE);
+        faces.push(Mesh::cuboid(lo, hi));
+    }
+    // Whole cubes, welded: inner faces come in opposite pairs and are dropped below.
+    let all = Mesh::concat(faces).weld(1e-9);
+    let mut seen = std::collections::BTreeMap::new();
+    for t in &all.triangles {
+        let mut k = *t;
+        k.sort_unstable();
+        *seen.entry(k).or_insert(0) += 1;
+    }
+    let triangles = all
+        .triangles
+        .iter()
+        .filter(|t| {
+            let mut k = **t;
+            k.sort_unstable();
+            seen[&k] == 1
+        })
+        .copied()
+        .collect();
+    Mesh {
+        vertices: all.vertices,
+        triangles,
+    }
+    .placed(p)
+}
+
+/// Edge and vertex contact is contact (issue 15, item 4): exactly the directions that
+/// move one box into the other are blocked - those with a negative component along every
+/// axis the contact separates them by - plain and under a seeded rotation a metre out, and
+/// nothing is an interference.
+#[test]
+fn boxes_meeting_along_an_edge_or_at_a_vertex_are_blocked_exactly_into_each_other() {
+    for (other, axes) in [
+        ([10.0, 10.0, 0.0], vec![0usize, 1]),
+        ([10.0, 10.0, 10.0], vec![0, 1, 2]),
+        ([10.0, 0.0, 10.0], vec![0, 2]),
+    ] {
+        for deg in [[0.0; 3], [-151.3, 48.2, 17.9], [0.7, -0.3, 1.0]] {
+            let p = Placement {
+                translation_mm: [870.0, -640.0, 1130.0],
+                rotation_deg: deg,
+            };
+            let r = rotation(&p);
+            let hi = |o: [f64; 3]| [o[0] + 10.0, o[1] + 10.0, o[2] + 10.0];
+            let solids = vec![
+                solid("a", Mesh::cuboid([0.0; 3], [10.0; 3]).placed(&p)),
+                solid("b", Mesh::cuboid(other, hi(other)).placed(&p)),
+            ];
+            let a = run(&solids, OPTS);
+            assert!(
+                a.interferences.is_empty(),
+                "{other:?} {deg:?}: {:?}",
+                a.interferences
+            );
+            assert_eq!(a.contacts, vec![(0, 1)], "{other:?} {deg:?}: they touch");
+            // b moving along d (in a's frame: r^-1 d) runs into a exactly when it moves
+            // towards a along every separating axis; within 1 degree of the boundary the
+            // tolerance decides.
+            let local = |d: V3| r.inverse() * d;
+            let expected = |d: V3| {
+                let l = local(d);
+                !axes.iter().all(|&k| l[k] < 0.0)
+            };
+            let margin = |d: V3| {
+                let l = local(d);
+                axes.iter().any(|&k| l[k].abs() < 0.02)
+            };
+            assert_free_set(&a, 1, 0, expected, margin);
+            assert_free_set(&a, 0, 1, |d| expected(-d), |d| margin(-d));
+        }
+    }
+}
+
+/// Burr-puzzle-like pieces: an L of three voxels and a bar of two whose voxels meet only
+/// along an edge, and a third piece resting face to face on the L. The bar leaves along
+/// every direction that does not run into the L; nothing interferes.
+#[test]
+fn voxel_pieces_meeting_along_an_edge_are_in_contact_not_interfering() {
+    let l_cells = [[0, 0, 0], [1, 0, 0], [1, 0, 1]];
+    // Meets the L's cells [1,0,0] and [1,0,1] only along the edge x = 20, y = 10.
+    let bar_cells = [[2, 1, 0], [2, 1, 1]];
+    // On the L's foot, against its upright.
+    let top_cells = [[0, 0, 1]];
+    for deg in [[0.0; 3], [33.0, -71.0, 12.5]] {
+        let p = Placement {
+            translation_mm: [870.0, -640.0, 1130.0],
+            rotation_deg: deg,
+        };
+        let r = rotation(&p);
+        let solids = vec![
+            solid("l", voxel_piece(&l_cells, &p)),
+            solid("bar", voxel_piece(&bar_cells, &p)),
+            solid("top", voxel_piece(&top_cells, &p)),
+        ];
+        let a = run(&solids, OPTS);
+        assert!(a.interferences.is_empty(), "{deg:?}: {:?}", a.interferences);
+        assert!(
+            a.contacts.contains(&(0, 1)),
+            "{deg:?}: the bar touches the L"
+        );
+        let local = |d: V3| r.inverse() * d;
+        // The bar runs into the L only moving -x and -y at once (both span z 0..20, so
+        // any z component still starts into the L along the shared edge).
+        assert_free_set(
+            &a,
+            1,
+            0,
+            |d| {
+                let l = local(d);
+                !(l.x < 0.0 && l.y < 0.0)
+            },
+            |d| {
+                let l = local(d);
+                l.x.abs() < 0.02 || l.y.abs() < 0.02
+            },
+        );
+        // The top rests on the L: blocked straight down, free straight up.
+        let up = (0..a.directions.len())
+            .max_by(|&x, &y| {
+                let dx = local(a.directions.get(x)).z;
+                let dy = local(a.directions.get(y)).z;
+                dx.total_cmp(&dy)
+            })
+            .expect("directions");
+        assert!(a.pair(2, 0).get(up), "{deg:?}: the top lifts off");
+        assert!(
+            !a.pair(2, 0).get(up ^ 1),
+            "{deg:?}: the top cannot sink into the L"
+        );
+    }
+}
+
+/// An interference is reported only beyond the tolerance, with its depth and both parts.
+#[test]
+fn overlapping_boxes_are_an_interference_only_beyond_the_tolerance() {
+    for (overlap, reported) in [(0.05, false), (0.09, false), (0.3, true), (2.0, true)] {
+        for deg in [[0.0; 3], [21.0, -8.0, 133.0]] {
+            let p = Placement {
+                translation_mm: [870.0, -640.0, 1130.0],
+                rotation_deg: deg,
+            };
+            let solids = vec![
+                solid("a", Mesh::cuboid([0.0; 3], [10.0; 3]).placed(&p)),
+                solid(
+                    "b",
+                    Mesh::cuboid([10.0 - overlap, 2.0, 2.0], [20.0, 8.0, 8.0]).placed(&p),
+                ),
+            ];
+            let a = run(&solids, OPTS);
+            assert_eq!(
+                a.interferences.len(),
+                reported as usize,
+                "overlap {overlap} {deg:?}: {:?}",
+                a.interferences
+            );
+            if let Some(i) = a.interferences.first() {
+                assert_eq!((i.a, i.b), (0, 1));
+                assert!(
+                    (i.depth_mm - overlap).abs() < 1e-3,
+                    "overlap {overlap} {deg:?}: depth {}",
+                    i.depth_mm
+                );
+                assert!(!a.pair(0, 1).any() && !a.pair(1, 0).any());
+            } else {
+                // Absorbed: b still leaves along +x, away from a, and slides along the face.
+                let r = rotation(&p);
+                for (axis, free) in [(V3::x(), true), (V3::z(), true), (-V3::x(), false)] {
+                    let want = r * axis;
+                    let k = (0..a.directions.len())
+                        .max_by(|&x, &y| {
+                            let (dx, dy) = (a.directions.get(x), a.directions.get(y));
+                            dx.dot(&want).total_cmp(&dy.dot(&want))
+                        })
+                        .expect("directions");
+                    assert_eq!(
+                        a.pair(1, 0).get(k),
+                        free,
+                        "overlap {overlap} {deg:?} {axis:?}"
+                    );
+                }
+            }
+        }
+    }
+}
