@@ -27,9 +27,9 @@ const VOTERS: usize = 24;
 /// Fixed, generic ray directions (no mesh is aligned with them): each voter uses the one
 /// most normal to it.
 const RAYS: [[f64; 3]; 3] = [
-    [0.577_215_66, 0.318_309_89, 0.751_988_91],
-    [-0.612_372_44, 0.707_106_78, 0.353_553_39],
-    [0.267_261_24, -0.534_522_48, 0.801_783_73],
+    [0.581, 0.329, 0.745],
+    [-0.613, 0.701, 0.364],
+    [0.263, -0.539, 0.799],
 ];
 
 impl Mesh {
@@ -306,6 +306,10 @@ impl Parity {
     }
 }
 
+/// A triangle seen along a direction: its corners in the plane (counter-clockwise) and its
+/// depth as an affine function of them.
+type Flat = ([[f64; 2]; 3], [f64; 3]);
+
 /// The triangles seen along one direction: 2D shapes on a grid, with their depth, so a ray
 /// along that direction meets only the few triangles over its point.
 struct Caster {
@@ -314,7 +318,7 @@ struct Caster {
     v: V3,
     /// Per triangle: the projected corners (counter-clockwise) and the depth plane, or
     /// `None` when the triangle is seen edge-on.
-    flat: Vec<Option<([[f64; 2]; 3], [f64; 3])>>,
+    flat: Vec<Option<Flat>>,
     lo: [f64; 2],
     cell: [f64; 2],
     side: usize,

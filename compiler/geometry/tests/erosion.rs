@@ -186,7 +186,7 @@ fn random_voxel_pieces_keep_every_vertex_the_distance_inside() {
             let c = list[(splitmix64(&mut state) % list.len() as u64) as usize];
             let axis = (splitmix64(&mut state) % 3) as usize;
             let mut n = c;
-            n[axis] += if splitmix64(&mut state) % 2 == 0 {
+            n[axis] += if splitmix64(&mut state).is_multiple_of(2) {
                 1
             } else {
                 -1
@@ -203,10 +203,10 @@ fn random_voxel_pieces_keep_every_vertex_the_distance_inside() {
             .iter_mut()
             .filter_map(|t| {
                 let r = splitmix64(&mut state);
-                if r % 2 == 0 {
+                if r.is_multiple_of(2) {
                     t.swap(1, 2);
                 }
-                (r % 3 == 0).then(|| [t[0], t[2], t[1]])
+                r.is_multiple_of(3).then(|| [t[0], t[2], t[1]])
             })
             .collect();
         scrambled.triangles.extend(extra);
@@ -338,7 +338,7 @@ fn inside(m: &Mesh, p: &V3, dir: &V3) -> bool {
 #[test]
 fn the_lack_table_erodes_inwards_at_every_vertex() {
     let dirs = [
-        V3::new(0.577, 0.318, 0.752).normalize(),
+        V3::new(0.571, 0.329, 0.752).normalize(),
         V3::new(-0.612, 0.707, 0.354).normalize(),
         V3::new(0.267, -0.535, 0.802).normalize(),
     ];
