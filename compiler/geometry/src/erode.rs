@@ -24,7 +24,6 @@
 use crate::mesh::{Mesh, V3};
 use crate::orient::Parity;
 use crate::sweep::{Grid3, bounds};
-use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 
 /// The longest vertex move, in units of `d`: 1 / sin(9.6 deg), a wedge of 19 degrees.
@@ -129,9 +128,15 @@ impl Near {
             let c = p - m * d;
             let reach = V3::repeat(d);
             let mut moved = false;
-            let mut seen = std::collections::BTreeSet::new();
-            for &t in self.grid.candidates(&(c - reach), &(c + reach)) {
-                if !seen.insert(t) || mesh.triangles[t].contains(&here) {
+            let mut near: Vec<usize> = self
+                .grid
+                .candidates(&(c - reach), &(c + reach))
+                .copied()
+                .collect();
+            near.sort_unstable();
+            near.dedup();
+            for t in near {
+                if mesh.triangles[t].contains(&here) {
                     continue;
                 }
                 let q = closest_on_triangle(&c, &self.triangles[t]);
@@ -582,8 +587,11 @@ pub fn mitre(normals: impl Iterator<Item = V3>) -> Option<V3> {
             points.push(n);
         }
     }
-    if points.is_empty() {
-        return Some(V3::zeros());
+    match points.len() {
+        0 => return Some(V3::zeros()),
+        // One plane (a vertex inside a flat face): straight back along its normal.
+        1 => return Some(points[0]),
+        _ => {}
     }
     let p = min_norm_point(&points);
     let len = p.norm();
@@ -672,11 +680,15 @@ fn min_norm_point(points: &[V3]) -> V3 {
 }
 
 /// The affine weights (summing to 1) of the point of the simplex's affine hull nearest the
-/// origin; `None` when the simplex is degenerate.
+/// origin; `None` when the simplex is degenerate. At most four points (3D), so the system
+/// is at most 5 x 5 and lives on the stack; unused rows solve to zero.
 fn affine_minimum(simplex: &[V3]) -> Option<Vec<f64>> {
     let k = simplex.len();
-    let mut a = DMatrix::<f64>::zeros(k + 1, k + 1);
-    let mut b = DVector::<f64>::zeros(k + 1);
+    if k > 4 {
+        return None;
+    }
+    let mut a = nalgebra::Matrix5::<f64>::identity();
+    let mut b = nalgebra::Vector5::<f64>::zeros();
     for i in 0..k {
         for j in 0..k {
             a[(i, j)] = simplex[i].dot(&simplex[j]);
@@ -684,6 +696,7 @@ fn affine_minimum(simplex: &[V3]) -> Option<Vec<f64>> {
         a[(i, k)] = 1.0;
         a[(k, i)] = 1.0;
     }
+    a[(k, k)] = 0.0;
     b[k] = 1.0;
     let sol = a.lu().solve(&b)?;
     let alpha: Vec<f64> = sol.iter().take(k).copied().collect();

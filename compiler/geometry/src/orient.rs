@@ -41,6 +41,15 @@ impl Mesh {
             vertices: self.vertices.clone(),
             triangles: distinct(&self.triangles),
         });
+        // Closed and wound alike everywhere (CAD tessellations): one sign for the whole
+        // mesh, the signed volume's, is what parity would find, without casting a ray.
+        if joined.topology().is_closed() {
+            return if joined.volume() < 0.0 {
+                joined.flipped()
+            } else {
+                joined
+            };
+        }
         joined.outwards()
     }
 

@@ -148,6 +148,8 @@ struct Prepared {
     moving_hi: V3,
     /// Vertices of the eroded shape, in an order that spreads over the part.
     moving_points: Vec<V3>,
+    /// The eroded triangles on a grid, for the f64 overlap tests against this part.
+    index: sweep::Indexed,
     closed: bool,
     lo: V3,
     hi: V3,
@@ -193,6 +195,7 @@ fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
         moving_lo,
         moving_hi,
         moving_points: spread(&eroded),
+        index: sweep::Indexed::new(&eroded),
         eroded,
         mesh,
         closed,
@@ -415,7 +418,7 @@ fn overlaps_after(a: &Prepared, b: &Prepared, vel: &Vector<f32>, t: f32) -> bool
     let offset = V3::new(vel.x as f64, vel.y as f64, vel.z as f64) * t as f64;
     parry3d::query::intersection_test(&moved, &a.moving, &Isometry::identity(), &b.moving)
         .unwrap_or(false)
-        && sweep::surfaces_cross(&a.eroded, &offset, &b.eroded, EXACT_EPS_MM)
+        && sweep::surfaces_cross_indexed(&a.eroded, &offset, &b.eroded, &b.index, EXACT_EPS_MM)
 }
 
 fn cast_options(reach: f64) -> ShapeCastOptions {
@@ -451,7 +454,16 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     // tolerance gap, so each hit is confirmed in f64 on the triangle it reports.
     let ray_hits = |from: &[V3], dir: &V3, target: &Prepared| {
         let v = Vector::new(dir.x as f32, dir.y as f32, dir.z as f32);
-        from.iter().any(|o| {
+        // Rays that miss the target's box (grown past f32 round-off) cannot hit it; and a
+        // direction no early ray decides goes to the cast, which decides it anyway.
+        let (lo, hi) = (
+            target.moving_lo - V3::repeat(tol),
+            target.moving_hi + V3::repeat(tol),
+        );
+        from.iter().take(MAX_RAYS).any(|o| {
+            if !ray_meets_box(o, dir, &lo, &hi) {
+                return false;
+            }
             let ray = parry3d::query::Ray::new(p(o), v);
             target
                 .moving
@@ -467,11 +479,52 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     let step = (3.0 * tol) as f32;
     let moved = Isometry::translation(vel.x * step, vel.y * step, vel.z * step);
     if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.moving).unwrap_or(true)
-        && sweep::surfaces_cross(&a.eroded, &(d * 3.0 * tol), &b.eroded, EXACT_EPS_MM)
+        && sweep::surfaces_cross_indexed(
+            &a.eroded,
+            &(d * 3.0 * tol),
+            &b.eroded,
+            &b.index,
+            EXACT_EPS_MM,
+        )
     {
         return Some(false);
     }
     None
+}
+
+/// Vertices per part whose rays the shortcut casts for one direction: blocked directions are
+/// found within the first few (spread over the part), free ones would cast them all.
+const MAX_RAYS: usize = 96;
+
+/// Distance from `p` to the box `[lo, hi]` (0 inside).
+fn box_gap(p: &V3, lo: &V3, hi: &V3) -> f64 {
+    (0..3)
+        .map(|k| (lo[k] - p[k]).max(p[k] - hi[k]).max(0.0).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Whether the ray from `o` along `d` meets the box `[lo, hi]` (slab test, f64).
+fn ray_meets_box(o: &V3, d: &V3, lo: &V3, hi: &V3) -> bool {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for k in 0..3 {
+        if d[k].abs() < 1e-15 {
+            if o[k] < lo[k] || o[k] > hi[k] {
+                return false;
+            }
+        } else {
+            let (mut a, mut b) = ((lo[k] - o[k]) / d[k], (hi[k] - o[k]) / d[k]);
+            if a > b {
+                std::mem::swap(&mut a, &mut b);
+            }
+            t0 = t0.max(a);
+            t1 = t1.min(b);
+            if t0 > t1 {
+                return false;
+            }
+        }
+    }
+    true
 }
 
 fn bounding_sphere(m: &Mesh) -> (V3, f64) {
@@ -556,7 +609,13 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
     let overlaps = |a: usize, b: usize| {
         parry3d::query::intersection_test(&id, &prep[a].moving, &id, &prep[b].moving)
             .unwrap_or(true)
-            && sweep::surfaces_cross(&prep[a].eroded, &V3::zeros(), &prep[b].eroded, EXACT_EPS_MM)
+            && sweep::surfaces_cross_indexed(
+                &prep[a].eroded,
+                &V3::zeros(),
+                &prep[b].eroded,
+                &prep[b].index,
+                EXACT_EPS_MM,
+            )
     };
     let depth = |a: usize, b: usize| -> f64 {
         if !prep[b].closed {
@@ -567,6 +626,10 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
             .vertices
             .iter()
             .map(|v| {
+                // Outside b's box (by more than f32 round-off) is outside b: no query.
+                if box_gap(v, &prep[b].lo, &prep[b].hi) > tol {
+                    return 0.0;
+                }
                 // `contains_point` uses the pseudo-normals; a boundary projection gives the depth.
                 if !prep[b].fixed.contains_point(&id, &p(v)) {
                     return 0.0;
@@ -587,7 +650,16 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
         let mut groups: Vec<(V3, V3, f64)> = vec![];
         for t in &m.triangles {
             let [x, y, z] = t.map(|k| m.vertices[k as usize]);
-            let near = [x, y, z, (x + y + z) / 3.0].iter().any(|q| {
+            let samples4 = [x, y, z, (x + y + z) / 3.0];
+            // A point farther than 2 tol from b's box is farther from b: most of a large
+            // part's triangles are skipped without a query (4 tol covers f32 round-off).
+            if samples4
+                .iter()
+                .all(|q| box_gap(q, &prep[b].lo, &prep[b].hi) > 4.0 * tol)
+            {
+                continue;
+            }
+            let near = samples4.iter().any(|q| {
                 let proj = prep[b].fixed.project_point(&id, &p(q), false);
                 ((proj.point - p(q)).norm() as f64) < 2.0 * tol
             });

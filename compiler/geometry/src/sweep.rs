@@ -340,23 +340,41 @@ mod tests {
 /// parry's static overlap reports - which in f32 can call eroded parts a tolerance apart
 /// overlapping - and fall back to a sound test when it does not confirm.
 pub fn surfaces_cross(a: &Mesh, offset: &V3, b: &Mesh, eps: f64) -> bool {
+    surfaces_cross_indexed(a, offset, b, &Indexed::new(b), eps)
+}
+
+/// A mesh's triangles on a 3D grid, built once and reused for every overlap test against
+/// it (psi asks one per confirmed impact).
+pub struct Indexed {
+    boxes: Vec<(V3, V3)>,
+    grid: Grid3,
+}
+
+impl Indexed {
+    pub fn new(mesh: &Mesh) -> Indexed {
+        let boxes: Vec<(V3, V3)> = mesh
+            .triangles
+            .iter()
+            .map(|t| bounds(&t.map(|k| mesh.vertices[k as usize])))
+            .collect();
+        let grid = Grid3::new(&boxes);
+        Indexed { boxes, grid }
+    }
+}
+
+/// [`surfaces_cross`] against a mesh indexed beforehand (`index` is `Indexed::new(b)`).
+pub fn surfaces_cross_indexed(a: &Mesh, offset: &V3, b: &Mesh, index: &Indexed, eps: f64) -> bool {
     let tri = |m: &Mesh, t: &[u32; 3], o: &V3| t.map(|k| m.vertices[k as usize] + o);
-    let boxes_b: Vec<(V3, V3)> = b
-        .triangles
-        .iter()
-        .map(|t| bounds(&tri(b, t, &V3::zeros())))
-        .collect();
-    let grid = Grid3::new(&boxes_b);
-    let mut seen = vec![u32::MAX; boxes_b.len()];
+    let mut seen = vec![u32::MAX; index.boxes.len()];
     for (stamp, ta) in a.triangles.iter().enumerate() {
         let pa = tri(a, ta, offset);
         let (lo, hi) = bounds(&pa);
-        for &j in grid.candidates(&lo, &hi) {
+        for &j in index.grid.candidates(&lo, &hi) {
             if seen[j] == stamp as u32 {
                 continue;
             }
             seen[j] = stamp as u32;
-            let (blo, bhi) = boxes_b[j];
+            let (blo, bhi) = index.boxes[j];
             if (0..3).any(|k| bhi[k] < lo[k] - eps || blo[k] > hi[k] + eps) {
                 continue;
             }
