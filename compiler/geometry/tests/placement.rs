@@ -7,9 +7,9 @@
 //! analysis psi_ij(d) == psi_ji(-d) (i moving along d relative to j is j moving along -d
 //! relative to i). And the burr puzzle's published disassembly must replay, plain and rotated.
 //!
-//! Data: `tests/fixtures/cad/*` (vendored, see each SOURCE.md) and the example products'
-//! meshes. Every check counts its mismatches and reports a short summary at the end, so one
-//! run shows the whole picture.
+//! Data: `tests/fixtures/cad/*` and AS1's STL exports (`tests/fixtures/step/as1/stl`;
+//! vendored, see each SOURCE.md) and the example products' meshes. Every check counts its
+//! mismatches and reports a short summary at the end, so one run shows the whole picture.
 
 use dsm_frontend::model::{MeshFormat, Placement};
 use dsm_frontend::source::FsProvider;
@@ -152,6 +152,39 @@ fn fixture_solids_moved(
         .collect()
 }
 
+/// AS1's STL exports (`tests/fixtures/step/as1/stl`, mm), placed by `placement`.
+fn as1_stl_solids(placement: &Placement) -> Vec<Solid> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/step/as1/stl");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("readable folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "stl"))
+        .collect();
+    files.sort();
+    let mut cache = MeshCache::new(&FsProvider);
+    files
+        .iter()
+        .map(|f| {
+            let name = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let spec = MeshSpec {
+                name: name.clone(),
+                path: f,
+                format: MeshFormat::Stl,
+                object: None,
+                scale_to_mm: 1.0,
+                placement,
+                at: None,
+            };
+            cache
+                .solid(&spec, &mut vec![])
+                .unwrap_or_else(|e| panic!("as1/stl/{name}: {}", e.diagnostic().message))
+        })
+        .collect()
+}
+
 fn example_paths() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -278,6 +311,11 @@ fn lack_runs() -> &'static Runs {
             fixture_solids("ikea_table_lack", LACK_TO_MM, p)
         })
     })
+}
+
+fn as1_runs() -> &'static Runs {
+    static R: OnceLock<Runs> = OnceLock::new();
+    R.get_or_init(|| build_with("as1_stl", OPTS_HEAVY, as1_stl_solids))
 }
 
 fn example_runs() -> &'static [Runs] {
@@ -556,6 +594,13 @@ fn lack_table_psi_is_rotation_covariant() {
 }
 
 #[test]
+fn as1_stl_psi_is_rotation_covariant() {
+    let mut t = Tally::default();
+    check_covariance(as1_runs(), &mut t);
+    t.assert_clean("as1 (STL exports) under 3 seeded placements");
+}
+
+#[test]
 fn example_products_psi_is_rotation_covariant() {
     let mut t = Tally::default();
     for runs in example_runs() {
@@ -631,6 +676,13 @@ fn lack_table_psi_is_self_consistent() {
     let mut t = Tally::default();
     check_antisymmetry(lack_runs(), &mut t);
     t.assert_clean("ikea_table_lack, psi_ij(d) vs psi_ji(-d)");
+}
+
+#[test]
+fn as1_stl_psi_is_self_consistent() {
+    let mut t = Tally::default();
+    check_antisymmetry(as1_runs(), &mut t);
+    t.assert_clean("as1 (STL exports), psi_ij(d) vs psi_ji(-d)");
 }
 
 #[test]
