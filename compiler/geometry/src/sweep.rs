@@ -340,23 +340,41 @@ mod tests {
 /// parry's static overlap reports - which in f32 can call eroded parts a tolerance apart
 /// overlapping - and fall back to a sound test when it does not confirm.
 pub fn surfaces_cross(a: &Mesh, offset: &V3, b: &Mesh, eps: f64) -> bool {
+    surfaces_cross_indexed(a, offset, b, &Indexed::new(b), eps)
+}
+
+/// A mesh's triangles on a 3D grid, built once and reused for every overlap test against
+/// it (psi asks one per confirmed impact).
+pub struct Indexed {
+    boxes: Vec<(V3, V3)>,
+    grid: Grid3,
+}
+
+impl Indexed {
+    pub fn new(mesh: &Mesh) -> Indexed {
+        let boxes: Vec<(V3, V3)> = mesh
+            .triangles
+            .iter()
+            .map(|t| bounds(&t.map(|k| mesh.vertices[k as usize])))
+            .collect();
+        let grid = Grid3::new(&boxes);
+        Indexed { boxes, grid }
+    }
+}
+
+/// [`surfaces_cross`] against a mesh indexed beforehand (`index` is `Indexed::new(b)`).
+pub fn surfaces_cross_indexed(a: &Mesh, offset: &V3, b: &Mesh, index: &Indexed, eps: f64) -> bool {
     let tri = |m: &Mesh, t: &[u32; 3], o: &V3| t.map(|k| m.vertices[k as usize] + o);
-    let boxes_b: Vec<(V3, V3)> = b
-        .triangles
-        .iter()
-        .map(|t| bounds(&tri(b, t, &V3::zeros())))
-        .collect();
-    let grid = Grid3::new(&boxes_b);
-    let mut seen = vec![u32::MAX; boxes_b.len()];
+    let mut seen = vec![u32::MAX; index.boxes.len()];
     for (stamp, ta) in a.triangles.iter().enumerate() {
         let pa = tri(a, ta, offset);
         let (lo, hi) = bounds(&pa);
-        for &j in grid.candidates(&lo, &hi) {
+        for &j in index.grid.candidates(&lo, &hi) {
             if seen[j] == stamp as u32 {
                 continue;
             }
             seen[j] = stamp as u32;
-            let (blo, bhi) = boxes_b[j];
+            let (blo, bhi) = index.boxes[j];
             if (0..3).any(|k| bhi[k] < lo[k] - eps || blo[k] > hi[k] + eps) {
                 continue;
             }
@@ -368,7 +386,7 @@ pub fn surfaces_cross(a: &Mesh, offset: &V3, b: &Mesh, eps: f64) -> bool {
     false
 }
 
-fn bounds(p: &[V3; 3]) -> (V3, V3) {
+pub(crate) fn bounds(p: &[V3; 3]) -> (V3, V3) {
     (p[0].inf(&p[1]).inf(&p[2]), p[0].sup(&p[1]).sup(&p[2]))
 }
 
@@ -416,7 +434,7 @@ fn triangles_cross(a: &[V3; 3], b: &[V3; 3], eps: f64) -> bool {
 }
 
 /// A uniform 3D grid over triangle boxes.
-struct Grid3 {
+pub(crate) struct Grid3 {
     lo: V3,
     cell: V3,
     dims: [usize; 3],
@@ -424,7 +442,7 @@ struct Grid3 {
 }
 
 impl Grid3 {
-    fn new(boxes: &[(V3, V3)]) -> Grid3 {
+    pub(crate) fn new(boxes: &[(V3, V3)]) -> Grid3 {
         let lo = boxes
             .iter()
             .fold(V3::repeat(f64::INFINITY), |a, b| a.inf(&b.0));
@@ -468,7 +486,11 @@ impl Grid3 {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    fn candidates<'g>(&'g self, lo: &V3, hi: &V3) -> impl Iterator<Item = &'g usize> + 'g {
+    pub(crate) fn candidates<'g>(
+        &'g self,
+        lo: &V3,
+        hi: &V3,
+    ) -> impl Iterator<Item = &'g usize> + 'g {
         let (r0, r1) = (self.index(lo), self.index(hi));
         (r0[2]..=r1[2]).flat_map(move |z| {
             (r0[1]..=r1[1]).flat_map(move |y| {

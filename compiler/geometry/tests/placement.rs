@@ -7,9 +7,9 @@
 //! analysis psi_ij(d) == psi_ji(-d) (i moving along d relative to j is j moving along -d
 //! relative to i). And the burr puzzle's published disassembly must replay, plain and rotated.
 //!
-//! Data: `tests/fixtures/cad/*` (vendored, see each SOURCE.md) and the example products'
-//! meshes. Every check counts its mismatches and reports a short summary at the end, so one
-//! run shows the whole picture.
+//! Data: `tests/fixtures/cad/*` and AS1's STL exports (`tests/fixtures/step/as1/stl`;
+//! vendored, see each SOURCE.md) and the example products' meshes. Every check counts its
+//! mismatches and reports a short summary at the end, so one run shows the whole picture.
 
 use dsm_frontend::model::{MeshFormat, Placement};
 use dsm_frontend::source::FsProvider;
@@ -152,6 +152,39 @@ fn fixture_solids_moved(
         .collect()
 }
 
+/// AS1's STL exports (`tests/fixtures/step/as1/stl`, mm), placed by `placement`.
+fn as1_stl_solids(placement: &Placement) -> Vec<Solid> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/step/as1/stl");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("readable folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "stl"))
+        .collect();
+    files.sort();
+    let mut cache = MeshCache::new(&FsProvider);
+    files
+        .iter()
+        .map(|f| {
+            let name = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let spec = MeshSpec {
+                name: name.clone(),
+                path: f,
+                format: MeshFormat::Stl,
+                object: None,
+                scale_to_mm: 1.0,
+                placement,
+                at: None,
+            };
+            cache
+                .solid(&spec, &mut vec![])
+                .unwrap_or_else(|e| panic!("as1/stl/{name}: {}", e.diagnostic().message))
+        })
+        .collect()
+}
+
 fn example_paths() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -278,6 +311,11 @@ fn lack_runs() -> &'static Runs {
             fixture_solids("ikea_table_lack", LACK_TO_MM, p)
         })
     })
+}
+
+fn as1_runs() -> &'static Runs {
+    static R: OnceLock<Runs> = OnceLock::new();
+    R.get_or_init(|| build_with("as1_stl", OPTS_HEAVY, as1_stl_solids))
 }
 
 fn example_runs() -> &'static [Runs] {
@@ -545,18 +583,21 @@ fn asap_beams_psi_is_rotation_covariant() {
     t.assert_clean("asap_beam_assembly under 3 seeded placements");
 }
 
-/// Not yet: the LACK meshes are open and inconsistently wound, so erosion (which offsets a
-/// vertex along the normals of its faces) does not keep the tolerance gap at every vertex;
-/// as is, touching faces sit exactly on each other and come out free, rotated the round-off
-/// decides (90 verdicts along contact directions differ; none is a false free - the legs
-/// and the top only touch). Erosion that holds on open meshes is open work (issue
-/// "Geometric truth under any placement", item 3); run with `--ignored` to see it.
+/// The LACK meshes are open, store every face twice (once per winding) and meet at
+/// T-junctions: the test that erosion does not depend on the file's winding
+/// (`Mesh::oriented`) and keeps touching faces a tolerance apart whatever the placement.
 #[test]
-#[ignore = "erosion of open, inconsistently wound meshes (issue 15, item 3)"]
 fn lack_table_psi_is_rotation_covariant() {
     let mut t = Tally::default();
     check_covariance(lack_runs(), &mut t);
     t.assert_clean("ikea_table_lack under 3 seeded placements");
+}
+
+#[test]
+fn as1_stl_psi_is_rotation_covariant() {
+    let mut t = Tally::default();
+    check_covariance(as1_runs(), &mut t);
+    t.assert_clean("as1 (STL exports) under 3 seeded placements");
 }
 
 #[test]
@@ -635,6 +676,13 @@ fn lack_table_psi_is_self_consistent() {
     let mut t = Tally::default();
     check_antisymmetry(lack_runs(), &mut t);
     t.assert_clean("ikea_table_lack, psi_ij(d) vs psi_ji(-d)");
+}
+
+#[test]
+fn as1_stl_psi_is_self_consistent() {
+    let mut t = Tally::default();
+    check_antisymmetry(as1_runs(), &mut t);
+    t.assert_clean("as1 (STL exports), psi_ij(d) vs psi_ji(-d)");
 }
 
 #[test]
