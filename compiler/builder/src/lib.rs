@@ -3,11 +3,13 @@
 //!
 //! [`eol`] turns the model's EOL operators (Table I of the paper) into conditions on
 //! hidden variables, [`build`] explores the reachable states breadth-first, and
-//! [`symmetry`] keeps one state per order of interchangeable twin parts. Errors are
+//! [`symmetry`] keeps one state per order of interchangeable twin parts; [`reach`] says
+//! why a target stays out of reach on a system. Errors are
 //! [`build::BuildError`].
 
 pub mod build;
 pub mod eol;
+pub mod reach;
 pub mod symmetry;
 
 pub use build::{BuildError, GraphOptions, build};

@@ -7,7 +7,8 @@ use std::process::ExitCode;
 mod cmd;
 
 use cmd::{
-    analyze, assign, bench, check, compile, experiment, export, fmt, lsp, psi, run, simulate, solve,
+    analyze, assign, bench, check, compile, experiment, explain, export, fmt, lsp, psi, run,
+    simulate, solve,
 };
 
 /// Counts heap bytes so that `dsmc bench planners` can report a solve's peak memory; only
@@ -39,6 +40,9 @@ enum Command {
     Compile(compile::Args),
     /// Solve a product (or a compiled graph) under a scenario's priors (docs/planners.md).
     Solve(solve::Args),
+    /// Why the plan is what it is: per target what goes first, what holds an unreachable
+    /// one, and why the policy decides as it does.
+    Explain(explain::Args),
     /// The paper's experiment (Fig. 6): every system x scenario x planner solved and simulated.
     Experiment(experiment::Args),
     /// Assign products to robot systems by success probability and expected time.
@@ -66,6 +70,7 @@ impl Command {
             Command::Compile(a) => a.run(),
             Command::Solve(a) => a.run(),
             Command::Experiment(a) => a.run(),
+            Command::Explain(a) => a.run(),
             Command::Assign(a) => a.run(),
             Command::Lsp(a) => a.run(),
             Command::Simulate(a) => a.run(),

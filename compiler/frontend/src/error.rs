@@ -137,6 +137,11 @@ pub enum CheckError {
     NoParts {
         at: Loc,
     },
+    /// A file given to a command that needs a product declares none (a library of tools
+    /// and systems, such as `cells.dsm`).
+    NotAProduct {
+        path: PathBuf,
+    },
     EmptySelection {
         at: Loc,
         key: String,
@@ -167,6 +172,15 @@ pub enum CheckError {
         at: Loc,
         part: String,
         reason: String,
+    },
+    /// Warning: on the system compiled for, no plan removes a target intact (the graph
+    /// has no state that does); `reasons` are the chain of parts that holds it, one line
+    /// each, from the geometry.
+    TargetNeverRemoved {
+        at: Option<Loc>,
+        part: String,
+        system: String,
+        reasons: Vec<String>,
     },
     ConditionOnPair {
         at: Loc,
@@ -239,6 +253,7 @@ impl CheckError {
             self,
             CheckError::ToolSeparatesNothing { .. }
                 | CheckError::NoFixedPart { .. }
+                | CheckError::TargetNeverRemoved { .. }
                 | CheckError::MeshNotClosed { .. }
                 | CheckError::ThinPart { .. }
                 | CheckError::Interpenetration { .. }
@@ -508,6 +523,26 @@ impl CheckError {
             )
             .at(*at, "unreachable target")
             .hint("add a non-destructive tool that separates it to a system, or widen a tool's `separates`"),
+            NotAProduct { path } => Diagnostic::error(
+                "not-a-product",
+                format!("`{}` declares no product: there is nothing to plan", path.display()),
+            )
+            .hint("a file of tools and systems only (a library) is imported by a product's spec: `import \"cells.dsm\"`; give the command that spec"),
+            TargetNeverRemoved { at, part, system, reasons } => {
+                let why = if reasons.is_empty() {
+                    "no state of the graph removes it".to_string()
+                } else {
+                    reasons.join("; then ")
+                };
+                let d = Diagnostic::warning(
+                    "target-never-removed",
+                    format!("target `{part}` can never be removed on system `{system}`: {why}"),
+                )
+                .hint(format!(
+                    "give system `{system}` a tool for the part that holds it, or compile for another system (`--system`); `dsmc explain` says more"
+                ));
+                located(d, at, "this target")
+            }
             BadMesh { at, part, path, reason } => {
                 let d = Diagnostic::error("bad-mesh", format!("part `{part}`, mesh `{}`: {reason}", path.display()))
                     .hint("export the part again as STL (ASCII or binary) or OBJ, with at least one closed solid");

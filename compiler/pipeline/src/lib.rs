@@ -7,6 +7,7 @@
 //! that clamps nothing is named from psi's contacts).
 
 pub mod experiment;
+pub mod explain;
 
 use dsm_builder::build::{self, GraphOptions};
 use dsm_frontend::error::CheckError;
@@ -75,6 +76,16 @@ pub fn compile_spec(
             errors: checked.errors,
         });
     };
+    if model.product.is_none() {
+        let mut errors = checked.errors;
+        errors.push(CheckError::NotAProduct {
+            path: path.to_path_buf(),
+        });
+        return Err(Failed {
+            db: checked.db,
+            errors,
+        });
+    }
     // The check's findings in source order (as `Checked::diagnostics` renders them), then
     // the later stages' in the order they were found.
     let mut findings = checked.errors;
@@ -158,7 +169,40 @@ pub fn compile(
         })?;
     timings.graph = t.elapsed();
     graph.sources = source_hashes(model, db, world);
+    warnings.extend(never_removed(model, system, &analysis, &graph));
     Ok((graph, warnings, timings))
+}
+
+/// A warning per target that no state of the graph removes intact, with the chain of
+/// parts that holds it on this system (from psi, nominally).
+fn never_removed(
+    model: &Model,
+    system: &dsm_frontend::model::System,
+    analysis: &psi::Analysis,
+    graph: &Graph,
+) -> Vec<CheckError> {
+    let Some(product) = &model.product else {
+        return vec![];
+    };
+    let held = dsm_builder::reach::unreachable(model, system, analysis);
+    product
+        .targets
+        .iter()
+        .filter(|t| !dsm_runtime::explain::reachable(graph, t.index))
+        .map(|t| {
+            let reasons = held
+                .iter()
+                .find(|u| u.target == t.index)
+                .map(|u| dsm_builder::reach::describe(model, system, u))
+                .unwrap_or_default();
+            CheckError::TargetNeverRemoved {
+                at: Some(product.at),
+                part: t.name.clone(),
+                system: system.name.clone(),
+                reasons,
+            }
+        })
+        .collect()
 }
 
 /// A warning when the product clamps nothing: without a fixed part, geometry lets the plan

@@ -8,6 +8,7 @@ pub mod check;
 pub mod common;
 pub mod compile;
 pub mod experiment;
+pub mod explain;
 pub mod export;
 pub mod fmt;
 pub mod lsp;
