@@ -31,6 +31,37 @@ pub struct Episode {
     pub destroyed_value: f64,
     /// What happened, in order: the action and the report.
     pub steps: Vec<(ActionKey, Observation)>,
+    /// Step by step, for people (only from [`traced`]): the start readings, then each
+    /// action with its report, time and the belief after it.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub trace: Vec<TraceStep>,
+}
+
+/// One line of a traced run, like the paper's hardware runs (Sec. VII).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TraceStep {
+    /// `remove screw1 (screwdriver)`, or `camera reads screw1_missing` for a start reading.
+    pub action: String,
+    /// What the cell reported (`moved`, `not_moved`, ...), or the reading (`true`/`false`).
+    pub observation: String,
+    /// This step's time and the time so far, s.
+    pub time_s: f64,
+    pub elapsed_s: f64,
+    /// P(condition) after the step, for the conditions of parts still present.
+    pub belief: Vec<(String, f64)>,
+}
+
+fn belief_now(g: &Graph, progress: &Progress, state: usize) -> Vec<(String, f64)> {
+    if g.states[state].terminal.is_some() {
+        return vec![];
+    }
+    let removed = &g.states[state].removed;
+    g.hidden
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| !removed.contains(&h.part))
+        .map(|(v, h)| (h.name.clone(), progress.belief.marginal(v)))
+        .collect()
 }
 
 /// The distribution of outcomes over many episodes.
@@ -98,6 +129,15 @@ fn report(
 
 /// Episode `i` of a run with `seed`.
 pub fn episode(exec: &Executor<'_>, seed: u64, i: u64, truth: Option<&[bool]>) -> Episode {
+    played(exec, seed, i, truth, false)
+}
+
+/// Episode `i` of a run with `seed`, the same as [`episode`] gives, with its trace.
+pub fn traced(exec: &Executor<'_>, seed: u64, i: u64, truth: Option<&[bool]>) -> Episode {
+    played(exec, seed, i, truth, true)
+}
+
+fn played(exec: &Executor<'_>, seed: u64, i: u64, truth: Option<&[bool]>, trace: bool) -> Episode {
     let g = &exec.file.graph;
     let mut rng = fastrand::Rng::with_seed(mix(seed, i));
     let truth: Vec<bool> = match truth {
@@ -105,21 +145,38 @@ pub fn episode(exec: &Executor<'_>, seed: u64, i: u64, truth: Option<&[bool]>) -
         None => exec.file.priors.iter().map(|&q| rng.f64() < q).collect(),
     };
     let mut progress = Progress::new(exec.file);
+    let mut readings = vec![];
     for (r, d) in g.observers.direct.iter().enumerate() {
         let p = d.likelihood(truth[d.variable], true);
         let said = rng.f64() < p;
         if exec.read(&mut progress, r, said).is_err() {
-            return continue_from(exec, progress, g.start, &truth, &mut rng, 0);
+            return continue_from(exec, progress, g.start, &truth, &mut rng, 0, false);
+        }
+        if trace {
+            readings.push(TraceStep {
+                action: format!("{} reads {}", d.observer, g.hidden[d.variable].name),
+                observation: said.to_string(),
+                time_s: 0.0,
+                elapsed_s: 0.0,
+                belief: vec![],
+            });
         }
     }
-    continue_from(
+    if let Some(last) = readings.last_mut() {
+        last.belief = belief_now(g, &progress, g.start);
+    }
+    let mut ep = continue_from(
         exec,
         progress,
         g.start,
         &truth,
         &mut rng,
         step_limit(g.parts.len()) + 2,
-    )
+        trace,
+    );
+    readings.append(&mut ep.trace);
+    ep.trace = readings;
+    ep
 }
 
 /// The expected remaining time (and success probability) of the policy from a belief,
@@ -137,7 +194,15 @@ pub fn remaining(
     let limit = step_limit(g.parts.len()).saturating_sub(progress.steps) + 2;
     for _ in 0..samples.max(1) {
         let (state, truth) = progress.belief.sample(&mut rng, g.hidden.len());
-        let ep = continue_from(exec, progress.clone(), state, &truth, &mut rng, limit);
+        let ep = continue_from(
+            exec,
+            progress.clone(),
+            state,
+            &truth,
+            &mut rng,
+            limit,
+            false,
+        );
         time += ep.time_s;
         success += f64::from(u8::from(ep.success));
     }
@@ -146,7 +211,7 @@ pub fn remaining(
 }
 
 /// Plays the policy from `progress` with the product truly in `state` under `truth`, for at
-/// most `limit` actions.
+/// most `limit` actions; with `trace`, records each step for people.
 fn continue_from(
     exec: &Executor<'_>,
     mut progress: Progress,
@@ -154,6 +219,7 @@ fn continue_from(
     truth: &[bool],
     rng: &mut fastrand::Rng,
     limit: usize,
+    trace: bool,
 ) -> Episode {
     let g = &exec.file.graph;
     let mut ep = Episode {
@@ -163,6 +229,7 @@ fn continue_from(
         success: false,
         destroyed_value: 0.0,
         steps: vec![],
+        trace: vec![],
     };
     let rng = &mut *rng;
     let mut truth = truth.to_vec();
@@ -209,8 +276,22 @@ fn continue_from(
         discount *= DISCOUNT;
         let z = report(rng, g, key.kind, result);
         ep.steps.push((key, z));
+        // The cell is told the physical part (twins are renamed as the graph goes).
+        let physical = ActionKey {
+            part: key.part.map(|p| progress.physical(p)),
+            ..key
+        };
         if exec.advance(&mut progress, key, z).is_err() {
             break;
+        }
+        if trace {
+            ep.trace.push(TraceStep {
+                action: physical.label(g),
+                observation: z.name().into(),
+                time_s: time,
+                elapsed_s: ep.time_s,
+                belief: belief_now(g, &progress, state),
+            });
         }
     }
     ep.success = g.states[state].terminal == Some(Terminal::Goal);

@@ -20,8 +20,47 @@ pub struct Args {
     /// (comma-separated), or `none`.
     #[arg(long)]
     truth: Option<String>,
+    /// Print the first episodes step by step (at most 20): each action, what the cell
+    /// reported, its time and the belief after it, like the paper's hardware runs.
+    #[arg(long)]
+    trace: bool,
     #[arg(long)]
     json: bool,
+}
+
+/// Episodes `--trace` prints at most.
+const MAX_TRACED: usize = 20;
+
+/// One traced episode in words.
+fn trace_text(i: usize, ep: &simulate::Episode) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let outcome = if ep.success { "success" } else { "failure" };
+    let _ = writeln!(
+        out,
+        "episode {}: {outcome} after {:.1} s, destroyed value {:.1} s",
+        i + 1,
+        ep.time_s,
+        ep.destroyed_value
+    );
+    for s in &ep.trace {
+        let belief: Vec<String> = s
+            .belief
+            .iter()
+            .map(|(n, p)| format!("{n} {:.0} %", 100.0 * p))
+            .collect();
+        let belief = if belief.is_empty() {
+            String::new()
+        } else {
+            format!("  [{}]", belief.join(", "))
+        };
+        let _ = writeln!(
+            out,
+            "  {:>7.1} s  {} -> {} ({:.1} s){belief}",
+            s.elapsed_s, s.action, s.observation, s.time_s
+        );
+    }
+    out
 }
 
 /// `--truth a,b`: the named hidden conditions hold, every other does not; `none`: none holds.
@@ -97,13 +136,42 @@ impl Args {
         bar.finish_and_clear();
         let secs = t.elapsed().as_secs_f64();
         let s = simulate::summarize(&file.graph, &eps);
+        let traces: Vec<simulate::Episode> = if self.trace {
+            (0..self.episodes.min(MAX_TRACED))
+                .map(|i| simulate::traced(&exec, self.seed, i as u64, cfg.truth.as_deref()))
+                .collect()
+        } else {
+            vec![]
+        };
         if self.json {
             let mut v = serde_json::to_value(&s).unwrap_or_default();
             v["planner"] = serde_json::json!(file.planner);
             v["scenario"] = serde_json::json!(file.scenario);
             v["seed"] = serde_json::json!(self.seed);
+            if self.trace {
+                v["traces"] = serde_json::json!(
+                    traces
+                        .iter()
+                        .map(|e| serde_json::json!({
+                            "time_s": e.time_s,
+                            "success": e.success,
+                            "destroyed_value": e.destroyed_value,
+                            "steps": e.trace,
+                        }))
+                        .collect::<Vec<_>>()
+                );
+            }
             print_json(&v);
         } else {
+            for (i, ep) in traces.iter().enumerate() {
+                print!("{}", trace_text(i, ep));
+            }
+            if self.trace && self.episodes > MAX_TRACED {
+                println!(
+                    "(traced the first {MAX_TRACED} of {} episodes)",
+                    self.episodes
+                );
+            }
             println!(
                 "{} on {} / {}, {} episodes (seed {}): time {:.1} s mean, {:.1} s std, p10 {:.1} / p50 {:.1} / p90 {:.1}; success {:.1} %; destroyed value {:.1} s",
                 file.planner,

@@ -45,9 +45,40 @@ enum Stage {
     Scale,
 }
 
+/// The specs that declare a product. A library among several (a glob such as
+/// `examples/*.dsm` takes in `cells.dsm`) is skipped with a note; given alone, it is an
+/// error naming it. Specs that do not check are kept: the stage reports their errors.
+fn products(specs: &[PathBuf]) -> Result<Vec<PathBuf>, ExitCode> {
+    let mut out = vec![];
+    for spec in specs {
+        let checked = dsm_frontend::check(spec, crate::world());
+        let library = checked.model.as_ref().is_some_and(|m| m.product.is_none());
+        if !library {
+            out.push(spec.clone());
+        } else if specs.len() > 1 {
+            eprintln!(
+                "note: skipping {}: it declares no product (a library of tools and systems)",
+                spec.display()
+            );
+        } else {
+            let f = dsm_frontend::error::CheckError::NotAProduct { path: spec.clone() };
+            super::common::render(&[f.diagnostic()], &checked.db);
+            return Err(ExitCode::from(1));
+        }
+    }
+    Ok(out)
+}
+
 impl Args {
     pub fn run(self) -> ExitCode {
-        let specs = &self.specs;
+        let specs = match self.stage {
+            Stage::Symmetry | Stage::Lsp => self.specs.clone(),
+            _ => match products(&self.specs) {
+                Ok(s) => s,
+                Err(code) => return code,
+            },
+        };
+        let specs = &specs;
         match self.stage {
             Stage::Psi => psi::psi(specs, self.geometry.options()),
             Stage::Planners => planners::planners(specs),
