@@ -30,6 +30,9 @@ impl Provider for Rooted {
     fn exists(&self, path: &Path) -> bool {
         self.root.join(path).is_file()
     }
+    fn is_folder(&self, path: &Path) -> bool {
+        self.root.join(path).is_dir()
+    }
 }
 
 pub fn root() -> PathBuf {

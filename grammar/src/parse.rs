@@ -363,6 +363,9 @@ fn unterminated_string(text: &str, pos: usize) -> bool {
 
 fn hint_for(expected: &[String], found: Option<&str>, text: &str, pos: usize) -> Option<String> {
     let expects = |s: &str| expected.iter().any(|e| e == s);
+    if found == Some("%") {
+        return Some("probabilities are plain numbers in [0, 1]: write `0.3`, not `30%`".into());
+    }
     if found == Some("\"") && unterminated_string(text, pos) {
         return Some("close the string with `\"` on the same line".into());
     }

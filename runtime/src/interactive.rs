@@ -2,6 +2,8 @@
 //! and pull direction; the person types what happened; the belief and the time used are
 //! shown after each step.
 
+use crate::explain::direction_name;
+use crate::model::graph::{Action, ActionKind, ActionResult, Graph};
 use crate::model::observation::Observation;
 use crate::session::{Request, Session};
 use std::io::{self, BufRead, Write};
@@ -39,8 +41,60 @@ fn show_belief(s: &Session<'_>, out: &mut impl Write) -> io::Result<()> {
     )
 }
 
+/// How the cell is to move: `, screwdriver along +z`, `, pull along +z for 100.0 mm`, `, cut
+/// approaching along -z` (an unscrewing or cutting step travels no pulling distance).
+fn motion_words(a: &Action, g: &Graph) -> String {
+    let Some(m) = &a.motion else {
+        return String::new();
+    };
+    let along = direction_name(m.pull);
+    let tool = a.tool.map_or("", |t| g.tools[t].as_str());
+    match a.kind {
+        ActionKind::Destroy => format!(", cut approaching along {}", direction_name(m.approach)),
+        ActionKind::Remove if m.distance_mm > 0.0 => {
+            format!(", pull along {along} for {:.1} mm", m.distance_mm)
+        }
+        // A tool without a pulling distance (a screwdriver) works along the axis.
+        ActionKind::Remove => format!(", {tool} along {along}"),
+        ActionKind::GiveUp => String::new(),
+    }
+}
+
+/// The answers that fit an action: its possible results (`m/n/a`, `d` for a cut).
+fn answers_for(a: &Action) -> String {
+    let mut out: Vec<&str> = vec![];
+    for o in &a.outcomes {
+        let key = match o.result {
+            ActionResult::Moved => "m",
+            ActionResult::NotMoved => "n",
+            ActionResult::Absent => "a",
+            ActionResult::Destroyed => "d",
+            ActionResult::GaveUp => "x",
+        };
+        if !out.contains(&key) {
+            out.push(key);
+        }
+    }
+    if a.kind == ActionKind::Remove && !out.contains(&"n") {
+        // A cell may report a part that did not move even where the model rules it out.
+        out.push("n");
+    }
+    out.join("/")
+}
+
 /// Runs the session at a terminal until it ends, the person aborts, or input ends.
 pub fn run(s: &mut Session<'_>, input: &mut impl BufRead, out: &mut impl Write) -> io::Result<()> {
+    run_echoing(s, input, out, false)
+}
+
+/// [`run`], writing each answer after its prompt when `echo` (input that is not a
+/// terminal, whose typing nobody sees).
+pub fn run_echoing(
+    s: &mut Session<'_>,
+    input: &mut impl BufRead,
+    out: &mut impl Write,
+    echo: bool,
+) -> io::Result<()> {
     writeln!(out, "{HELP}")?;
     loop {
         let g = s.graph();
@@ -57,20 +111,15 @@ pub fn run(s: &mut Session<'_>, input: &mut impl BufRead, out: &mut impl Write) 
                 )
             }
             Request::Action { step, action } => {
-                let motion = s
-                    .progress
-                    .state()
-                    .and_then(|st| action.find(g, st))
-                    .and_then(|a| a.motion.clone())
-                    .map_or(String::new(), |m| {
-                        format!(
-                            ", pull ({:.3}, {:.3}, {:.3}) for {:.1} mm",
-                            m.pull[0], m.pull[1], m.pull[2], m.distance_mm
-                        )
-                    });
+                let a = s.progress.state().and_then(|st| action.find(g, st));
+                let motion = a.map_or(String::new(), |a| motion_words(a, g));
+                let answers = a.map_or("m/n".to_string(), answers_for);
                 (
                     step,
-                    format!("step {step}: {}{motion}", s.physical_label(action)),
+                    format!(
+                        "step {step}: {}{motion} [{answers}]",
+                        s.physical_label(action)
+                    ),
                 )
             }
         };
@@ -83,6 +132,9 @@ pub fn run(s: &mut Session<'_>, input: &mut impl BufRead, out: &mut impl Write) 
             return Ok(());
         }
         let answer = line.trim();
+        if echo {
+            writeln!(out, "{answer}")?;
+        }
         let result = match (s.next(), answer) {
             (_, "b") => {
                 show_belief(s, out)?;

@@ -116,6 +116,9 @@ pub enum CheckError {
     MissingMesh {
         at: Loc,
         path: PathBuf,
+        /// Whether the folder the path names exists: if not, the path is wrong; if so,
+        /// the file name is, or the part was never exported there.
+        folder_exists: bool,
     },
     InconsistentRates {
         at: Loc,
@@ -439,12 +442,19 @@ impl CheckError {
                     .at(*at, "here")
                     .hint(hint)
             }
-            MissingMesh { at, path } => Diagnostic::error(
-                "missing-mesh",
-                format!("mesh file `{}` not found", path.display()),
-            )
-            .at(*at, "no such file")
-            .hint("mesh paths are relative to the .dsm file that names them"),
+            MissingMesh { at, path, folder_exists } => {
+                let folder = path.parent().map_or(String::new(), |p| p.display().to_string());
+                Diagnostic::error(
+                    "missing-mesh",
+                    format!("mesh file `{}` not found", path.display()),
+                )
+                .at(*at, "no such file")
+                .hint(if *folder_exists {
+                    format!("the folder `{folder}` exists but has no such file: check the file name, or export the part there (a file that is there but does not load is reported as `bad-mesh`)")
+                } else {
+                    format!("the folder `{folder}` does not exist: the path is wrong (mesh paths are relative to the .dsm file that names them)")
+                })
+            }
             InconsistentRates { at, first, message } => {
                 Diagnostic::error("inconsistent-rates", message.clone())
                     .at(*at, "this rate")

@@ -160,7 +160,7 @@ fn assemblies(
                 span: a.path.span,
             };
             if !provider.exists(&path) {
-                cx.err(CheckError::MissingMesh { at, path });
+                cx.err(missing_mesh(at, path, provider));
                 continue;
             }
             let names = match step_names(steps, provider, &path) {
@@ -235,7 +235,7 @@ fn step_geometry(
         span: lit.span,
     };
     if !provider.exists(&path) {
-        cx.err(CheckError::MissingMesh { at, path });
+        cx.err(missing_mesh(at, path, provider));
         return None;
     }
     match step_names(steps, provider, &path) {
@@ -540,7 +540,7 @@ fn mesh(
         }
     };
     if !provider.exists(&path) {
-        cx.err(CheckError::MissingMesh { at: at.loc(), path });
+        cx.err(missing_mesh(at.loc(), path, provider));
         return None;
     }
     let object = match p.get("object") {
@@ -1064,4 +1064,16 @@ fn product(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Product> {
         at: p.name_loc(),
         system: system?,
     })
+}
+
+/// A mesh or assembly that is not there, telling a wrong folder from a wrong file name.
+fn missing_mesh(at: Loc, path: std::path::PathBuf, provider: &dyn Provider) -> CheckError {
+    let folder_exists = path
+        .parent()
+        .is_some_and(|p| p.as_os_str().is_empty() || provider.is_folder(p));
+    CheckError::MissingMesh {
+        at,
+        path,
+        folder_exists,
+    }
 }

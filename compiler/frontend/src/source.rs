@@ -24,6 +24,11 @@ pub struct Loc {
 pub trait Provider: Sync {
     fn read(&self, path: &Path) -> io::Result<String>;
     fn exists(&self, path: &Path) -> bool;
+    /// Whether a folder exists (to tell a wrong folder from a wrong file name); `false`
+    /// where the provider cannot tell.
+    fn is_folder(&self, _path: &Path) -> bool {
+        false
+    }
     /// Raw bytes, for binary meshes.
     fn read_bytes(&self, path: &Path) -> io::Result<Vec<u8>> {
         self.read(path).map(String::into_bytes)
@@ -128,6 +133,9 @@ impl Provider for FsProvider {
     fn exists(&self, path: &Path) -> bool {
         path.is_file()
     }
+    fn is_folder(&self, path: &Path) -> bool {
+        path.is_dir()
+    }
     fn read_bytes(&self, path: &Path) -> io::Result<Vec<u8>> {
         read_limited(path)
     }
@@ -191,6 +199,10 @@ impl Provider for MemProvider {
     }
     fn exists(&self, path: &Path) -> bool {
         self.files.contains_key(path) || self.fallback.as_ref().is_some_and(|f| f.exists(path))
+    }
+    fn is_folder(&self, path: &Path) -> bool {
+        self.files.keys().any(|k| k.starts_with(path) && k != path)
+            || self.fallback.as_ref().is_some_and(|f| f.is_folder(path))
     }
     fn read_bytes(&self, path: &Path) -> io::Result<Vec<u8>> {
         match (self.files.get(path), &self.fallback) {
@@ -300,6 +312,9 @@ impl Provider for World {
     }
     fn exists(&self, path: &Path) -> bool {
         self.base.exists(path)
+    }
+    fn is_folder(&self, path: &Path) -> bool {
+        self.base.is_folder(path)
     }
     fn read_bytes(&self, path: &Path) -> io::Result<Vec<u8>> {
         self.cached_bytes(path).map(|b| b.to_vec())

@@ -252,6 +252,25 @@ pub fn graph_of(
     }
 }
 
+/// `--systems` names only systems the spec declares: else a usage error that lists them
+/// (the compile error would hint the singular `--system`). A spec that does not check is
+/// left to the compile step, which reports why.
+pub fn known_systems(spec: &Path, systems: &[String]) -> Result<(), ExitCode> {
+    let checked = dsm_frontend::check(spec, crate::world());
+    let Some(model) = checked.model else {
+        return Ok(());
+    };
+    let names: Vec<&str> = model.systems.iter().map(|s| s.name.as_str()).collect();
+    match systems.iter().find(|s| !names.contains(&s.as_str())) {
+        Some(bad) => Err(usage(format_args!(
+            "--systems: {} declares no system `{bad}` (systems: {})",
+            spec.display(),
+            names.join(", ")
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// A progress bar on stderr for psi's pairs, hidden when stderr is not a terminal.
 pub fn pairs_progress(pairs: usize) -> indicatif::ProgressBar {
     use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};

@@ -1,7 +1,7 @@
 //! `dsmc experiment`: the paper's Fig. 6 on any product, every system x scenario x planner
 //! solved and simulated; results as CSV, markdown and box plots.
 
-use super::common::{GeometryArgs, graph_of, list, usage, write_output};
+use super::common::{GeometryArgs, graph_of, known_systems, list, usage, write_output};
 use dsm_builder::build::GraphOptions;
 use dsm_geometry::psi::Options;
 use dsm_pipeline::experiment::{self, Config};
@@ -73,6 +73,9 @@ impl Args {
         }
         if cfg.episodes == 0 {
             return usage("--episodes must be at least 1");
+        }
+        if let Err(code) = known_systems(&self.file, &list(self.systems.as_deref())) {
+            return code;
         }
         let graphs = match graphs(
             &self.file,

@@ -35,6 +35,15 @@ impl Args {
             Ok(g) => g,
             Err(e) => return fail(e),
         };
+        if g.priors(self.scenario.as_deref()).is_none() {
+            let names: Vec<&str> = g.scenarios.iter().map(|s| s.name.as_str()).collect();
+            return super::common::usage(format_args!(
+                "--scenario: {} has no scenario `{}` (scenarios: {})",
+                self.graph.display(),
+                self.scenario.as_deref().unwrap_or(""),
+                names.join(", ")
+            ));
+        }
         let text = match self.format {
             Format::Dot => dsm_runtime::export::dot(&g),
             Format::Text => dsm_runtime::export::text(&g),

@@ -78,10 +78,13 @@ impl Args {
         let result = match mode {
             Mode::Interactive => {
                 let stdin = std::io::stdin();
-                dsm_runtime::interactive::run(
+                // Piped answers are not seen as typed: echo them after their prompts.
+                let echo = !std::io::IsTerminal::is_terminal(&stdin);
+                dsm_runtime::interactive::run_echoing(
                     &mut session,
                     &mut stdin.lock(),
                     &mut std::io::stdout(),
+                    echo,
                 )
             }
             Mode::Stdio => {

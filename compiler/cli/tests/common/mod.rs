@@ -55,6 +55,9 @@ impl dsm_frontend::source::Provider for Rooted {
     fn exists(&self, path: &Path) -> bool {
         self.0.join(path).is_file()
     }
+    fn is_folder(&self, path: &Path) -> bool {
+        self.0.join(path).is_dir()
+    }
     fn read_bytes(&self, path: &Path) -> std::io::Result<Vec<u8>> {
         FsProvider.read_bytes(&self.0.join(path))
     }
