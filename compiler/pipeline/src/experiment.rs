@@ -230,7 +230,9 @@ pub fn plot(rows: &[Row], system: &str) -> Result<String, PlotError> {
         let labels = scenarios.clone();
         let mut chart = ChartBuilder::on(&root)
             .caption(
-                format!("{product} on system {system}: disassembly time by scenario"),
+                format!(
+                    "{product} on system {system}: disassembly time by scenario (boxes: quartiles and median; whiskers: fastest to slowest run)"
+                ),
                 ("sans-serif", 18),
             )
             .margin(14)
@@ -257,28 +259,41 @@ pub fn plot(rows: &[Row], system: &str) -> Result<String, PlotError> {
             .map_err(PlotError::draw)?;
         for (pi, p) in planners.iter().enumerate() {
             let colour = COLOURS[pi % COLOURS.len()];
-            let boxes: Vec<Boxplot<_, _>> = rows
+            // Whiskers at the data's extremes (plotters' own reach 1.5 IQR past the box,
+            // below the fastest run when the times cluster); the caption says so.
+            let half = step * 0.3;
+            let drawn: Vec<(f64, [f64; 5])> = rows
                 .iter()
                 .filter(|r| r.planner == *p && !r.times.is_empty())
                 .filter_map(|r| {
                     let si = scenarios.iter().position(|s| *s == r.scenario)?;
                     let x = si as f64 + (pi as f64 - (planners.len() - 1) as f64 / 2.0) * step;
-                    let q = Quartiles::new(&r.times);
-                    Some(
-                        Boxplot::new_vertical(x, &q)
-                            .width(18)
-                            .whisker_width(0.6)
-                            .style(colour),
-                    )
+                    Some((x, five_numbers(&r.times)))
                 })
                 .collect();
+            let f = |v: f64| v as f32;
             chart
-                .draw_series(boxes)
+                .draw_series(drawn.iter().map(|(x, v)| {
+                    Rectangle::new([(x - half, f(v[1])), (x + half, f(v[3]))], colour)
+                }))
                 .map_err(PlotError::draw)?
                 .label(p.to_string())
                 .legend(move |(x, y)| {
                     Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled())
                 });
+            let lines = drawn.iter().flat_map(|(x, v)| {
+                let (x, cap) = (*x, half * 0.6);
+                [
+                    vec![(x - half, f(v[2])), (x + half, f(v[2]))],
+                    vec![(x, f(v[3])), (x, f(v[4]))],
+                    vec![(x, f(v[1])), (x, f(v[0]))],
+                    vec![(x - cap, f(v[4])), (x + cap, f(v[4]))],
+                    vec![(x - cap, f(v[0])), (x + cap, f(v[0]))],
+                ]
+            });
+            chart
+                .draw_series(lines.map(|pts| PathElement::new(pts, colour)))
+                .map_err(PlotError::draw)?;
         }
         chart
             .configure_series_labels()
@@ -290,6 +305,22 @@ pub fn plot(rows: &[Row], system: &str) -> Result<String, PlotError> {
         root.present().map_err(PlotError::draw)?;
     }
     Ok(out)
+}
+
+/// Fastest, first quartile, median, third quartile, slowest (quartiles by linear
+/// interpolation between order statistics): what a box plot draws.
+pub fn five_numbers(times: &[f64]) -> [f64; 5] {
+    let mut t = times.to_vec();
+    t.sort_by(f64::total_cmp);
+    let at = |q: f64| {
+        if t.is_empty() {
+            return 0.0;
+        }
+        let pos = q * (t.len() - 1) as f64;
+        let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+        t[lo] + (t[hi] - t[lo]) * (pos - lo as f64)
+    };
+    [at(0.0), at(0.25), at(0.5), at(0.75), at(1.0)]
 }
 
 /// One product's figures on one system, for the assignment.
@@ -401,4 +432,22 @@ pub fn assign(caps: &[Capability], mix: &[(String, f64)]) -> Option<Assignment> 
         throughput_per_hour: per_hour,
         bottleneck,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::five_numbers;
+
+    /// Whiskers end at the fastest and slowest run: nothing is drawn below 147 s when no
+    /// run took less (the old plots reached 0 s).
+    #[test]
+    fn box_plot_numbers_are_the_data_extremes_and_quartiles() {
+        let times = [147.0, 150.0, 152.0, 190.0, 400.0];
+        assert_eq!(five_numbers(&times), [147.0, 150.0, 152.0, 190.0, 400.0]);
+        assert_eq!(
+            five_numbers(&[3.0, 1.0, 2.0, 4.0]),
+            [1.0, 1.75, 2.5, 3.25, 4.0]
+        );
+        assert_eq!(five_numbers(&[5.0]), [5.0; 5]);
+    }
 }

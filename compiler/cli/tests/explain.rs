@@ -1,0 +1,368 @@
+//! `dsmc explain` and what goes with it: the chain of parts that holds an unreachable
+//! target (and the compile warning that names it), the policy's decisions against their
+//! best alternative with worths computed by hand, files without a product refused, traced
+//! rollouts, and the messages of issue 17.
+//!
+//! The fixture `tests/fixtures/explain/motor_gripper.dsm` is the single-lid motor on a
+//! cell with only a gripper (G), on A (screwdriver) and on B (also a mill), with screw1
+//! 80 % likely rusted in scenario `rusty`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+const FIXTURE: &str = "tests/fixtures/explain/motor_gripper.dsm";
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn dsmc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dsmc"))
+        .args(args)
+        .current_dir(workspace())
+        .output()
+        .expect("dsmc runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dsmc-explain-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
+#[test]
+fn an_unreachable_target_is_explained_by_the_chain_that_holds_it() {
+    let out = dsmc(&["explain", FIXTURE]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let t = text(&out.stdout);
+    for line in [
+        "rotor (target, worth 600.0 s):",
+        "cannot be removed intact on system G.",
+        "- rotor: blocked in every direction; least along +z by lid",
+        "- lid: blocked in every direction; least along +z by screw1, screw2, screw3, screw4",
+        "- screw1, screw2, screw3, screw4: no tool of system `G` separates it (kind `screw`); `screwdriver` (system A, B) would",
+        "success 0.0 %",
+    ] {
+        assert!(t.contains(line), "missing {line:?} in:\n{t}");
+    }
+    let v = json(&dsmc(&["explain", FIXTURE, "--json"]));
+    assert_eq!(v["targets"][0]["reachable"], false);
+    assert_eq!(v["held"][0]["target"], "rotor");
+    assert_eq!(
+        v["decisions"]["decisions"][0]["chosen"]["action"],
+        "give up"
+    );
+    assert!(v["decisions"]["decisions"][0]["alternative"].is_null());
+}
+
+#[test]
+fn compile_warns_when_a_target_can_never_be_removed_on_the_system() {
+    let dir = scratch("warn");
+    let graph = dir.join("g.graph.json");
+    let out = dsmc(&["compile", FIXTURE, "-o", graph.to_str().expect("path")]);
+    assert_eq!(out.status.code(), Some(0), "a warning, not an error");
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("[target-never-removed] Warning: target `rotor` can never be removed on system `G`: rotor: blocked in every direction; least along +z by lid"),
+        "{err}"
+    );
+    assert!(err.contains("`screwdriver` (system A, B) would"), "{err}");
+    // Where the system can reach it, no such warning.
+    let out = dsmc(&[
+        "compile",
+        FIXTURE,
+        "--system",
+        "A",
+        "-o",
+        graph.to_str().expect("path"),
+    ]);
+    assert!(!text(&out.stderr).contains("target-never-removed"));
+    // From the graph alone the chain is unknown, and explain says where to look.
+    dsmc(&["compile", FIXTURE, "-o", graph.to_str().expect("path")]);
+    let out = dsmc(&["explain", graph.to_str().expect("path")]);
+    assert!(
+        text(&out.stdout).contains("no state of the graph removes it (explain the spec"),
+        "{}",
+        text(&out.stdout)
+    );
+}
+
+#[test]
+fn cutting_the_lid_is_explained_against_unscrewing_in_seconds() {
+    let v = json(&dsmc(&[
+        "explain",
+        FIXTURE,
+        "--system",
+        "B",
+        "--scenario",
+        "rusty",
+        "--json",
+    ]));
+    let first = &v["decisions"]["decisions"][0];
+    // Milling the lid off: about 102 s of work (tool change, the cut along the toolpath,
+    // placing, then the rotor) and the lid's 120 s of value.
+    let f = |v: &serde_json::Value| v.as_f64().expect("a number");
+    assert_eq!(first["chosen"]["action"], "destroy lid (mill)");
+    let mill = f(&first["chosen"]["worth"]["time_s"]);
+    assert!((mill - 102.0).abs() < 0.05, "{mill}");
+    assert!((f(&first["chosen"]["worth"]["cost_s"]) - (mill + 120.0)).abs() < 1e-6);
+    // Unscrewing screw1 first: 20 % it moves and the rest unscrews (192 s); 80 % it is
+    // stuck (45 s spent: tool change and the attempt), then the lid is milled as above and
+    // its value lost: 0.2 * 192 + 0.8 * (45 + mill + 120).
+    let alt = &first["alternative"];
+    assert_eq!(alt["action"], "remove screw1 (screwdriver)");
+    let by_hand = 0.2 * 192.0 + 0.8 * (45.0 + mill + 120.0);
+    assert!((f(&alt["worth"]["cost_s"]) - by_hand).abs() < 1e-6);
+    assert!((f(&alt["worth"]["time_s"]) - (0.2 * 192.0 + 0.8 * (45.0 + mill))).abs() < 1e-6);
+    assert!((f(&alt["worth"]["destroyed_s"]) - 96.0).abs() < 1e-6);
+    assert_eq!(alt["outcomes"][1][0], "not_moved");
+    assert!((alt["outcomes"][1][1].as_f64().unwrap() - 0.8).abs() < 1e-12);
+    assert_eq!(first["optimal"], true);
+    let t = text(&dsmc(&["explain", FIXTURE, "--system", "B", "--scenario", "rusty"]).stdout);
+    assert!(
+        t.contains("chosen: destroy lid (mill): 222.0 s expected (102.0 s of work, 120.0 s of value destroyed)"),
+        "{t}"
+    );
+    assert!(
+        t.contains("best alternative: remove screw1 (screwdriver): 252.0 s expected (156.0 s of work, 96.0 s of value destroyed), moved 20.0 % / not moved 80.0 %"),
+        "{t}"
+    );
+    // The cheapest way, nominally, and what waits for what.
+    assert!(
+        t.contains("lid waits for screw1, screw2, screw3, screw4"),
+        "{t}"
+    );
+    assert!(t.contains("rotor waits for lid"), "{t}");
+    assert!(
+        t.contains("1. remove screw1 (screwdriver) along +z: 25.0 s"),
+        "{t}"
+    );
+}
+
+#[test]
+fn giving_up_is_explained_by_what_the_way_on_would_cost() {
+    // Two-lid motor V on A: each screw is stuck with 80 %, the rotor is worth 600 s.
+    let v = json(&dsmc(&[
+        "explain",
+        "examples/motor_two_lids.dsm",
+        "--scenario",
+        "V",
+        "--json",
+    ]));
+    let first = &v["decisions"]["decisions"][0];
+    assert_eq!(first["chosen"]["action"], "give up");
+    assert!((first["chosen"]["worth"]["cost_s"].as_f64().unwrap() - 600.0).abs() < 1e-6);
+    assert!(first["alternative"]["worth"]["cost_s"].as_f64().unwrap() > 600.0);
+    // Branch points follow uncertain outcomes: on the one-lid motor in II the policy
+    // unscrews, and after screw1 is found stuck it mills the lid.
+    let v = json(&dsmc(&[
+        "explain",
+        "examples/motor_one_lid.dsm",
+        "--scenario",
+        "II",
+        "--json",
+    ]));
+    let ds = v["decisions"]["decisions"].as_array().expect("decisions");
+    let stuck = ds
+        .iter()
+        .find(|d| d["after"] == serde_json::json!(["remove screw1 (screwdriver): not_moved"]))
+        .expect("a decision after screw1 stuck");
+    assert_eq!(stuck["chosen"]["action"], "destroy lid (mill)");
+    assert!((stuck["probability"].as_f64().unwrap() - 0.05).abs() < 1e-12);
+}
+
+#[test]
+fn commands_that_plan_refuse_a_file_without_a_product() {
+    let dir = scratch("library");
+    let o = dir.join("x.graph.json");
+    for args in [
+        vec![
+            "compile",
+            "examples/cells.dsm",
+            "--system",
+            "A",
+            "-o",
+            o.to_str().expect("p"),
+        ],
+        vec!["solve", "examples/cells.dsm", "--system", "A"],
+        vec!["experiment", "examples/cells.dsm", "--systems", "A"],
+        vec!["explain", "examples/cells.dsm", "--system", "A"],
+        vec!["bench", "planners", "examples/cells.dsm"],
+    ] {
+        let out = dsmc(&args);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = text(&out.stderr);
+        assert!(
+            err.contains("`examples/cells.dsm` declares no product"),
+            "{args:?}: {err}"
+        );
+    }
+    assert!(!o.exists(), "no graph written for a library");
+}
+
+#[test]
+fn a_traced_rollout_shows_each_step_with_its_time_and_belief() {
+    let dir = scratch("trace");
+    let policy = dir.join("m.policy.json");
+    let p = policy.to_str().expect("path");
+    let out = dsmc(&[
+        "solve",
+        "examples/motor_one_lid.dsm",
+        "--scenario",
+        "II",
+        "-o",
+        p,
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let out = dsmc(&[
+        "simulate",
+        p,
+        "--truth",
+        "screw1_stuck",
+        "--episodes",
+        "1",
+        "--trace",
+    ]);
+    let t = text(&out.stdout);
+    for line in [
+        "episode 1: success after 147.0 s, destroyed value 120.0 s",
+        "45.0 s  remove screw1 (screwdriver) -> not_moved (45.0 s)  [screw1_stuck 100 %, screw2_stuck 5 %",
+        "117.0 s  destroy lid (mill) -> destroyed (72.0 s)",
+        "147.0 s  remove rotor (gripper) -> moved (30.0 s)",
+    ] {
+        assert!(t.contains(line), "missing {line:?} in:\n{t}");
+    }
+    let v = json(&dsmc(&[
+        "simulate",
+        p,
+        "--truth",
+        "none",
+        "--episodes",
+        "1",
+        "--trace",
+        "--json",
+    ]));
+    let steps = v["traces"][0]["steps"].as_array().expect("steps");
+    assert_eq!(steps.len(), 6, "four screws, the lid, the rotor");
+    assert_eq!(steps[0]["action"], "remove screw1 (screwdriver)");
+    assert_eq!(steps[5]["elapsed_s"], 192.0);
+}
+
+#[test]
+fn interactive_runs_echo_piped_answers_and_hint_them_per_step() {
+    let dir = scratch("interactive");
+    let policy = dir.join("m.policy.json");
+    let p = policy.to_str().expect("path");
+    dsmc(&[
+        "solve",
+        "examples/motor_one_lid.dsm",
+        "--scenario",
+        "II",
+        "-o",
+        p,
+    ]);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dsmc"))
+        .args(["run", p, "--interactive"])
+        .current_dir(workspace())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run");
+    use std::io::Write;
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(b"n\nd\nm\n")
+        .expect("answers");
+    let out = child.wait_with_output().expect("ends");
+    let t = text(&out.stdout);
+    assert!(
+        t.contains("step 0: remove screw1 (screwdriver), screwdriver along +z [m/n]\n> n\n"),
+        "{t}"
+    );
+    assert!(
+        t.contains("step 1: destroy lid (mill), cut approaching along"),
+        "{t}"
+    );
+    assert!(t.contains("[d]\n> d\n"), "{t}");
+    assert!(t.contains("pull along +z for 100.0 mm [m/n]\n> m\n"), "{t}");
+    assert!(!t.contains("for 0.0 mm"), "{t}");
+}
+
+#[test]
+fn wrong_names_on_the_command_line_list_the_right_ones() {
+    let out = dsmc(&[
+        "experiment",
+        "examples/motor_one_lid.dsm",
+        "--systems",
+        "A,Q",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains(
+            "--systems: examples/motor_one_lid.dsm declares no system `Q` (systems: A, B)"
+        ),
+        "{}",
+        text(&out.stderr)
+    );
+    let dir = scratch("export");
+    let graph = dir.join("g.graph.json");
+    let g = graph.to_str().expect("path");
+    dsmc(&["compile", "examples/motor_one_lid.dsm", "-o", g]);
+    let out = dsmc(&["export", g, "--format", "pomdp", "--scenario", "XX"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("has no scenario `XX` (scenarios: I, II, III, IV, V)"),
+        "{}",
+        text(&out.stderr)
+    );
+}
+
+#[test]
+fn the_worth_of_the_chosen_first_action_is_the_exact_policys_evaluation() {
+    // Explanations recompute worths on their own; at the start, for the optimal policy,
+    // they must agree with the exact planner's evaluation.
+    for (spec, system) in [
+        ("examples/motor_one_lid.dsm", "B"),
+        ("examples/motor_two_lids.dsm", "A"),
+    ] {
+        for scenario in ["I", "II", "III", "IV", "V"] {
+            let v = json(&dsmc(&[
+                "explain",
+                spec,
+                "--system",
+                system,
+                "--scenario",
+                scenario,
+                "--json",
+            ]));
+            let first = &v["decisions"]["decisions"][0];
+            let w = &first["chosen"]["worth"];
+            let e = &v["evaluation"];
+            let close = |a: &serde_json::Value, b: &serde_json::Value| {
+                (a.as_f64().expect("number") - b.as_f64().expect("number")).abs() < 1e-6
+            };
+            assert!(
+                close(&w["time_s"], &e["expected_time"]),
+                "{spec} {scenario}: {w} {e}"
+            );
+            assert!(
+                close(&w["success"], &e["success_probability"]),
+                "{spec} {scenario}"
+            );
+            assert_eq!(first["optimal"], true, "{spec} {scenario}");
+        }
+    }
+}
