@@ -1,4 +1,6 @@
-//! The documentation's examples are real: the complete example of docs/language.md checks.
+//! The documentation's examples are real: the complete example of docs/language.md checks,
+//! with no file it names missing (its shell commands are run by
+//! compiler/cli/tests/doc_commands.rs).
 
 mod common;
 
@@ -13,8 +15,7 @@ fn the_language_reference_example_checks_cleanly() {
     let cells = std::fs::read_to_string(common::root().join("examples/cells.dsm")).expect("cells");
     let provider = MemProvider::default()
         .with("docs/motor.dsm", &doc[start..end])
-        .with("docs/cells.dsm", cells)
-        .with("docs/meshes/rotor.stl", "solid rotor\nendsolid rotor\n");
+        .with("docs/cells.dsm", cells);
     let checked = dsm_frontend::check(std::path::Path::new("docs/motor.dsm"), &provider);
     let rendered = dsm_frontend::diagnostic::render(&checked.diagnostics(), &checked.db, false);
     assert!(checked.errors.is_empty(), "{rendered}");

@@ -106,6 +106,10 @@ struct Shown {
     text: String,
     /// A line of a ```sh block (run unless parse-only), not a span of prose.
     block: bool,
+    /// What the page shows it printing: the plain ``` block right after the paragraph
+    /// that names the command and ends with `:`. Its lines must appear, in order, in the
+    /// output.
+    expect: Option<String>,
 }
 
 /// The lines of ```sh blocks and the `dsmc ...` / `target/debug/dsmc ...` / `cargo ...`
@@ -115,13 +119,42 @@ fn shown(page: &str) -> Vec<Shown> {
     let mut in_block: Option<bool> = None;
     let mut prose = String::new();
     let mut prose_lines = vec![];
+    // Plain blocks that follow a paragraph ending in `:`: (the paragraph's first line, the
+    // block's line, its text).
+    let mut shown_output: Vec<(usize, usize, String)> = vec![];
+    let mut paragraph_start = 0;
+    let mut previous_paragraph = 0;
+    let mut previous = "";
+    let mut collecting: Option<(usize, usize, String)> = None;
     for (i, line) in page.lines().enumerate() {
         if let Some(info) = line.trim_start().strip_prefix("```") {
             in_block = match in_block {
-                Some(_) => None,
-                None => Some(matches!(info.trim(), "sh" | "console" | "shell" | "bash")),
+                Some(_) => {
+                    if let Some(c) = collecting.take() {
+                        shown_output.push(c);
+                    }
+                    None
+                }
+                None => {
+                    if info.trim().is_empty() && previous.trim_end().ends_with(':') {
+                        collecting = Some((previous_paragraph, i + 1, String::new()));
+                    }
+                    Some(matches!(info.trim(), "sh" | "console" | "shell" | "bash"))
+                }
             };
             continue;
+        }
+        if let Some((_, _, text)) = collecting.as_mut() {
+            text.push_str(line);
+            text.push('\n');
+        }
+        if in_block.is_none() {
+            if line.trim().is_empty() {
+                paragraph_start = i + 2;
+            } else {
+                previous = line;
+                previous_paragraph = paragraph_start;
+            }
         }
         match in_block {
             Some(true) => {
@@ -131,6 +164,7 @@ fn shown(page: &str) -> Vec<Shown> {
                         line: i + 1,
                         text: cmd,
                         block: true,
+                        expect: None,
                     });
                 }
             }
@@ -142,6 +176,7 @@ fn shown(page: &str) -> Vec<Shown> {
                         line: i + 1,
                         text: cmd,
                         block: false,
+                        expect: None,
                     });
                 }
             }
@@ -169,11 +204,33 @@ fn shown(page: &str) -> Vec<Shown> {
                 line,
                 text,
                 block: false,
+                expect: None,
             });
         }
     }
     out.sort_by_key(|s| s.line);
+    // A shown output belongs to the last command named in its paragraph.
+    for (start, block, text) in shown_output {
+        if let Some(s) = out
+            .iter_mut()
+            .rev()
+            .find(|s| !s.block && s.line >= start && s.line < block)
+        {
+            s.expect = Some(text);
+        }
+    }
     out
+}
+
+/// Whether every line of `shown` appears in `output`, in order (trailing blanks aside).
+fn shows(shown: &str, output: &str) -> Result<(), String> {
+    let mut lines = output.lines().map(str::trim_end);
+    for want in shown.lines().map(str::trim_end).filter(|l| !l.is_empty()) {
+        if !lines.any(|l| l == want) {
+            return Err(want.to_string());
+        }
+    }
+    Ok(())
 }
 
 /// A shell line without its trailing `# comment`.
@@ -441,6 +498,14 @@ fn page_transcript(page: &str, dir: &Path, failures: &mut Vec<String>) -> String
             .iter()
             .find(|(k, _)| s.text.contains(k))
             .map_or(0, |x| x.1);
+        if let Some(shown) = &s.expect {
+            if let Err(line) = shows(shown, &ran.output) {
+                failures.push(format!(
+                    "{at}: the page shows `{}` printing {line:?}, which it does not print:\n{}",
+                    s.text, ran.output
+                ));
+            }
+        }
         if ran.code != Some(expected) {
             failures.push(format!(
                 "{at}: `{}` exits {:?}:\n{}",
@@ -679,4 +744,16 @@ fn synopses_are_told_from_commands() {
         mask_units("time: check 20 ms, geometry 1652 ms"),
         "time: check # ms, geometry # ms"
     );
+}
+
+#[test]
+fn shown_output_is_tied_to_its_command() {
+    let page = "Intro.\n\nOn the motor (`dsmc simulate p.json --trace`):\n\n```\nepisode 1: success\n```\n\nMore `dsmc check x.dsm` text.\n";
+    let s = shown(page);
+    assert_eq!(s.len(), 2);
+    assert_eq!(s[0].text, "dsmc simulate p.json --trace");
+    assert_eq!(s[0].expect.as_deref(), Some("episode 1: success\n"));
+    assert_eq!(s[1].expect, None);
+    assert!(shows("a\n\nc\n", "a\nb\nc  \n").is_ok());
+    assert!(shows("c\na\n", "a\nb\nc\n").is_err());
 }
