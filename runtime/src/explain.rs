@@ -421,10 +421,10 @@ impl Values<'_> {
         self.open.insert(b.clone());
         let mut best: Option<Worth> = None;
         for ai in self.g.states[s].actions.clone() {
-            if let Some(w) = self.q(s, k, priors, ai) {
-                if best.is_none_or(|b| w.cost_s < b.cost_s - 1e-9) {
-                    best = Some(w);
-                }
+            if let Some(w) = self.q(s, k, priors, ai)
+                && best.is_none_or(|b| w.cost_s < b.cost_s - 1e-9)
+            {
+                best = Some(w);
             }
         }
         let w = best.unwrap_or_default();
