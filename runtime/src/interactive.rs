@@ -145,7 +145,7 @@ pub fn run_echoing(
             (Request::Action { .. }, a) => match observation(a) {
                 Some(z) => s.report_observation(step, z),
                 None => {
-                    writeln!(out, "? {HELP}")?;
+                    writeln!(out, "? `{a}` is not an answer; {HELP}")?;
                     continue;
                 }
             },

@@ -397,11 +397,11 @@ fn a_person_at_the_terminal_sees_each_action_and_the_belief() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
-        text.contains("step 0: remove screw1 (screwdriver), pull (0.000, 0.000, 1.000)"),
+        text.contains("step 0: remove screw1 (screwdriver), screwdriver along +z [m/n]\n> huh\n"),
         "{text}"
     );
     assert!(
-        text.contains("? answers:"),
+        text.contains("? `huh` is not an answer; answers:"),
         "an unknown answer is explained: {text}"
     );
     assert!(text.contains("P(screw1_stuck) = 1.000"), "{text}");
