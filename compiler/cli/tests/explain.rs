@@ -77,6 +77,12 @@ fn compile_warns_when_a_target_can_never_be_removed_on_the_system() {
         "{err}"
     );
     assert!(err.contains("`screwdriver` (system A, B) would"), "{err}");
+    // `dsmc check` says the same for the product's own system (G), and still exits 0.
+    let out = dsmc(&["check", FIXTURE]);
+    assert_eq!(out.status.code(), Some(0));
+    let err = text(&out.stderr);
+    assert!(err.contains("[target-never-removed] Warning"), "{err}");
+    assert!(err.contains("ok (1 warning(s))"), "{err}");
     // Where the system can reach it, no such warning.
     let out = dsmc(&[
         "compile",

@@ -14,6 +14,44 @@ pub struct Args {
     format: Format,
 }
 
+/// The targets no plan removes on the product's own system, as warnings: the check
+/// proper cannot tell (it has no geometry), so a spec that checks clean is compiled too,
+/// psi from the cache beside it. A spec that does not compile is left to `dsmc compile`,
+/// which says why.
+fn never_removed(
+    file: &std::path::Path,
+    checked: &dsm_frontend::Checked,
+) -> Vec<dsm_frontend::diagnostic::Diagnostic> {
+    let Some(model) = &checked.model else {
+        return vec![];
+    };
+    if model
+        .product
+        .as_ref()
+        .and_then(|p| p.system.as_ref())
+        .is_none()
+    {
+        return vec![];
+    }
+    let options = dsm_pipeline::CompileOptions {
+        cache_dir: super::common::cache_dir(file, true),
+        ..Default::default()
+    };
+    match dsm_pipeline::compile(model, &checked.db, crate::world(), None, &options) {
+        Ok((_, warnings, _)) => warnings
+            .iter()
+            .filter(|w| {
+                matches!(
+                    w,
+                    dsm_frontend::error::CheckError::TargetNeverRemoved { .. }
+                )
+            })
+            .map(dsm_frontend::error::CheckError::diagnostic)
+            .collect(),
+        Err(_) => vec![],
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum Format {
     Human,
@@ -24,7 +62,8 @@ impl Args {
     pub fn run(self) -> ExitCode {
         let file = &self.file;
         let checked = dsm_frontend::check(file, crate::world());
-        let diags = checked.diagnostics();
+        let mut diags = checked.diagnostics();
+        diags.extend(never_removed(file, &checked));
         let errors = diags.iter().filter(|d| d.is_error()).count();
         let warnings = diags.len() - errors;
         match self.format {
