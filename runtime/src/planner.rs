@@ -143,10 +143,34 @@ impl Planner for Exact {
     }
 }
 
+/// The exact planner with the whole graph kept in the policy file: what an explanation needs
+/// to weigh the actions the policy does not take.
+pub struct ExactWholeGraph;
+
+impl Planner for ExactWholeGraph {
+    fn name(&self) -> &'static str {
+        "exact"
+    }
+    fn rule(&self, g: &Graph, priors: &[f64], _: Option<&str>) -> Result<Solved, SolveError> {
+        Ok(Exact::over_whole_graph(exact::solve(g, priors)?))
+    }
+}
+
 impl Exact {
     /// The exact planner's result as a rule over the part of `g` it reaches (`g` may be a
     /// graph built on demand: the policy's states are in it).
     pub fn solved(g: &Graph, p: exact::ExactPolicy) -> Solved {
+        let mut solved = Exact::over_whole_graph(p);
+        if let Rule::Exact { decisions, .. } = &mut solved.rule {
+            let (graph, renumbered) = policy_graph(g, std::mem::take(decisions));
+            *decisions = renumbered;
+            solved.graph = Some(graph);
+        }
+        solved
+    }
+
+    /// The exact planner's result as a rule over the graph it was solved on, whole.
+    fn over_whole_graph(p: exact::ExactPolicy) -> Solved {
         let branches = p
             .first_actions
             .iter()
@@ -156,16 +180,15 @@ impl Exact {
                 probability: *probability,
             })
             .collect();
-        let (graph, decisions) = policy_graph(g, p.decisions);
         Solved {
             rule: Rule::Exact {
                 branches,
-                decisions,
+                decisions: p.decisions,
             },
             evaluation: Some(p.evaluation),
             lower: None,
             upper: None,
-            graph: Some(graph),
+            graph: None,
         }
     }
 }

@@ -3,13 +3,15 @@
 //!
 //! [`eol`] turns the model's EOL operators (Table I of the paper) into conditions on
 //! hidden variables, [`build`] explores the reachable states breadth-first ([`lazy`]: only
-//! those a planner's search expands), and
-//! [`symmetry`] keeps one state per order of interchangeable twin parts. Errors are
+//! those a planner's search expands), [`symmetry`] keeps one state per order of
+//! interchangeable twin parts, and [`reach`] says why a target stays out of reach on a
+//! system. Errors are
 //! [`build::BuildError`].
 
 pub mod build;
 pub mod eol;
 pub mod lazy;
+pub mod reach;
 pub mod symmetry;
 
 pub use build::{BuildError, GraphOptions, build};

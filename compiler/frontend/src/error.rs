@@ -116,6 +116,9 @@ pub enum CheckError {
     MissingMesh {
         at: Loc,
         path: PathBuf,
+        /// Whether the folder the path names exists: if not, the path is wrong; if so,
+        /// the file name is, or the part was never exported there.
+        folder_exists: bool,
     },
     InconsistentRates {
         at: Loc,
@@ -143,6 +146,11 @@ pub enum CheckError {
     },
     NoParts {
         at: Loc,
+    },
+    /// A file given to a command that needs a product declares none (a library of tools
+    /// and systems, such as `cells.dsm`).
+    NotAProduct {
+        path: PathBuf,
     },
     EmptySelection {
         at: Loc,
@@ -174,6 +182,15 @@ pub enum CheckError {
         at: Loc,
         part: String,
         reason: String,
+    },
+    /// Warning: on the system compiled for, no plan removes a target intact (the graph
+    /// has no state that does); `reasons` are the chain of parts that holds it, one line
+    /// each, from the geometry.
+    TargetNeverRemoved {
+        at: Option<Loc>,
+        part: String,
+        system: String,
+        reasons: Vec<String>,
     },
     ConditionOnPair {
         at: Loc,
@@ -246,6 +263,7 @@ impl CheckError {
             self,
             CheckError::ToolSeparatesNothing { .. }
                 | CheckError::NoFixedPart { .. }
+                | CheckError::TargetNeverRemoved { .. }
                 | CheckError::MeshNotClosed { .. }
                 | CheckError::ThinPart { .. }
                 | CheckError::Interpenetration { .. }
@@ -432,12 +450,19 @@ impl CheckError {
                     .at(*at, "here")
                     .hint(hint)
             }
-            MissingMesh { at, path } => Diagnostic::error(
-                "missing-mesh",
-                format!("mesh file `{}` not found", path.display()),
-            )
-            .at(*at, "no such file")
-            .hint("mesh paths are relative to the .dsm file that names them"),
+            MissingMesh { at, path, folder_exists } => {
+                let folder = path.parent().map_or(String::new(), |p| p.display().to_string());
+                Diagnostic::error(
+                    "missing-mesh",
+                    format!("mesh file `{}` not found", path.display()),
+                )
+                .at(*at, "no such file")
+                .hint(if *folder_exists {
+                    format!("the folder `{folder}` exists but has no such file: check the file name, or export the part there (a file that is there but does not load is reported as `bad-mesh`)")
+                } else {
+                    format!("the folder `{folder}` does not exist: the path is wrong (mesh paths are relative to the .dsm file that names them)")
+                })
+            }
             InconsistentRates { at, first, message } => {
                 Diagnostic::error("inconsistent-rates", message.clone())
                     .at(*at, "this rate")
@@ -526,6 +551,26 @@ impl CheckError {
             )
             .at(*at, "unreachable target")
             .hint("add a non-destructive tool that separates it to a system, or widen a tool's `separates`"),
+            NotAProduct { path } => Diagnostic::error(
+                "not-a-product",
+                format!("`{}` declares no product: there is nothing to plan", path.display()),
+            )
+            .hint("a file of tools and systems only (a library) is imported by a product's spec: `import \"cells.dsm\"`; give the command that spec"),
+            TargetNeverRemoved { at, part, system, reasons } => {
+                let why = if reasons.is_empty() {
+                    "no state of the graph removes it".to_string()
+                } else {
+                    reasons.join("; then ")
+                };
+                let d = Diagnostic::warning(
+                    "target-never-removed",
+                    format!("target `{part}` can never be removed on system `{system}`: {why}"),
+                )
+                .hint(format!(
+                    "give system `{system}` a tool for the part that holds it, or compile for another system (`--system`); `dsmc explain` says more"
+                ));
+                located(d, at, "this target")
+            }
             BadMesh { at, part, path, reason } => {
                 let d = Diagnostic::error("bad-mesh", format!("part `{part}`, mesh `{}`: {reason}", path.display()))
                     .hint("export the part again as STL (ASCII or binary) or OBJ, with at least one closed solid");
