@@ -230,6 +230,35 @@ fn commands_that_plan_refuse_a_file_without_a_product() {
     assert!(!o.exists(), "no graph written for a library");
 }
 
+/// A glob such as `examples/*.dsm` takes in the library `cells.dsm`: `bench` skips it with a
+/// note and goes on to the others (here a file that does not exist, so that the stage
+/// stops at once with its own error instead of timing anything).
+#[test]
+fn bench_skips_a_library_among_several_specs_with_a_note() {
+    let out = dsmc(&[
+        "bench",
+        "planners",
+        "examples/cells.dsm",
+        "examples/no_such_product.dsm",
+    ]);
+    let err = text(&out.stderr);
+    assert!(
+        err.contains(
+            "note: skipping examples/cells.dsm: it declares no product (a library of tools and systems)"
+        ),
+        "{err}"
+    );
+    assert!(
+        !err.contains("`examples/cells.dsm` declares no product"),
+        "skipped, not refused: {err}"
+    );
+    assert!(
+        err.contains("no_such_product.dsm"),
+        "the next spec is taken: {err}"
+    );
+    assert_eq!(out.status.code(), Some(1), "the missing spec fails: {err}");
+}
+
 #[test]
 fn a_traced_rollout_shows_each_step_with_its_time_and_belief() {
     let dir = scratch("trace");

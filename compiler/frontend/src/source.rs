@@ -43,10 +43,11 @@ pub trait Provider: Sync {
     fn version(&self, _path: &Path) -> Option<Version> {
         None
     }
-    /// A value derived from the file's bytes (a parsed STEP file, say). A caching provider
-    /// computes it at most once per [`Version`] of the file; this default computes it on
-    /// every call.
-    fn derived(&self, path: &Path, kind: &'static str, make: &Derive<'_>) -> io::Result<Derived> {
+    /// A value derived from the file's bytes (a parsed STEP file, say); `kind` names the
+    /// derivation with its parameters (`step-solids@0.075`). A caching provider computes it
+    /// at most once per [`Version`] of the file and kind; this default computes it on every
+    /// call.
+    fn derived(&self, path: &Path, kind: &str, make: &Derive<'_>) -> io::Result<Derived> {
         let _ = kind;
         Ok(make(&self.read_bytes(path)?))
     }
@@ -238,7 +239,7 @@ pub struct World {
     base: MemProvider,
     assemblies: Option<Box<dyn AssemblyReader>>,
     bytes: Mutex<BTreeMap<PathBuf, Cached<Arc<[u8]>>>>,
-    derived: Mutex<BTreeMap<(PathBuf, &'static str), Cached<Derived>>>,
+    derived: Mutex<BTreeMap<(PathBuf, String), Cached<Derived>>>,
 }
 
 impl World {
@@ -325,11 +326,11 @@ impl Provider for World {
     fn version(&self, path: &Path) -> Option<Version> {
         self.base.version(path)
     }
-    fn derived(&self, path: &Path, kind: &'static str, make: &Derive<'_>) -> io::Result<Derived> {
+    fn derived(&self, path: &Path, kind: &str, make: &Derive<'_>) -> io::Result<Derived> {
         let Some(version) = self.base.version(path) else {
             return Ok(make(&self.base.read_bytes(path)?));
         };
-        let key = (path.to_path_buf(), kind);
+        let key = (path.to_path_buf(), kind.to_owned());
         {
             let cache = self.derived.lock().unwrap_or_else(|e| e.into_inner());
             if let Some((v, d)) = cache.get(&key) {

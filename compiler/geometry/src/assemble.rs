@@ -101,14 +101,13 @@ fn weld(mesh: Mesh) -> Mesh {
     mesh.weld((size * 1e-7).max(1e-9))
 }
 
-/// The solids of a product, in the model's part order.
 /// One instance of a STEP assembly, placed; the file is parsed and tessellated once per
-/// version through the provider's cache.
+/// version and chord through the provider's cache.
 fn step_solid(
     provider: &dyn Provider,
     part: &dsm_frontend::model::Part,
-    path: &Path,
-    instance: &str,
+    (path, instance): (&Path, &str),
+    chord_mm: f64,
 ) -> Result<Solid, CheckError> {
     let bad = |reason: String| CheckError::BadMesh {
         at: Some(part.geometry_at),
@@ -116,7 +115,8 @@ fn step_solid(
         path: path.to_path_buf(),
         reason,
     };
-    let parts = crate::step::read_cached(provider, path).map_err(|e| bad(e.to_string()))?;
+    let parts =
+        crate::step::read_cached(provider, path, chord_mm).map_err(|e| bad(e.to_string()))?;
     let p = parts
         .iter()
         .find(|p| p.name == instance)
@@ -130,14 +130,23 @@ fn step_solid(
     })
 }
 
-/// The solids of a product, in the model's part order, with the problems of their meshes.
-pub fn solids(model: &Model, provider: &dyn Provider) -> (Vec<Solid>, Vec<CheckError>) {
+/// The solids of a product, in the model's part order, with the problems of their meshes,
+/// for an analysis at the contact tolerance `tolerance_mm` (STEP B-reps are tessellated at
+/// [`crate::step::chord_mm`] of it).
+pub fn solids(
+    model: &Model,
+    provider: &dyn Provider,
+    tolerance_mm: f64,
+) -> (Vec<Solid>, Vec<CheckError>) {
+    let chord_mm = crate::step::chord_mm(tolerance_mm);
     let mut cache = MeshCache::new(provider);
     let mut out = vec![];
     let mut problems = vec![];
     for part in &model.parts {
         let solid = match &part.geometry {
-            Geometry::Step { path, instance } => step_solid(provider, part, path, instance),
+            Geometry::Step { path, instance } => {
+                step_solid(provider, part, (path, instance), chord_mm)
+            }
             Geometry::Mesh {
                 path,
                 format,

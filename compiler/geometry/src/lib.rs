@@ -30,7 +30,7 @@ pub fn analyze_model(
     cache_dir: Option<&Path>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<(psi::Analysis, Vec<CheckError>, Vec<psi::Solid>), Vec<CheckError>> {
-    let (solids, mut problems) = assemble::solids(model, provider);
+    let (solids, mut problems) = assemble::solids(model, provider, opts.tolerance_mm);
     if problems.iter().any(CheckError::is_error) {
         return Err(problems);
     }

@@ -37,6 +37,9 @@ impl Mesh {
     /// module doc). Vertices are kept as they are; a closed, outward mesh comes back
     /// unchanged.
     pub fn oriented(&self) -> Mesh {
+        if let Some(shells) = closed_shells(&self.triangles) {
+            return self.with_shells_outwards(&shells);
+        }
         let joined = without_t_junctions(&Mesh {
             vertices: self.vertices.clone(),
             triangles: distinct(&self.triangles),
@@ -51,6 +54,28 @@ impl Mesh {
             };
         }
         joined.outwards()
+    }
+
+    /// Each shell turned by the sign of its own volume (a shell encloses what its faces
+    /// face, so the sign says which way they face).
+    fn with_shells_outwards(&self, shells: &[Vec<usize>]) -> Mesh {
+        let mut triangles = self.triangles.clone();
+        for shell in shells {
+            let volume: f64 = shell
+                .iter()
+                .map(|&t| {
+                    let [a, b, c] = triangles[t].map(|i| self.vertices[i as usize]);
+                    a.dot(&b.cross(&c))
+                })
+                .sum();
+            if volume < 0.0 {
+                shell.iter().for_each(|&t| triangles[t].swap(1, 2));
+            }
+        }
+        Mesh {
+            vertices: self.vertices.clone(),
+            triangles,
+        }
     }
 
     /// Every patch turned to face out (step 4 of the module doc).
@@ -209,6 +234,74 @@ fn without_t_junctions(m: &Mesh) -> Mesh {
         vertices,
         triangles,
     }
+}
+
+/// The mesh as closed shells wound alike, when it is one: no triangle stored twice, and the
+/// triangles joined through edges that exactly two of them run in opposite directions
+/// form components each of which is closed on its own (every edge of a component is run
+/// both ways within it). A clean CAD export is one shell per solid; a union of closed
+/// solids that touch - boxes tiling a holed plate, voxel exports - is a shell per solid
+/// although the mesh is neither closed nor manifold where they meet (at an edge, a corner,
+/// part of a face). Such a mesh needs no parity: each shell's signed volume says its side.
+/// `None` for anything else (open, doubled, or stitched from patches wound apart).
+fn closed_shells(triangles: &[[u32; 3]]) -> Option<Vec<Vec<usize>>> {
+    if distinct(triangles).len() != triangles.len() {
+        return None;
+    }
+    // Every directed edge with its triangle, sorted: the uses of (a, b) are one run.
+    let mut directed: Vec<(u32, u32, usize)> = triangles
+        .iter()
+        .enumerate()
+        .flat_map(|(i, t)| (0..3).map(move |k| (t[k], t[(k + 1) % 3], i)))
+        .collect();
+    directed.sort_unstable();
+    let uses = |a: u32, b: u32| {
+        let from = directed.partition_point(|e| (e.0, e.1) < (a, b));
+        let to = directed.partition_point(|e| (e.0, e.1) <= (a, b));
+        &directed[from..to]
+    };
+    // Components through edges run once each way by two triangles (union-find).
+    let mut parent: Vec<usize> = (0..triangles.len()).collect();
+    fn root(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    for run in directed.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
+        let (a, b) = (run[0].0, run[0].1);
+        if let ([(.., x)], [(.., y)]) = (run, uses(b, a)) {
+            if a < b {
+                let (rx, ry) = (root(&mut parent, *x), root(&mut parent, *y));
+                parent[rx] = ry;
+            }
+        }
+    }
+    let shell_of: Vec<usize> = (0..triangles.len()).map(|t| root(&mut parent, t)).collect();
+    // Closed on its own: within each shell, every edge is run as often each way.
+    let mut runs: Vec<((u32, u32), usize, i64)> = directed
+        .iter()
+        .map(|&(a, b, t)| {
+            (
+                (a.min(b), a.max(b)),
+                shell_of[t],
+                if a < b { 1 } else { -1 },
+            )
+        })
+        .collect();
+    runs.sort_unstable();
+    let balanced = runs
+        .chunk_by(|x, y| (x.0, x.1) == (y.0, y.1))
+        .all(|run| run.iter().map(|r| r.2).sum::<i64>() == 0);
+    if !balanced {
+        return None;
+    }
+    let mut shells: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for (t, &r) in shell_of.iter().enumerate() {
+        shells.entry(r).or_default().push(t);
+    }
+    Some(shells.into_values().collect())
 }
 
 /// Triangles wound alike across every edge two of them share, and which of them turn

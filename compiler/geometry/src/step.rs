@@ -648,23 +648,34 @@ pub enum StepLoadError {
     Step(#[from] StepError),
 }
 
-/// The chord tolerance STEP parts are tessellated at (mm): well inside the default contact
-/// tolerance, so chord errors do not look like interference.
+/// The chord tolerance STEP parts are tessellated at under the default contact tolerance
+/// (0.1 mm), and the finest [`chord_mm`] gives: chord errors stay well inside the contact
+/// tolerance, so they do not look like interference.
 pub const STEP_CHORD_MM: f64 = 0.025;
 
-/// Every solid instance of the STEP file at `path` tessellated at [`STEP_CHORD_MM`],
-/// computed at most once per version of the file where the provider caches (the language
+/// The chord tolerance (mm) for a contact tolerance: a quarter of it, never finer than
+/// [`STEP_CHORD_MM`]. Tying the two keeps psi honest (chord errors are erased by the
+/// erosion) while a coarse tolerance does not pay for a fine tessellation: AS1 at 0.3 mm
+/// holds a third of the triangles it would at 0.025 mm. The floor keeps a zero tolerance
+/// from asking for an unbounded tessellation.
+pub fn chord_mm(tolerance_mm: f64) -> f64 {
+    (tolerance_mm / 4.0).max(STEP_CHORD_MM)
+}
+
+/// Every solid instance of the STEP file at `path` tessellated at `chord_mm`, computed at
+/// most once per version of the file and chord where the provider caches (the language
 /// server and repeated compiles share it).
 pub fn read_cached(
     provider: &dyn Provider,
     path: &Path,
+    chord_mm: f64,
 ) -> Result<Arc<Vec<StepPart>>, StepLoadError> {
     type Parts = Result<Arc<Vec<StepPart>>, StepLoadError>;
     let derived = provider
-        .derived(path, "step-solids", &|bytes| {
+        .derived(path, &format!("step-solids@{chord_mm}"), &|bytes| {
             let parts: Parts = std::str::from_utf8(bytes)
                 .map_err(|_| StepError::Syntax("not UTF-8 text".into()))
-                .and_then(|text| read(text, STEP_CHORD_MM))
+                .and_then(|text| read(text, chord_mm))
                 .map(Arc::new)
                 .map_err(StepLoadError::from);
             Arc::new(parts)

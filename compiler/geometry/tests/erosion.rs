@@ -376,3 +376,50 @@ fn the_lack_table_erodes_inwards_at_every_vertex() {
         }
     }
 }
+
+/// A plate tiled from boxes around two square through holes, as `dsmc bench scale` builds
+/// its plates (`synthetic::holed_slab`): once an STL file shares their corners the boxes
+/// meet at edges and parts of faces, so the mesh is neither closed nor manifold, yet every
+/// box is a closed shell of its own. Each must be wound outwards by its own volume (here
+/// every other box is stored inside out), and erosion must keep every vertex `D` inside
+/// the plate and `D` clear of both holes. Parity votes got such a plate wrong (it grew
+/// under erosion), which also made psi fall back on exact tests for every direction of a
+/// nut under it.
+#[test]
+fn a_plate_tiled_from_boxes_erodes_inwards_whatever_the_winding_of_each_box() {
+    let (lo, hi) = ([-40.0, -20.0, -8.0], [40.0, 20.0, 0.0]);
+    let holes = [([-13.0, -3.0], [-7.0, 3.0]), ([7.0, -3.0], [13.0, 3.0])];
+    let tiled = dsm_geometry::synthetic::holed_slab(lo, hi, 2, &holes);
+    let mut mixed = tiled.clone();
+    for (k, t) in mixed.triangles.iter_mut().enumerate() {
+        // Mesh::cuboid has 12 triangles: every other box inside out.
+        if (k / 12) % 2 == 1 {
+            t.swap(1, 2);
+        }
+    }
+    let stl = dsm_geometry::synthetic::ascii_stl("plate", &mixed);
+    let shared = Mesh::from_stl(stl.as_bytes()).expect("reads").weld(1e-6);
+    assert!(!shared.topology().is_closed(), "{:?}", shared.topology());
+    let want = 80.0 * 40.0 * 8.0 - 2.0 * 36.0 * 8.0;
+    let oriented = shared.oriented();
+    assert!(
+        (oriented.volume() - want).abs() < 1e-6,
+        "{}",
+        oriented.volume()
+    );
+    let eroded = oriented.eroded(D);
+    for v in &eroded.vertices {
+        let inside = (0..3)
+            .map(|k| (v[k] - lo[k]).min(hi[k] - v[k]))
+            .fold(f64::INFINITY, f64::min);
+        assert!(inside >= D - 1e-6, "{v:?} is {inside} inside the plate");
+        for (a, b) in &holes {
+            let clear = (0..2)
+                .map(|k| (a[k] - v[k]).max(v[k] - b[k]).max(0.0).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(clear >= D - 1e-6, "{v:?} is {clear} from a hole");
+        }
+    }
+    assert!(eroded.volume() < want, "{}", eroded.volume());
+}

@@ -218,7 +218,11 @@ fn example_solids(path: &Path, outer: &Placement) -> Option<Vec<Solid>> {
     for part in &mut model.parts {
         part.placement = compose(outer, &part.placement);
     }
-    let (solids, problems) = dsm_geometry::assemble::solids(&model, &FsProvider);
+    let (solids, problems) = dsm_geometry::assemble::solids(
+        &model,
+        &FsProvider,
+        dsm_geometry::psi::Options::default().tolerance_mm,
+    );
     let errors: Vec<String> = problems
         .iter()
         .filter(|p| p.is_error())

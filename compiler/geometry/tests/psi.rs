@@ -408,6 +408,7 @@ fn the_shortcuts_never_change_an_answer() {
         let (solids, _) = dsm_geometry::assemble::solids(
             &example_model(product),
             &dsm_frontend::source::FsProvider,
+            opts.tolerance_mm,
         );
         assert_eq!(
             run(&solids, opts).psi,

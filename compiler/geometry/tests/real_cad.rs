@@ -84,7 +84,8 @@ fn as1_comes_apart_in_the_order_its_design_implies() {
 /// occurrence paths of part_names.json.
 fn as1_from_step() -> Vec<dsm_geometry::psi::Solid> {
     let text = std::fs::read_to_string(as1("as1-oc-214.stp")).expect("step");
-    let parts = dsm_geometry::step::read(&text, AS1.tolerance_mm / 4.0).expect("reads");
+    let parts = dsm_geometry::step::read(&text, dsm_geometry::step::chord_mm(AS1.tolerance_mm))
+        .expect("reads");
     let names: serde_json::Value =
         serde_json::from_slice(&std::fs::read(as1("stl/part_names.json")).expect("names"))
             .expect("json");

@@ -206,11 +206,13 @@ fn is_step(p: &Path) -> bool {
     })
 }
 
-/// The placed instances of a STEP assembly, tessellated at a quarter of the contact
-/// tolerance (chord errors stay well inside it), with the B-rep's exact cylinder axes.
+/// The placed instances of a STEP assembly, tessellated at the chord of the contact
+/// tolerance (`step::chord_mm`, as a spec's `assembly` is), with the B-rep's exact
+/// cylinder axes.
 fn step_solids(path: &Path, tolerance: f64) -> Result<Vec<Solid>, String> {
     let text = crate::world().read(path).map_err(|e| e.to_string())?;
-    let parts = dsm_geometry::step::read(&text, tolerance / 4.0).map_err(|e| e.to_string())?;
+    let parts = dsm_geometry::step::read(&text, dsm_geometry::step::chord_mm(tolerance))
+        .map_err(|e| e.to_string())?;
     Ok(parts
         .into_iter()
         .map(|p| {

@@ -26,6 +26,10 @@ pub struct Args {
     /// `scale`: where to draw the SVG plot of time against parts.
     #[arg(long)]
     plot: Option<PathBuf>,
+    /// `scale`: the numbers of L-brackets of the synthetic rows to build (default
+    /// 2,4,8,12,20,40; a row of k brackets has 5k + 4 parts).
+    #[arg(long, value_delimiter = ',')]
+    brackets: Option<Vec<usize>>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -84,7 +88,12 @@ impl Args {
             Stage::Planners => planners::planners(specs),
             Stage::Runtime => planners::runtime(specs),
             Stage::Lsp => lsp::lsp(specs),
-            Stage::Scale => scale::scale(specs, self.geometry.options(), self.plot.as_deref()),
+            Stage::Scale => scale::scale(
+                specs,
+                self.brackets.as_deref().unwrap_or(&scale::BRACKETS),
+                self.geometry.options(),
+                self.plot.as_deref(),
+            ),
             Stage::Symmetry => planners::symmetry(
                 specs
                     .first()

@@ -49,12 +49,12 @@ fn time_analysis(solids: &[Solid], opts: Options, runs: usize) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-fn load(spec: &std::path::Path) -> Result<(String, Vec<Solid>), String> {
+fn load(spec: &std::path::Path, tolerance_mm: f64) -> Result<(String, Vec<Solid>), String> {
     let checked = dsm_frontend::check(spec, crate::world());
     let model = checked
         .model
         .ok_or_else(|| format!("{} does not check; run `dsmc check` on it", spec.display()))?;
-    let (solids, problems) = assemble::solids(&model, crate::world());
+    let (solids, problems) = assemble::solids(&model, crate::world(), tolerance_mm);
     if problems
         .iter()
         .any(dsm_frontend::error::CheckError::is_error)
@@ -69,13 +69,14 @@ fn load(spec: &std::path::Path) -> Result<(String, Vec<Solid>), String> {
 
 pub fn psi(specs: &[PathBuf], opts: Options) -> ExitCode {
     let (directions, tolerance) = (opts.sampled, opts.tolerance_mm);
-    let products: Vec<(String, Vec<Solid>)> = match specs.iter().map(|s| load(s)).collect() {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(1);
-        }
-    };
+    let products: Vec<(String, Vec<Solid>)> =
+        match specs.iter().map(|s| load(s, tolerance)).collect() {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(1);
+            }
+        };
     let threads = rayon::current_num_threads();
     println!(
         "## psi benchmark ({threads} threads, {directions} sampled directions, tolerance {tolerance} mm)\n"

@@ -41,14 +41,19 @@ struct Row {
     on_demand: Vec<(usize, usize)>,
 }
 
-pub fn scale(specs: &[PathBuf], geometry: Options, plot: Option<&Path>) -> ExitCode {
+pub fn scale(
+    specs: &[PathBuf],
+    brackets: &[usize],
+    geometry: Options,
+    plot: Option<&Path>,
+) -> ExitCode {
     let options = CompileOptions {
         geometry,
         graph: GraphOptions::default(),
         cache_dir: None,
     };
     let mut rows = vec![];
-    for k in BRACKETS {
+    for &k in brackets {
         let (provider, path) = bracket_row_sources(k);
         let (graph, ms, mb) = measured(|| compile_in(&provider, &path, &options));
         match graph {
