@@ -170,28 +170,48 @@ fn the_language_server_answers_an_editor() {
         .filter_map(|s| s["name"].as_str())
         .collect();
     insta::assert_snapshot!("outline", names.join("\n"));
-    let completion = c.request(
-        "textDocument/completion",
-        json!({"textDocument": doc, "position": pos(&text, "targets: [rotor]", 0, 10)}),
-    );
-    let labels: Vec<String> = completion["result"]
-        .as_array()
-        .expect("items")
-        .iter()
-        .map(|i| {
-            format!(
-                "{} ({})",
-                i["label"].as_str().unwrap_or(""),
-                i["detail"].as_str().unwrap_or("")
-            )
-        })
-        .collect();
+    // Completion by context: only parts inside `targets: [`, the keys a part has not set
+    // on a new line of its declaration, declarations between them.
+    let complete = |c: &mut Client, position: Value| -> Vec<String> {
+        let r = c.request(
+            "textDocument/completion",
+            json!({"textDocument": doc, "position": position}),
+        );
+        r["result"]
+            .as_array()
+            .expect("items")
+            .iter()
+            .map(|i| {
+                format!(
+                    "{} ({})",
+                    i["label"].as_str().unwrap_or(""),
+                    i["detail"].as_str().unwrap_or("")
+                )
+            })
+            .collect()
+    };
+    let targets = complete(&mut c, pos(&text, "targets: [rotor]", 0, 10));
+    assert!(targets.contains(&"rotor (part)".to_string()), "{targets:?}");
     assert!(
-        labels.contains(&"rotor (part)".to_string())
-            && labels.contains(&"gripper (tool)".to_string()),
-        "{labels:?}"
+        targets.iter().all(|l| l.ends_with("(part)")),
+        "only parts in targets: {targets:?}"
     );
-    assert!(labels.contains(&"condition (keyword)".to_string()));
+    let keys = complete(&mut c, pos(&text, "  kind: screw\n  value: 1 s", 0, 0));
+    let keys: Vec<&str> = keys
+        .iter()
+        .map(|l| l.split(' ').next().unwrap_or(""))
+        .collect();
+    assert!(keys.contains(&"on") && keys.contains(&"tags"), "{keys:?}");
+    assert!(
+        !keys.contains(&"mesh") && !keys.contains(&"motion"),
+        "{keys:?}"
+    );
+    let top = complete(&mut c, pos(&text, "part screw2", 0, 0));
+    assert!(
+        top.iter().any(|l| l.starts_with("assembly "))
+            && top.iter().any(|l| l.starts_with("condition ")),
+        "{top:?}"
+    );
 
     // Typing: a misspelt target, then a half-written declaration.
     let broken = text.replacen("targets: [rotor]", "targets: [rotr]", 1);
@@ -245,4 +265,49 @@ fn the_language_server_answers_an_editor() {
     let _ = c.request("shutdown", Value::Null);
     c.notify("exit", Value::Null);
     assert!(c.child.wait().expect("exits").success());
+}
+
+/// While a spec does not resolve (a half-typed target), completion still offers the parts
+/// its STEP assembly provides, and nothing but parts inside `targets: [`.
+#[test]
+fn completion_offers_step_instances_while_the_spec_is_broken() {
+    let mut c = Client::start();
+    c.request(
+        "initialize",
+        json!({"capabilities": {}, "processId": null, "rootUri": null}),
+    );
+    c.notify("initialized", json!({}));
+    let rel = "tests/fixtures/step/lidbox_x8.dsm";
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(rel),
+    )
+    .expect("fixture")
+    .replacen("targets: [battery_1]", "targets: [batt]", 1);
+    let uri = c.uri(rel);
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": text}}),
+    );
+    let broken = c.diagnostics();
+    assert_ne!(broken["diagnostics"], json!([]), "{broken}");
+    let r = c.request(
+        "textDocument/completion",
+        json!({"textDocument": {"uri": uri}, "position": pos(&text, "targets: [batt]", 0, 14)}),
+    );
+    let labels: Vec<&str> = r["result"]
+        .as_array()
+        .expect("items")
+        .iter()
+        .filter_map(|i| i["label"].as_str())
+        .collect();
+    assert!(
+        labels.contains(&"battery_1") && labels.contains(&"lid_8"),
+        "{labels:?}"
+    );
+    assert!(
+        !labels.contains(&"gripper") && !labels.contains(&"A"),
+        "{labels:?}"
+    );
 }

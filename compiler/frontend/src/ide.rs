@@ -17,6 +17,9 @@ pub struct Analysis {
     pub files: Vec<Loaded>,
     pub model: Option<Model>,
     pub errors: Vec<CheckError>,
+    /// The instance names of the STEP files that `assembly` items name (for completion
+    /// while the spec does not resolve).
+    pub assembly_parts: Vec<String>,
 }
 
 /// A declaration: its kind, name and where it is.
@@ -38,18 +41,6 @@ pub struct Occurrence {
     pub is_declaration: bool,
 }
 
-/// Keywords and the property keys an editor may offer.
-pub const KEYWORDS: [&str; 8] = [
-    "import",
-    "product",
-    "part",
-    "tool",
-    "system",
-    "observer",
-    "condition",
-    "scenario",
-];
-
 impl Analysis {
     /// Loads, parses, resolves and checks `root` through `provider` (an editor's open
     /// buffers over the disk).
@@ -63,11 +54,13 @@ impl Analysis {
             model = m;
             errors = e;
         }
+        let assembly_parts = assembly_parts(&files, &db, provider);
         Analysis {
             db,
             files,
             model,
             errors,
+            assembly_parts,
         }
     }
 
@@ -179,22 +172,68 @@ impl Analysis {
         Some(out)
     }
 
-    /// Declared names and keywords, with what each is.
-    pub fn completions(&self) -> Vec<(String, String)> {
-        let mut out: Vec<(String, String)> = self
-            .symbols()
-            .into_iter()
-            .map(|s| (s.name, s.kind.keyword().to_string()))
-            .collect();
-        out.extend(
-            KEYWORDS
-                .iter()
-                .map(|k| (k.to_string(), "keyword".to_string())),
-        );
-        out.sort();
-        out.dedup();
-        out
+    /// What may be typed at byte `offset` of `file`: keys of the enclosing declaration,
+    /// the words and names its property takes, or declarations between them
+    /// (`crate::complete`).
+    pub fn completions_at(&self, file: FileId, offset: u32) -> Vec<crate::complete::Item> {
+        let text = &self.db.get(file).text;
+        let context = crate::complete::context(text, offset as usize);
+        crate::complete::items(&context, &self.names())
     }
+
+    /// The names completion offers, by kind: the resolved model's when the spec resolves,
+    /// else the declarations; STEP instances either way (a spec being typed rarely resolves).
+    fn names(&self) -> crate::complete::Names {
+        let symbols = self.symbols();
+        let declared = |kind: DeclKind| -> Vec<String> {
+            let mut v: Vec<String> = symbols
+                .iter()
+                .filter(|s| s.kind == kind)
+                .map(|s| s.name.clone())
+                .collect();
+            v.sort();
+            v.dedup();
+            v
+        };
+        let mut parts = declared(DeclKind::Part);
+        parts.extend(self.assembly_parts.iter().cloned());
+        let (mut kinds, mut tags) = (vec![], vec![]);
+        if let Some(m) = &self.model {
+            parts.extend(m.parts.iter().map(|p| p.name.clone()));
+            kinds.extend(m.parts.iter().filter_map(|p| p.kind.clone()));
+            tags.extend(m.parts.iter().flat_map(|p| p.tags.iter().cloned()));
+        }
+        for v in [&mut parts, &mut kinds, &mut tags] {
+            v.sort();
+            v.dedup();
+        }
+        crate::complete::Names {
+            parts,
+            kinds,
+            tags,
+            tools: declared(DeclKind::Tool),
+            systems: declared(DeclKind::System),
+            observers: declared(DeclKind::Observer),
+            conditions: declared(DeclKind::Condition),
+        }
+    }
+}
+
+/// The instance names of every readable STEP file an `assembly` item names (the provider
+/// caches them per file version, so this costs no parse while the file is unchanged).
+fn assembly_parts(files: &[Loaded], db: &SourceDb, provider: &dyn Provider) -> Vec<String> {
+    let mut out = vec![];
+    for f in files {
+        for item in &f.ast.items {
+            if let Item::Assembly(a) = item {
+                let path = crate::source::relative_to(&db.get(f.file).path, &a.path.value);
+                if let Ok(names) = provider.assembly_instances(&path) {
+                    out.extend(names.iter().cloned());
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Visits every identifier of a value with its span.

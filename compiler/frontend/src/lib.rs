@@ -11,6 +11,7 @@
 //! [`diagnostic::Diagnostic`]. Nothing here panics on user input.
 
 pub mod checks;
+pub mod complete;
 pub mod diagnostic;
 pub mod error;
 pub mod ide;

@@ -116,6 +116,33 @@ fn declare<'a>(
     list.push((file, d));
 }
 
+/// The property keys a declaration accepts: what the checks hold it to and what an editor
+/// offers. A scenario's keys are the conditions it sets priors of.
+pub fn properties(kind: DeclKind) -> &'static [&'static str] {
+    match kind {
+        DeclKind::Part => &[
+            "shape", "mesh", "step", "instance", "object", "units", "at", "rotate", "kind", "tags",
+            "value", "on",
+        ],
+        DeclKind::Tool => &[
+            "motion",
+            "separates",
+            "except",
+            "p_success",
+            "time",
+            "speed",
+            "pull_distance",
+            "feed",
+            "depth",
+        ],
+        DeclKind::Observer => &["mode", "detects", "parts", "p_tp", "p_fp", "p_tn", "p_fn"],
+        DeclKind::System => &["tools", "observers", "t_change", "t_place"],
+        DeclKind::Condition => &["effect", "prior"],
+        DeclKind::Product => &["title", "targets", "keep", "fixed", "system", "give_up"],
+        DeclKind::Scenario => &[],
+    }
+}
+
 /// Part names of STEP files, asked of the provider once per check (the provider's reader
 /// is the geometry stage's; the front end never parses CAD itself).
 type StepNames = std::cell::RefCell<BTreeMap<std::path::PathBuf, StepResult>>;
@@ -272,15 +299,7 @@ fn part(
     file: FileId,
     d: &Decl,
 ) -> Option<Part> {
-    let p = Props::new(
-        cx,
-        file,
-        d,
-        &[
-            "shape", "mesh", "step", "instance", "object", "units", "at", "rotate", "kind", "tags",
-            "value", "on",
-        ],
-    );
+    let p = Props::new(cx, file, d, properties(DeclKind::Part));
     let geometry_at = p.loc(
         p.get("mesh")
             .or(p.get("shape"))
@@ -620,22 +639,7 @@ fn selectors(cx: &mut Cx, at: At<'_>) -> Option<Vec<Selector>> {
 }
 
 fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
-    let p = Props::new(
-        cx,
-        file,
-        d,
-        &[
-            "motion",
-            "separates",
-            "except",
-            "p_success",
-            "time",
-            "speed",
-            "pull_distance",
-            "feed",
-            "depth",
-        ],
-    );
+    let p = Props::new(cx, file, d, properties(DeclKind::Tool));
     let motions: Vec<&'static str> = Motion::ALL.iter().map(|m| m.name()).collect();
     let motion = p
         .required(cx, "motion", "pull")
@@ -769,12 +773,7 @@ fn tool_time(cx: &mut Cx, p: &Props<'_>, motion: Motion) -> Option<ActionTime> {
 }
 
 fn observer(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Observer> {
-    let p = Props::new(
-        cx,
-        file,
-        d,
-        &["mode", "detects", "parts", "p_tp", "p_fp", "p_tn", "p_fn"],
-    );
+    let p = Props::new(cx, file, d, properties(DeclKind::Observer));
     let mode = p.required(cx, "mode", "direct_state").and_then(|m| {
         At::of(&p, m).word(cx, "observer mode", &["action_feedback", "direct_state"])
     });
@@ -852,7 +851,7 @@ fn rate_pair(
 }
 
 fn system(cx: &mut Cx, file: FileId, d: &Decl) -> Option<System> {
-    let p = Props::new(cx, file, d, &["tools", "observers", "t_change", "t_place"]);
+    let p = Props::new(cx, file, d, properties(DeclKind::System));
     let tools = p.required(cx, "tools", "[gripper, screwdriver]").map(|t| {
         let a = At::of(&p, t);
         if a.elements().is_empty() {
@@ -882,7 +881,7 @@ fn system(cx: &mut Cx, file: FileId, d: &Decl) -> Option<System> {
 }
 
 fn condition(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Condition> {
-    let p = Props::new(cx, file, d, &["effect", "prior"]);
+    let p = Props::new(cx, file, d, properties(DeclKind::Condition));
     let effect = p
         .required(cx, "effect", "stuck(screw1)")
         .and_then(|e| effect(cx, At::of(&p, e)));
@@ -1022,12 +1021,7 @@ fn scenario(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Scenario> {
 }
 
 fn product(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Product> {
-    let p = Props::new(
-        cx,
-        file,
-        d,
-        &["title", "targets", "keep", "fixed", "system", "give_up"],
-    );
+    let p = Props::new(cx, file, d, properties(DeclKind::Product));
     let modes: Vec<&'static str> = GiveUpMode::ALL.iter().map(|m| m.name()).collect();
     let give_up = match p.get("give_up") {
         Some(g) => At::of(&p, g)

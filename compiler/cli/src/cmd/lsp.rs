@@ -259,20 +259,11 @@ impl Server {
             }
             "textDocument/completion" => {
                 match serde_json::from_value::<lt::CompletionParams>(req.params) {
-                    Ok(p) => json(self.at(&p.text_document_position).map(|(a, _, _)| {
+                    Ok(p) => json(self.at(&p.text_document_position).map(|(a, f, o)| {
                         let items: Vec<lt::CompletionItem> = a
-                            .completions()
+                            .completions_at(f, o)
                             .into_iter()
-                            .map(|(label, what)| lt::CompletionItem {
-                                kind: Some(if what == "keyword" {
-                                    lt::CompletionItemKind::KEYWORD
-                                } else {
-                                    lt::CompletionItemKind::REFERENCE
-                                }),
-                                detail: Some(what),
-                                label,
-                                ..Default::default()
-                            })
+                            .map(completion_item)
                             .collect();
                         serde_json::to_value(items).unwrap_or_default()
                     })),
@@ -348,7 +339,11 @@ fn capabilities() -> lt::ServerCapabilities {
         hover_provider: Some(lt::HoverProviderCapability::Simple(true)),
         definition_provider: Some(lt::OneOf::Left(true)),
         references_provider: Some(lt::OneOf::Left(true)),
-        completion_provider: Some(lt::CompletionOptions::default()),
+        // Completion is by context: after `:`, `[`, `(` and `,` the editor asks unprompted.
+        completion_provider: Some(lt::CompletionOptions {
+            trigger_characters: Some([":", "[", "(", ","].map(String::from).to_vec()),
+            ..Default::default()
+        }),
         document_symbol_provider: Some(lt::OneOf::Left(true)),
         document_formatting_provider: Some(lt::OneOf::Left(true)),
         ..Default::default()
@@ -391,4 +386,25 @@ fn serve() -> ExitCode {
     drop(conn);
     let _ = io.join();
     ExitCode::SUCCESS
+}
+
+/// A completion in the protocol's terms; snippets keep their `$1` placeholders.
+fn completion_item(item: dsm_frontend::complete::Item) -> lt::CompletionItem {
+    use dsm_frontend::complete::ItemKind;
+    let kind = match item.kind {
+        ItemKind::Keyword => lt::CompletionItemKind::KEYWORD,
+        ItemKind::Property => lt::CompletionItemKind::PROPERTY,
+        ItemKind::Word => lt::CompletionItemKind::ENUM_MEMBER,
+        ItemKind::Name(_) => lt::CompletionItemKind::REFERENCE,
+        ItemKind::Snippet => lt::CompletionItemKind::SNIPPET,
+    };
+    let snippet = item.snippet.is_some();
+    lt::CompletionItem {
+        kind: Some(kind),
+        detail: (!item.detail.is_empty()).then_some(item.detail),
+        insert_text: item.snippet,
+        insert_text_format: snippet.then_some(lt::InsertTextFormat::SNIPPET),
+        label: item.label,
+        ..Default::default()
+    }
 }
