@@ -311,3 +311,92 @@ fn completion_offers_step_instances_while_the_spec_is_broken() {
         "{labels:?}"
     );
 }
+
+/// Published diagnostics name the document version they are for; a burst of edits ends
+/// with the newest version's, never an older one after a newer; editing an imported file
+/// re-publishes its open importer; closing a document clears its diagnostics.
+#[test]
+fn diagnostics_follow_versions_importers_and_closing() {
+    let mut c = Client::start();
+    c.request(
+        "initialize",
+        json!({"capabilities": {}, "processId": null, "rootUri": null}),
+    );
+    c.notify("initialized", json!({}));
+    let read = |rel: &str| {
+        std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../..")
+                .join(rel),
+        )
+        .expect("example")
+    };
+    let (motor, cells) = (
+        read("examples/motor_one_lid.dsm"),
+        read("examples/cells.dsm"),
+    );
+    let (motor_uri, cells_uri) = (
+        c.uri("examples/motor_one_lid.dsm"),
+        c.uri("examples/cells.dsm"),
+    );
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": motor_uri, "languageId": "dsm", "version": 1, "text": motor}}),
+    );
+    let first = c.diagnostics();
+    assert_eq!(first["version"], 1, "{first}");
+    assert_eq!(first["diagnostics"], json!([]), "{first}");
+
+    // Twenty keystrokes sent at once: versions published only grow and end at the last.
+    for v in 10..30 {
+        let text = motor.replacen("value: 1 s", &format!("value: {v} s"), 1);
+        c.notify(
+            "textDocument/didChange",
+            json!({"textDocument": {"uri": motor_uri, "version": v}, "contentChanges": [{"text": text}]}),
+        );
+    }
+    let mut last = 0;
+    while last != 29 {
+        let d = c.diagnostics();
+        let v = d["version"].as_i64().expect("a version");
+        assert!(v > last, "version {v} published after {last}");
+        last = v;
+    }
+
+    // Break system B in the imported library: the motor, which uses it, is told.
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": cells_uri, "languageId": "dsm", "version": 1, "text": cells.replacen("system B {", "system B2 {", 1)}}),
+    );
+    let mut motor_broken = None;
+    for _ in 0..4 {
+        let d = c.diagnostics();
+        if d["uri"] == json!(motor_uri) {
+            motor_broken = Some(d);
+            break;
+        }
+    }
+    let motor_broken = motor_broken.expect("the importer re-published");
+    assert!(
+        motor_broken.to_string().contains("`B`"),
+        "the unknown system is named: {motor_broken}"
+    );
+
+    c.notify(
+        "textDocument/didClose",
+        json!({"textDocument": {"uri": cells_uri}}),
+    );
+    let cleared = c.diagnostics();
+    assert_eq!(cleared["uri"], json!(cells_uri), "{cleared}");
+    assert_eq!(cleared["diagnostics"], json!([]), "{cleared}");
+    // With the library back on disk, the motor is clean again.
+    let mut motor_clean = false;
+    for _ in 0..4 {
+        let d = c.diagnostics();
+        if d["uri"] == json!(motor_uri) {
+            motor_clean = d["diagnostics"] == json!([]);
+            break;
+        }
+    }
+    assert!(motor_clean, "the importer is re-published clean");
+}

@@ -89,9 +89,12 @@ fn range(text: &str, span: dsm_grammar::Span) -> lt::Range {
 }
 
 /// The server's state: one World holding the open buffers over the disk, so that files
-/// that did not change (imports, meshes, STEP assemblies) are read and parsed once.
+/// that did not change (imports, meshes, STEP assemblies) are read and parsed once; the
+/// open documents with their versions; whether their diagnostics are stale.
 struct Server {
     world: World,
+    open: std::collections::BTreeMap<String, (lt::Uri, Option<i32>)>,
+    stale: bool,
 }
 
 impl Server {
@@ -149,50 +152,61 @@ impl Server {
             .collect()
     }
 
-    fn publish(&self, conn: &Connection, uri: lt::Uri) {
+    fn publish(&self, conn: &Connection, uri: lt::Uri, version: Option<i32>) {
         let Some(path) = path_of(&uri) else { return };
-        let params = lt::PublishDiagnosticsParams {
-            uri,
-            diagnostics: self.diagnostics(&path),
-            version: None,
-        };
-        let _ = conn.sender.send(Message::Notification(Notification::new(
-            "textDocument/publishDiagnostics".into(),
-            params,
-        )));
+        let diagnostics = self.diagnostics(&path);
+        send_diagnostics(conn, uri, diagnostics, version);
+    }
+
+    /// Diagnostics for every open document, once the edits queued so far are applied: a
+    /// burst of keystrokes is analysed at its newest version only, and an edit to an
+    /// imported file reaches its open importers.
+    fn publish_stale(&mut self, conn: &Connection) {
+        if !std::mem::take(&mut self.stale) {
+            return;
+        }
+        for (uri, version) in self.open.values() {
+            self.publish(conn, uri.clone(), *version);
+        }
     }
 
     fn notify(&mut self, conn: &Connection, n: Notification) {
         match n.method.as_str() {
             "textDocument/didOpen" => {
                 if let Ok(p) = serde_json::from_value::<lt::DidOpenTextDocumentParams>(n.params) {
-                    if let Some(path) = path_of(&p.text_document.uri) {
-                        self.world.set_buffer(path, p.text_document.text);
+                    let doc = p.text_document;
+                    if let Some(path) = path_of(&doc.uri) {
+                        self.world.set_buffer(path, doc.text);
                     }
-                    self.publish(conn, p.text_document.uri);
+                    self.open
+                        .insert(doc.uri.as_str().to_string(), (doc.uri, Some(doc.version)));
+                    self.stale = true;
                 }
             }
             "textDocument/didChange" => {
                 if let Ok(p) = serde_json::from_value::<lt::DidChangeTextDocumentParams>(n.params) {
-                    if let (Some(path), Some(change)) = (
-                        path_of(&p.text_document.uri),
-                        p.content_changes.into_iter().last(),
-                    ) {
+                    let doc = p.text_document;
+                    if let (Some(path), Some(change)) =
+                        (path_of(&doc.uri), p.content_changes.into_iter().last())
+                    {
                         self.world.set_buffer(path, change.text);
                     }
-                    self.publish(conn, p.text_document.uri);
+                    self.open
+                        .insert(doc.uri.as_str().to_string(), (doc.uri, Some(doc.version)));
+                    self.stale = true;
                 }
             }
-            "textDocument/didSave" => {
-                if let Ok(p) = serde_json::from_value::<lt::DidSaveTextDocumentParams>(n.params) {
-                    self.publish(conn, p.text_document.uri);
-                }
-            }
+            "textDocument/didSave" => self.stale = true,
             "textDocument/didClose" => {
                 if let Ok(p) = serde_json::from_value::<lt::DidCloseTextDocumentParams>(n.params) {
-                    if let Some(path) = path_of(&p.text_document.uri) {
+                    let uri = p.text_document.uri;
+                    if let Some(path) = path_of(&uri) {
                         self.world.close_buffer(&path);
                     }
+                    self.open.remove(uri.as_str());
+                    // A closed document keeps no diagnostics; its importers see the disk.
+                    send_diagnostics(conn, uri, vec![], None);
+                    self.stale = true;
                 }
             }
             _ => {}
@@ -370,6 +384,8 @@ fn serve() -> ExitCode {
     // Its own World, not the process's: the server holds editors' buffers in it.
     let mut server = Server {
         world: dsm_pipeline::disk_world(),
+        open: Default::default(),
+        stale: false,
     };
     for msg in &conn.receiver {
         match msg {
@@ -382,10 +398,31 @@ fn serve() -> ExitCode {
             Message::Notification(n) => server.notify(&conn, n),
             Message::Response(_) => {}
         }
+        // Edits still queued supersede the ones applied: publish when the queue is empty.
+        if conn.receiver.is_empty() {
+            server.publish_stale(&conn);
+        }
     }
     drop(conn);
     let _ = io.join();
     ExitCode::SUCCESS
+}
+
+fn send_diagnostics(
+    conn: &Connection,
+    uri: lt::Uri,
+    diagnostics: Vec<lt::Diagnostic>,
+    version: Option<i32>,
+) {
+    let params = lt::PublishDiagnosticsParams {
+        uri,
+        diagnostics,
+        version,
+    };
+    let _ = conn.sender.send(Message::Notification(Notification::new(
+        "textDocument/publishDiagnostics".into(),
+        params,
+    )));
 }
 
 /// A completion in the protocol's terms; snippets keep their `$1` placeholders.
