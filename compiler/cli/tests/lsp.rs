@@ -102,6 +102,29 @@ impl Client {
     }
 }
 
+impl Client {
+    /// A server past the initialize handshake.
+    fn initialized() -> Client {
+        let mut c = Client::start();
+        c.request(
+            "initialize",
+            json!({"capabilities": {}, "processId": null, "rootUri": null}),
+        );
+        c.notify("initialized", json!({}));
+        c
+    }
+}
+
+/// A file of the repository, by its path from the root.
+fn repo_file(rel: &str) -> String {
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(rel),
+    )
+    .unwrap_or_else(|e| panic!("{rel}: {e}"))
+}
+
 /// The LSP position of the `nth` occurrence of `needle` (plus `shift` characters).
 fn pos(text: &str, needle: &str, nth: usize, shift: usize) -> Value {
     let at = text
@@ -271,20 +294,9 @@ fn the_language_server_answers_an_editor() {
 /// its STEP assembly provides, and nothing but parts inside `targets: [`.
 #[test]
 fn completion_offers_step_instances_while_the_spec_is_broken() {
-    let mut c = Client::start();
-    c.request(
-        "initialize",
-        json!({"capabilities": {}, "processId": null, "rootUri": null}),
-    );
-    c.notify("initialized", json!({}));
+    let mut c = Client::initialized();
     let rel = "tests/fixtures/step/lidbox_x8.dsm";
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../..")
-            .join(rel),
-    )
-    .expect("fixture")
-    .replacen("targets: [battery_1]", "targets: [batt]", 1);
+    let text = repo_file(rel).replacen("targets: [battery_1]", "targets: [batt]", 1);
     let uri = c.uri(rel);
     c.notify(
         "textDocument/didOpen",
@@ -317,23 +329,10 @@ fn completion_offers_step_instances_while_the_spec_is_broken() {
 /// re-publishes its open importer; closing a document clears its diagnostics.
 #[test]
 fn diagnostics_follow_versions_importers_and_closing() {
-    let mut c = Client::start();
-    c.request(
-        "initialize",
-        json!({"capabilities": {}, "processId": null, "rootUri": null}),
-    );
-    c.notify("initialized", json!({}));
-    let read = |rel: &str| {
-        std::fs::read_to_string(
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("../..")
-                .join(rel),
-        )
-        .expect("example")
-    };
+    let mut c = Client::initialized();
     let (motor, cells) = (
-        read("examples/motor_one_lid.dsm"),
-        read("examples/cells.dsm"),
+        repo_file("examples/motor_one_lid.dsm"),
+        repo_file("examples/cells.dsm"),
     );
     let (motor_uri, cells_uri) = (
         c.uri("examples/motor_one_lid.dsm"),
