@@ -290,17 +290,49 @@ fn the_language_server_answers_an_editor() {
     assert!(c.child.wait().expect("exits").success());
 }
 
-/// While a spec does not resolve (a half-typed target), completion still offers the parts
-/// its STEP assembly provides, and nothing but parts inside `targets: [`.
+/// On a spec whose parts come from a STEP file: hover names the assembly a part comes
+/// from, the assembly string its instance count, a key its meaning and units; while the
+/// spec does not resolve (a half-typed target), completion still offers the parts the
+/// assembly provides, and nothing but parts inside `targets: [`.
 #[test]
-fn completion_offers_step_instances_while_the_spec_is_broken() {
+fn step_instances_hover_and_complete_while_the_spec_is_broken() {
     let mut c = Client::initialized();
     let rel = "tests/fixtures/step/lidbox_x8.dsm";
-    let text = repo_file(rel).replacen("targets: [battery_1]", "targets: [batt]", 1);
+    let clean = repo_file(rel);
     let uri = c.uri(rel);
     c.notify(
         "textDocument/didOpen",
-        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": text}}),
+        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": clean}}),
+    );
+    let _ = c.diagnostics();
+    let hover = |c: &mut Client, needle: &str, shift: usize| -> String {
+        let r = c.request(
+            "textDocument/hover",
+            json!({"textDocument": {"uri": uri}, "position": pos(&clean, needle, 0, shift)}),
+        );
+        r["result"]["contents"]["value"]
+            .as_str()
+            .unwrap_or("")
+            .to_string()
+    };
+    let instance = hover(&mut c, "targets: [battery_1]", 11);
+    assert!(
+        instance.contains("part `battery_1`** from the STEP assembly")
+            && instance.contains("lidbox_x8.step"),
+        "{instance}"
+    );
+    let assembly = hover(&mut c, "assembly \"lidbox_x8.step\"", 12);
+    assert!(assembly.contains("56 part instances"), "{assembly}");
+    let key = hover(&mut c, "t_change: 15 s", 2);
+    assert!(
+        key.contains("property of a system") && key.contains("time (s)"),
+        "{key}"
+    );
+
+    let text = clean.replacen("targets: [battery_1]", "targets: [batt]", 1);
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": uri, "version": 2}, "contentChanges": [{"text": text}]}),
     );
     let broken = c.diagnostics();
     assert_ne!(broken["diagnostics"], json!([]), "{broken}");

@@ -345,8 +345,9 @@ fn top() -> Vec<Item> {
     out
 }
 
-/// What a property means, with its units where it has them.
-fn key_detail(decl: DeclKind, key: &str) -> &'static str {
+/// What a property means, with its units where it has them (completion details and
+/// hover on a key).
+pub fn key_detail(decl: DeclKind, key: &str) -> &'static str {
     match (decl, key) {
         (DeclKind::Part, "shape") => {
             "box(size: [x, y, z] mm) | cylinder(radius, length) | tube(outer_radius, inner_radius, length)"

@@ -17,9 +17,9 @@ pub struct Analysis {
     pub files: Vec<Loaded>,
     pub model: Option<Model>,
     pub errors: Vec<CheckError>,
-    /// The instance names of the STEP files that `assembly` items name (for completion
-    /// while the spec does not resolve).
-    pub assembly_parts: Vec<String>,
+    /// The instance names of the STEP files that `assembly` items name, with the file
+    /// (for completion and hover while the spec does not resolve).
+    pub assembly_parts: Vec<(String, std::path::PathBuf)>,
 }
 
 /// A declaration: its kind, name and where it is.
@@ -92,10 +92,15 @@ impl Analysis {
     }
 
     /// Every name in every loaded file: declarations and the identifiers in values
-    /// (`targets: [rotor]`, `effect: stuck(screw1)`, `separates: [kind(screw)]`...).
+    /// (`targets: [rotor]`, `effect: stuck(screw1)`, `separates: [kind(screw)]`...) that
+    /// name a declaration or a part a STEP assembly provides.
     pub fn occurrences(&self) -> Vec<Occurrence> {
-        let declared: std::collections::BTreeSet<String> =
-            self.symbols().into_iter().map(|s| s.name).collect();
+        let declared: std::collections::BTreeSet<String> = self
+            .symbols()
+            .into_iter()
+            .map(|s| s.name)
+            .chain(self.assembly_parts.iter().map(|(n, _)| n.clone()))
+            .collect();
         let mut out = vec![];
         for l in &self.files {
             for item in &l.ast.items {
@@ -152,8 +157,15 @@ impl Analysis {
 
     /// Markdown for the name at an offset: its declaration, and what the resolved model
     /// knows (a part's kind, value and the tools that separate it; a tool's motion).
+    /// On a property key, its meaning and units; on an `import` or `assembly` string, the
+    /// file it names; on a part a STEP assembly provides, the assembly.
     pub fn hover(&self, file: FileId, offset: u32) -> Option<String> {
-        let s = self.definition(file, offset)?;
+        let Some(s) = self.definition(file, offset) else {
+            return self
+                .hover_key(file, offset)
+                .or_else(|| self.hover_path(file, offset))
+                .or_else(|| self.hover_instance(file, offset));
+        };
         let text = &self.db.get(s.file).text;
         let decl = text
             .get(s.span.start as usize..s.span.end as usize)
@@ -170,6 +182,63 @@ impl Analysis {
             out.push_str(&extra);
         }
         Some(out)
+    }
+
+    fn items(&self, file: FileId) -> impl Iterator<Item = &Item> {
+        self.files
+            .iter()
+            .filter(move |l| l.file == file)
+            .flat_map(|l| l.ast.items.iter())
+    }
+
+    fn hover_key(&self, file: FileId, offset: u32) -> Option<String> {
+        let within = |span: Span| span.start <= offset && offset <= span.end;
+        self.items(file).find_map(|item| {
+            let Item::Decl(d) = item else { return None };
+            let p = d.props.iter().find(|p| within(p.key.span))?;
+            let detail = crate::complete::key_detail(d.kind, &p.key.name);
+            (!detail.is_empty()).then(|| {
+                format!(
+                    "**`{}`** (property of a {})\n\n{detail}",
+                    p.key.name,
+                    d.kind.keyword()
+                )
+            })
+        })
+    }
+
+    fn hover_path(&self, file: FileId, offset: u32) -> Option<String> {
+        let base = &self.db.get(file).path;
+        self.items(file).find_map(|item| {
+            let (what, i) = match item {
+                Item::Import(i) => ("import", i),
+                Item::Assembly(i) => ("assembly", i),
+                Item::Decl(_) => return None,
+            };
+            if !(i.path.span.start <= offset && offset <= i.path.span.end) {
+                return None;
+            }
+            let path = crate::source::relative_to(base, &i.path.value);
+            let parts = self
+                .assembly_parts
+                .iter()
+                .filter(|(_, from)| *from == path)
+                .count();
+            Some(match what {
+                "import" => format!("**import** `{}`", path.display()),
+                _ => format!("**assembly** `{}`: {parts} part instances", path.display()),
+            })
+        })
+    }
+
+    fn hover_instance(&self, file: FileId, offset: u32) -> Option<String> {
+        let o = self.at(file, offset)?;
+        let (_, from) = self.assembly_parts.iter().find(|(n, _)| *n == o.name)?;
+        Some(format!(
+            "**part `{}`** from the STEP assembly `{}`",
+            o.name,
+            from.display()
+        ))
     }
 
     /// What may be typed at byte `offset` of `file`: keys of the enclosing declaration,
@@ -196,7 +265,7 @@ impl Analysis {
             v
         };
         let mut parts = declared(DeclKind::Part);
-        parts.extend(self.assembly_parts.iter().cloned());
+        parts.extend(self.assembly_parts.iter().map(|(n, _)| n.clone()));
         let (mut kinds, mut tags) = (vec![], vec![]);
         if let Some(m) = &self.model {
             parts.extend(m.parts.iter().map(|p| p.name.clone()));
@@ -221,14 +290,18 @@ impl Analysis {
 
 /// The instance names of every readable STEP file an `assembly` item names (the provider
 /// caches them per file version, so this costs no parse while the file is unchanged).
-fn assembly_parts(files: &[Loaded], db: &SourceDb, provider: &dyn Provider) -> Vec<String> {
+fn assembly_parts(
+    files: &[Loaded],
+    db: &SourceDb,
+    provider: &dyn Provider,
+) -> Vec<(String, std::path::PathBuf)> {
     let mut out = vec![];
     for f in files {
         for item in &f.ast.items {
             if let Item::Assembly(a) = item {
                 let path = crate::source::relative_to(&db.get(f.file).path, &a.path.value);
                 if let Ok(names) = provider.assembly_instances(&path) {
-                    out.extend(names.iter().cloned());
+                    out.extend(names.iter().map(|n| (n.clone(), path.clone())));
                 }
             }
         }
