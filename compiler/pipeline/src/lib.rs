@@ -69,6 +69,53 @@ pub fn compile_spec(
     system: Option<&str>,
     options: &CompileOptions,
 ) -> Result<Compiled, Failed> {
+    let CheckedProduct {
+        model,
+        db,
+        mut findings,
+        check_time,
+    } = check_product(world, path)?;
+    // The check's findings in source order (as `Checked::diagnostics` renders them), then
+    // the later stages' in the order they were found.
+    findings.sort_by_key(|e| {
+        e.diagnostic()
+            .primary
+            .as_ref()
+            .map(|l| (l.loc.file, l.loc.span.start))
+    });
+    match compile(&model, &db, world, system, options) {
+        Ok((graph, warnings, mut timings)) => {
+            timings.check = check_time;
+            Ok(Compiled {
+                db,
+                model,
+                graph,
+                warnings: merge_warnings(findings, warnings),
+                timings,
+            })
+        }
+        Err(errors) => {
+            findings.extend(errors);
+            Err(Failed {
+                db,
+                errors: findings,
+            })
+        }
+    }
+}
+
+/// A spec that checks and declares a product: its model and sources, the check's
+/// findings (warnings) and how long the check took.
+struct CheckedProduct {
+    model: Model,
+    db: SourceDb,
+    findings: Vec<CheckError>,
+    check_time: std::time::Duration,
+}
+
+/// Checks the spec at `path`; a file that declares no product (a library) fails with
+/// `not-a-product`.
+fn check_product(world: &dyn Provider, path: &Path) -> Result<CheckedProduct, Failed> {
     let t = Instant::now();
     let checked = dsm_frontend::check(path, world);
     let check_time = t.elapsed();
@@ -88,42 +135,23 @@ pub fn compile_spec(
             errors,
         });
     }
-    // The check's findings in source order (as `Checked::diagnostics` renders them), then
-    // the later stages' in the order they were found.
-    let mut findings = checked.errors;
-    findings.sort_by_key(|e| {
-        e.diagnostic()
-            .primary
-            .as_ref()
-            .map(|l| (l.loc.file, l.loc.span.start))
-    });
-    match compile(&model, &checked.db, world, system, options) {
-        Ok((graph, warnings, mut timings)) => {
-            // Geometry names the likely base better than the check could: one warning.
-            if warnings
-                .iter()
-                .any(|w| matches!(w, CheckError::NoFixedPart { .. }))
-            {
-                findings.retain(|f| !matches!(f, CheckError::NoFixedPart { .. }));
-            }
-            findings.extend(warnings);
-            timings.check = check_time;
-            Ok(Compiled {
-                db: checked.db,
-                model,
-                graph,
-                warnings: findings,
-                timings,
-            })
-        }
-        Err(errors) => {
-            findings.extend(errors);
-            Err(Failed {
-                db: checked.db,
-                errors: findings,
-            })
-        }
+    Ok(CheckedProduct {
+        model,
+        db: checked.db,
+        findings: checked.errors,
+        check_time,
+    })
+}
+
+/// The check's findings, then the later stages' warnings. Geometry names the likely base
+/// better than the check could, so its no-fixed-part warning replaces the check's.
+fn merge_warnings(mut findings: Vec<CheckError>, later: Vec<CheckError>) -> Vec<CheckError> {
+    let no_fixed = |w: &CheckError| matches!(w, CheckError::NoFixedPart { .. });
+    if later.iter().any(no_fixed) {
+        findings.retain(|f| !no_fixed(f));
     }
+    findings.extend(later);
+    findings
 }
 
 /// A checked product made ready for the graph stage: the system, psi and the solids.
@@ -246,25 +274,12 @@ pub fn solve_spec_on_demand(
     give_up: Option<GiveUp>,
     options: &CompileOptions,
 ) -> Result<SolvedOnDemand, SolveSpecError> {
-    let t = Instant::now();
-    let checked = dsm_frontend::check(path, world);
-    let check_time = t.elapsed();
-    let Some(model) = checked.model else {
-        return Err(SolveSpecError::Failed(Failed {
-            db: checked.db,
-            errors: checked.errors,
-        }));
-    };
-    if model.product.is_none() {
-        let mut errors = checked.errors;
-        errors.push(CheckError::NotAProduct {
-            path: path.to_path_buf(),
-        });
-        return Err(SolveSpecError::Failed(Failed {
-            db: checked.db,
-            errors,
-        }));
-    }
+    let CheckedProduct {
+        model,
+        db,
+        findings,
+        check_time,
+    } = check_product(world, path).map_err(SolveSpecError::Failed)?;
     let priors = match scenario {
         None => model.priors(None),
         Some(name) => match model.scenarios.iter().find(|s| s.name == name) {
@@ -280,12 +295,9 @@ pub fn solve_spec_on_demand(
     let prepared = match prepare(&model, world, system, options) {
         Ok(p) => p,
         Err(errors) => {
-            let mut all = checked.errors;
+            let mut all = findings;
             all.extend(errors);
-            return Err(SolveSpecError::Failed(Failed {
-                db: checked.db,
-                errors: all,
-            }));
+            return Err(SolveSpecError::Failed(Failed { db, errors: all }));
         }
     };
     let mut timings = prepared.timings;
@@ -304,21 +316,13 @@ pub fn solve_spec_on_demand(
     let solve_ms = t.elapsed().as_secs_f64() * 1e3;
     timings.graph = t.elapsed();
     let mut graph = solved.graph;
-    graph.sources = source_hashes(&model, &checked.db, world);
+    graph.sources = source_hashes(&model, &db, world);
     let states_expanded = solved.policy.states_expanded;
     let rule = dsm_runtime::planner::Exact::solved(&graph, solved.policy);
     let file = dsm_runtime::planner::wrap("exact", &graph, scenario, priors, rule, solve_ms);
-    let mut warnings = checked.errors;
-    if prepared
-        .warnings
-        .iter()
-        .any(|w| matches!(w, CheckError::NoFixedPart { .. }))
-    {
-        warnings.retain(|f| !matches!(f, CheckError::NoFixedPart { .. }));
-    }
-    warnings.extend(prepared.warnings);
+    let warnings = merge_warnings(findings, prepared.warnings);
     Ok(SolvedOnDemand {
-        db: checked.db,
+        db,
         model,
         file,
         warnings,

@@ -6,7 +6,7 @@
 use crate::model::encoding::{DecodeError, decode};
 use crate::model::limits::MAX_INPUT_BYTES;
 use std::fmt::Write as _;
-use std::io::{self, Read};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// A field of a loaded file that is out of range or inconsistent: `field` is its path
@@ -36,29 +36,9 @@ pub struct FileError<E: std::fmt::Display + std::fmt::Debug> {
     pub error: E,
 }
 
-/// Why a file could not be read.
-#[derive(Debug, thiserror::Error)]
-pub enum ReadError {
-    #[error("{0}")]
-    Io(#[from] io::Error),
-    #[error("larger than {MAX_INPUT_BYTES} bytes, the limit for an input file")]
-    TooLarge,
-    #[error("not UTF-8 text")]
-    NotText,
-    #[error("corrupt gzip data: {0}")]
-    Gzip(io::Error),
-}
-
-impl From<DecodeError> for ReadError {
-    fn from(e: DecodeError) -> ReadError {
-        match e {
-            DecodeError::Io(e) => ReadError::Io(e),
-            DecodeError::TooLarge => ReadError::TooLarge,
-            DecodeError::NotText => ReadError::NotText,
-            DecodeError::Gzip(e) => ReadError::Gzip(e),
-        }
-    }
-}
+/// Why a file could not be read: unreadable, too large, not text, or corrupt gzip (the
+/// decoding's reasons; one type for both).
+pub type ReadError = DecodeError;
 
 /// A whole input file as text, refusing files over [`MAX_INPUT_BYTES`] (and endless ones
 /// such as `/dev/zero`) before they exhaust memory; gzip-compressed files
@@ -74,7 +54,7 @@ pub fn read_limited(file: impl Read) -> Result<String, ReadError> {
     if bytes.len() as u64 > MAX_INPUT_BYTES {
         return Err(ReadError::TooLarge);
     }
-    Ok(decode(bytes)?)
+    decode(bytes)
 }
 
 /// Decodes JSON into `T`, naming the field where decoding stopped (`states[3].id`, or
