@@ -122,6 +122,31 @@ impl PlannerKind {
     }
 }
 
+/// Which planner, and Q-learning's training: the flags `solve` and `explain` share.
+#[derive(clap::Args)]
+pub struct PlannerArgs {
+    /// The planner (for `explain`: the policy whose decisions are explained).
+    #[arg(long, value_enum, default_value_t = PlannerKind::Exact)]
+    pub planner: PlannerKind,
+    /// Q-learning: training episodes.
+    #[arg(long, default_value_t = 5000)]
+    pub episodes: usize,
+    /// Q-learning: the random seed (same seed, same policy).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+impl PlannerArgs {
+    /// Q-learning's configuration from the flags.
+    pub fn qlearning(&self) -> qlearning::Config {
+        qlearning::Config {
+            episodes: self.episodes,
+            seed: self.seed,
+            ..Default::default()
+        }
+    }
+}
+
 /// Prints diagnostics on stderr, in colour on a terminal.
 pub fn render(diags: &[Diagnostic], db: &SourceDb) {
     eprint!(

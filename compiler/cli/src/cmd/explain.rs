@@ -3,13 +3,14 @@
 //! missing), and why the solved policy takes each decision that matters over the best
 //! alternative. The words come from `dsm_pipeline::explain`; this only reads and prints.
 
-use super::common::{GeometryArgs, PlannerKind, cache_dir, fail, print_json, render_failure};
+use super::common::{
+    GeometryArgs, PlannerArgs, PlannerKind, cache_dir, fail, print_json, render_failure,
+};
 use super::common::{load_graph, usage};
 use dsm_builder::build::GraphOptions;
 use dsm_pipeline::explain::{self, Held};
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::planner;
-use dsm_runtime::solve::qlearning;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -23,15 +24,9 @@ pub struct Args {
     /// Whose priors; default: the conditions' declared priors.
     #[arg(long)]
     scenario: Option<String>,
-    /// The policy whose decisions are explained.
-    #[arg(long, value_enum, default_value_t = PlannerKind::Exact)]
-    planner: PlannerKind,
-    /// Q-learning: training episodes.
-    #[arg(long, default_value_t = 5000)]
-    episodes: usize,
-    /// Q-learning: the random seed.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    /// The policy whose decisions are explained (`--planner`) and Q-learning's training.
+    #[command(flatten)]
+    planner: PlannerArgs,
     #[arg(long)]
     json: bool,
     #[command(flatten)]
@@ -53,15 +48,11 @@ impl Args {
                 names.join(", ")
             ));
         }
-        let q = qlearning::Config {
-            episodes: self.episodes,
-            seed: self.seed,
-            ..Default::default()
-        };
+        let q = self.planner.qlearning();
         let gamma = dsm_runtime::export::flat_discount(&g, dsm_runtime::solve::DISCOUNT);
         // An explanation weighs the actions the policy does not take: the exact policy keeps
         // the whole graph here (a policy file written by `solve` keeps only what it reaches).
-        let planner = match self.planner {
+        let planner = match self.planner.planner {
             PlannerKind::Exact => Box::new(planner::ExactWholeGraph),
             other => other.planner(q, gamma),
         };

@@ -2,14 +2,13 @@
 //! file solved under a scenario's priors; the policy summarised, optionally written.
 
 use super::common::{
-    GeometryArgs, GiveUpArg, PlannerKind, cache_dir, fail, graph_of, is_graph_file, print_json,
-    read, render_failure, threshold, usage, write_json, write_output,
+    GeometryArgs, GiveUpArg, PlannerArgs, PlannerKind, cache_dir, fail, graph_of, is_graph_file,
+    print_json, read, render_failure, threshold, usage, write_json, write_output,
 };
 use dsm_builder::build::GraphOptions;
 use dsm_pipeline::SolveSpecError;
 use dsm_runtime::planner;
 use dsm_runtime::policy::{PolicyFile, Progress, Rule};
-use dsm_runtime::solve::qlearning;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -23,14 +22,8 @@ pub struct Args {
     /// Whose priors; default: the conditions' declared priors.
     #[arg(long)]
     scenario: Option<String>,
-    #[arg(long, value_enum, default_value_t = PlannerKind::Exact)]
-    planner: PlannerKind,
-    /// Q-learning: training episodes.
-    #[arg(long, default_value_t = 5000)]
-    episodes: usize,
-    /// Q-learning: the random seed (same seed, same policy).
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    #[command(flatten)]
+    planner: PlannerArgs,
     /// pbvi on a product: the discount of the flat model (a .pomdp file brings its own);
     /// default 0.99, or higher where the graph needs it for stalling not to pay.
     #[arg(long)]
@@ -81,7 +74,7 @@ impl Args {
             max_states: self.max_states,
             ..GraphOptions::default()
         };
-        if matches!(self.planner, PlannerKind::Exact)
+        if matches!(self.planner.planner, PlannerKind::Exact)
             && !is_graph_file(&self.input)
             && !self.symmetry
             && !self.full_graph
@@ -113,20 +106,16 @@ impl Args {
                 names.join(", ")
             ));
         }
-        let q = qlearning::Config {
-            episodes: self.episodes,
-            seed: self.seed,
-            ..Default::default()
-        };
+        let q = self.planner.qlearning();
         let gamma = self.gamma.unwrap_or_else(|| {
             dsm_runtime::export::flat_discount(&g, dsm_runtime::solve::DISCOUNT)
         });
-        if matches!(self.planner, PlannerKind::Pbvi) {
+        if matches!(self.planner.planner, PlannerKind::Pbvi) {
             if let Some(w) = dsm_runtime::export::discount_warning(&g, gamma) {
                 eprintln!("warning: {w}");
             }
         }
-        let planner = self.planner.planner(q, gamma);
+        let planner = self.planner.planner.planner(q, gamma);
         let file = match planner::solve(planner.as_ref(), &g, scenario) {
             Ok(f) => f,
             Err(e) => return fail(e),
@@ -229,7 +218,7 @@ impl Args {
             Ok(m) => m,
             Err(e) => return fail(format_args!("{}: {e}", self.input.display())),
         };
-        if self.planner != PlannerKind::Pbvi {
+        if self.planner.planner != PlannerKind::Pbvi {
             return usage("a .pomdp file is solved with `--planner pbvi`");
         }
         self.pbvi_report(&model)
