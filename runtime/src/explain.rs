@@ -15,10 +15,10 @@ use crate::model::graph::{ActionKind, ActionResult, Graph, Outcome, Terminal};
 use crate::model::key::ActionKey;
 use crate::model::knowledge::{Knowledge, permute_priors};
 use crate::model::observation::Observation;
+use crate::model::space::Cheapest;
 use crate::policy::{PolicyFile, Progress};
 use crate::solve::{SolveError, outcome_time, reading_branches};
 use serde::Serialize;
-use std::cmp::Ordering;
 use std::collections::{BTreeMap, BTreeSet, BinaryHeap};
 
 /// The decisions reported at most: the first ones in the policy's order (depth first,
@@ -169,20 +169,6 @@ fn step_of(g: &Graph, ai: usize, cost_s: f64) -> Step {
     }
 }
 
-#[derive(PartialEq)]
-struct Item(f64, usize);
-impl Eq for Item {}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Item {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
-    }
-}
-
 /// Whether an outcome takes the target out intact.
 fn frees(g: &Graph, ai: usize, o: &Outcome, target: usize) -> bool {
     let a = &g.actions[ai];
@@ -206,9 +192,9 @@ fn cheapest(g: &Graph, target: usize, nominal: bool) -> Option<(f64, Vec<(usize,
     let mut via: BTreeMap<usize, (usize, usize, f64)> = BTreeMap::new();
     let mut heap = BinaryHeap::new();
     dist.insert(g.start, 0.0);
-    heap.push(Item(0.0, g.start));
+    heap.push(Cheapest(0.0, g.start));
     let mut best: Option<(f64, usize, usize, f64)> = None;
-    while let Some(Item(d, s)) = heap.pop() {
+    while let Some(Cheapest(d, s)) = heap.pop() {
         if dist.get(&s).is_some_and(|&x| d > x) || best.is_some_and(|b| d >= b.0) {
             continue;
         }
@@ -227,7 +213,7 @@ fn cheapest(g: &Graph, target: usize, nominal: bool) -> Option<(f64, Vec<(usize,
                 if dist.get(&o.next).is_none_or(|&x| nd < x - 1e-12) {
                     dist.insert(o.next, nd);
                     via.insert(o.next, (s, ai, -o.reward));
-                    heap.push(Item(nd, o.next));
+                    heap.push(Cheapest(nd, o.next));
                 }
             }
         }

@@ -770,26 +770,12 @@ impl Builder<'_> {
             self.register(id, spec)?;
         }
         let give_up = self.graph.actions.len();
-        self.graph.actions.push(Action {
-            id: give_up,
-            state: id,
-            kind: ActionKind::GiveUp,
-            part: None,
-            tool: None,
-            time_s: 0.0,
-            motion: None,
-            outcomes: vec![Outcome {
-                result: ActionResult::GaveUp,
-                next: self.graph.failure,
-                reward: -self.graph.failure_penalty,
-                cases: vec![Case {
-                    vars: vec![],
-                    table: "1".into(),
-                    p: 1.0,
-                }],
-                relabel: Default::default(),
-            }],
-        });
+        self.graph.actions.push(Action::give_up(
+            give_up,
+            id,
+            self.graph.failure,
+            self.graph.failure_penalty,
+        ));
         self.graph.states[id].actions.push(give_up);
         Ok(())
     }

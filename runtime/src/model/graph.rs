@@ -193,6 +193,33 @@ pub struct Action {
     pub outcomes: Vec<Outcome>,
 }
 
+impl Action {
+    /// Giving up in `state`: one sure outcome to the `failure` terminal, at the price of
+    /// the targets (`penalty`, seconds). The one shape every builder of graphs uses.
+    pub fn give_up(id: usize, state: usize, failure: usize, penalty: f64) -> Action {
+        Action {
+            id,
+            state,
+            kind: ActionKind::GiveUp,
+            part: None,
+            tool: None,
+            time_s: 0.0,
+            motion: None,
+            outcomes: vec![Outcome {
+                result: ActionResult::GaveUp,
+                next: failure,
+                reward: -penalty,
+                cases: vec![Case {
+                    vars: vec![],
+                    table: "1".into(),
+                    p: 1.0,
+                }],
+                relabel: Default::default(),
+            }],
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ActionKind {

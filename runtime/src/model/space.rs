@@ -6,7 +6,6 @@
 
 use crate::model::graph::{Graph, Terminal};
 use crate::model::knowledge::Knowledge;
-use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 /// States that appear as they are needed, with an admissible bound on what each is worth.
@@ -71,10 +70,10 @@ pub fn best_case(g: &Graph) -> Vec<f64> {
     for (s, state) in g.states.iter().enumerate() {
         if matches!(state.terminal, Some(Terminal::Goal | Terminal::Failure)) {
             cost[s] = 0.0;
-            heap.push(Reverse((Cost(0.0), s)));
+            heap.push(Cheapest(0.0, s));
         }
     }
-    while let Some(Reverse((Cost(c), s))) = heap.pop() {
+    while let Some(Cheapest(c, s)) = heap.pop() {
         if c > cost[s] {
             continue;
         }
@@ -82,7 +81,7 @@ pub fn best_case(g: &Graph) -> Vec<f64> {
             let through = c + w;
             if through < cost[from] {
                 cost[from] = through;
-                heap.push(Reverse((Cost(through), from)));
+                heap.push(Cheapest(through, from));
             }
         }
     }
@@ -93,22 +92,19 @@ pub fn best_case(g: &Graph) -> Vec<f64> {
         .collect()
 }
 
-/// A non-negative finite cost, ordered for the heap.
-#[derive(Clone, Copy)]
-struct Cost(f64);
-impl PartialEq for Cost {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other).is_eq()
+/// A heap entry (cost, state) that `BinaryHeap` pops cheapest first, ties to the lower
+/// state: the key of every Dijkstra over a graph (best cases, nominal plans, cheapest
+/// ways), so that equal costs settle in one deterministic order.
+#[derive(PartialEq)]
+pub(crate) struct Cheapest(pub f64, pub usize);
+impl Eq for Cheapest {}
+impl PartialOrd for Cheapest {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
     }
 }
-impl Eq for Cost {}
-impl PartialOrd for Cost {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for Cost {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&other.0)
+impl Ord for Cheapest {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
     }
 }

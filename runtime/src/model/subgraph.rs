@@ -4,7 +4,7 @@
 //! outcomes lead and the give-up action of each such state - not the thousands of states
 //! and actions no execution of it can meet.
 
-use crate::model::graph::{Action, ActionKind, ActionResult, Case, Graph, Outcome, State};
+use crate::model::graph::{Action, ActionKind, Graph, State};
 use std::collections::BTreeSet;
 
 /// A graph cut down to a policy, and where the old ids went.
@@ -89,7 +89,12 @@ pub fn restrict(g: &Graph, visited: &BTreeSet<usize>, chosen: &BTreeSet<usize>) 
         .filter(|s| s.terminal.is_none() && s.actions.is_empty())
     {
         let id = actions.len();
-        actions.push(give_up_action(id, s.id, s_of(g.failure), g.failure_penalty));
+        actions.push(Action::give_up(
+            id,
+            s.id,
+            s_of(g.failure),
+            g.failure_penalty,
+        ));
         s.actions.push(id);
     }
     let graph = Graph {
@@ -104,29 +109,5 @@ pub fn restrict(g: &Graph, visited: &BTreeSet<usize>, chosen: &BTreeSet<usize>) 
         graph,
         state_map,
         action_map,
-    }
-}
-
-/// Giving up in state `state`: to failure, at the price of the targets.
-fn give_up_action(id: usize, state: usize, failure: usize, penalty: f64) -> Action {
-    Action {
-        id,
-        state,
-        kind: ActionKind::GiveUp,
-        part: None,
-        tool: None,
-        time_s: 0.0,
-        motion: None,
-        outcomes: vec![Outcome {
-            result: ActionResult::GaveUp,
-            next: failure,
-            reward: -penalty,
-            cases: vec![Case {
-                vars: vec![],
-                table: "1".into(),
-                p: 1.0,
-            }],
-            relabel: Default::default(),
-        }],
     }
 }

@@ -7,27 +7,13 @@ use super::{Evaluation, SolveError, Stats, outcome_time};
 use crate::model::graph::{ActionKind, Graph, Terminal};
 use crate::model::knowledge::Knowledge;
 use crate::model::limits::{MAX_ENUMERATED_VARS, step_limit};
-use std::cmp::Ordering;
+use crate::model::space::Cheapest;
 use std::collections::{BTreeMap, BinaryHeap};
 
 pub struct DeterministicPolicy {
     pub evaluation: Evaluation,
     /// The first action planned on the nominal model.
     pub first_action: Option<usize>,
-}
-
-#[derive(PartialEq)]
-struct Item(f64, usize);
-impl Eq for Item {}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Item {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
-    }
 }
 
 /// The first action of the cheapest path to the goal when the hidden state is `h`
@@ -39,8 +25,8 @@ pub fn plan(g: &Graph, from: usize, h: &[bool]) -> Option<usize> {
     let mut heap = BinaryHeap::new();
     dist.insert(from, 0.0);
     first.insert(from, None);
-    heap.push(Item(0.0, from));
-    while let Some(Item(d, s)) = heap.pop() {
+    heap.push(Cheapest(0.0, from));
+    while let Some(Cheapest(d, s)) = heap.pop() {
         if dist.get(&s).is_some_and(|&x| d > x) {
             continue;
         }
@@ -65,7 +51,7 @@ pub fn plan(g: &Graph, from: usize, h: &[bool]) -> Option<usize> {
             if dist.get(&o.next).is_none_or(|&x| nd < x - 1e-12) {
                 dist.insert(o.next, nd);
                 first.insert(o.next, first[&s].or(Some(ai)));
-                heap.push(Item(nd, o.next));
+                heap.push(Cheapest(nd, o.next));
             }
         }
     }

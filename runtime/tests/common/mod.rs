@@ -18,11 +18,6 @@ pub fn cap_graph() -> dsm_runtime::model::graph::Graph {
         table: table.into(),
         p: 1.0,
     };
-    let always = || Case {
-        vars: vec![],
-        table: "1".into(),
-        p: 1.0,
-    };
     let state = |id, tool, terminal, actions| State {
         id,
         removed: vec![],
@@ -56,22 +51,7 @@ pub fn cap_graph() -> dsm_runtime::model::graph::Graph {
             },
         ],
     };
-    let give_up = |id, state| Action {
-        id,
-        state,
-        kind: ActionKind::GiveUp,
-        part: None,
-        tool: None,
-        time_s: 0.0,
-        motion: None,
-        outcomes: vec![Outcome {
-            result: ActionResult::GaveUp,
-            next: 1,
-            reward: -100.0,
-            cases: vec![always()],
-            relabel: Default::default(),
-        }],
-    };
+    let give_up = |id, state| Action::give_up(id, state, 1, 100.0);
     Graph {
         format: FORMAT.into(),
         version: VERSION,
