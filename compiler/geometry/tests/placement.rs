@@ -117,10 +117,39 @@ fn fixture_solids_moved(
     placement: &Placement,
     offsets: &BTreeMap<String, V3>,
 ) -> Vec<Solid> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(fixture(dir))
+    folder_solids(
+        &fixture(dir),
+        MeshFormat::Obj,
+        scale_to_mm,
+        placement,
+        offsets,
+    )
+}
+
+/// AS1's STL exports (`tests/fixtures/step/as1/stl`, mm), placed by `placement`.
+fn as1_stl_solids(placement: &Placement) -> Vec<Solid> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/step/as1/stl");
+    folder_solids(&dir, MeshFormat::Stl, 1.0, placement, &BTreeMap::new())
+}
+
+/// Every mesh file of `format` in `dir`, in name order, each part named by its file stem,
+/// scaled to mm, first translated by its `offsets` entry in its own frame, then placed by
+/// `placement` - the way a spec's `mesh:` with `at:`/rotation loads it.
+fn folder_solids(
+    dir: &Path,
+    format: MeshFormat,
+    scale_to_mm: f64,
+    placement: &Placement,
+    offsets: &BTreeMap<String, V3>,
+) -> Vec<Solid> {
+    let ext = match format {
+        MeshFormat::Obj => "obj",
+        MeshFormat::Stl => "stl",
+    };
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .expect("readable folder")
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "obj"))
+        .filter(|p| p.extension().is_some_and(|e| e == ext))
         .collect();
     files.sort();
     let mut cache = MeshCache::new(&FsProvider);
@@ -139,7 +168,7 @@ fn fixture_solids_moved(
             let spec = MeshSpec {
                 name: name.clone(),
                 path: f,
-                format: MeshFormat::Obj,
+                format,
                 object: None,
                 scale_to_mm,
                 placement: &placed,
@@ -147,40 +176,7 @@ fn fixture_solids_moved(
             };
             cache
                 .solid(&spec, &mut vec![])
-                .unwrap_or_else(|e| panic!("{dir}/{name}: {}", e.diagnostic().message))
-        })
-        .collect()
-}
-
-/// AS1's STL exports (`tests/fixtures/step/as1/stl`, mm), placed by `placement`.
-fn as1_stl_solids(placement: &Placement) -> Vec<Solid> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/step/as1/stl");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .expect("readable folder")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "stl"))
-        .collect();
-    files.sort();
-    let mut cache = MeshCache::new(&FsProvider);
-    files
-        .iter()
-        .map(|f| {
-            let name = f
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            let spec = MeshSpec {
-                name: name.clone(),
-                path: f,
-                format: MeshFormat::Stl,
-                object: None,
-                scale_to_mm: 1.0,
-                placement,
-                at: None,
-            };
-            cache
-                .solid(&spec, &mut vec![])
-                .unwrap_or_else(|e| panic!("as1/stl/{name}: {}", e.diagnostic().message))
+                .unwrap_or_else(|e| panic!("{}/{name}: {}", dir.display(), e.diagnostic().message))
         })
         .collect()
 }
