@@ -431,3 +431,205 @@ fn diagnostics_follow_versions_importers_and_closing() {
     }
     assert!(motor_clean, "the importer is re-published clean");
 }
+
+/// The LSP range of the `nth` occurrence of `needle`, shifted by `shift` characters and
+/// `len` characters long (names in these tests are ASCII: bytes are UTF-16 units).
+fn span(text: &str, needle: &str, nth: usize, shift: usize, len: usize) -> Value {
+    let start = pos(text, needle, nth, shift);
+    let end = json!({"line": start["line"], "character": start["character"].as_u64().unwrap_or(0) as usize + len});
+    json!({"start": start, "end": end})
+}
+
+/// A text edit replacing `len` characters at an occurrence with `new`.
+fn edit(text: &str, needle: &str, nth: usize, shift: usize, len: usize, new: &str) -> Value {
+    json!({"range": span(text, needle, nth, shift, len), "newText": new})
+}
+
+/// Rename across files: a system used by the open spec and declared in the imported
+/// library changes in both (the library's other importers on disk use `A`, so they are
+/// untouched); a tool renamed in the library changes in `tools:` but not in `motion: mill`;
+/// a part renamed leaves `kind: lid` alone. Refused, with the reason: a new name that is no
+/// identifier, a keyword, a name taken by a declaration of the same kind, a word that is no
+/// declaration's name, and a part a STEP assembly provides.
+#[test]
+fn rename_changes_every_occurrence_and_refuses_with_a_reason() {
+    let mut c = Client::initialized();
+    let (motor, cells) = (
+        repo_file("examples/motor_one_lid.dsm"),
+        repo_file("examples/cells.dsm"),
+    );
+    let (motor_uri, cells_uri) = (
+        c.uri("examples/motor_one_lid.dsm"),
+        c.uri("examples/cells.dsm"),
+    );
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": motor_uri, "languageId": "dsm", "version": 1, "text": motor}}),
+    );
+    let _ = c.diagnostics();
+    let motor_doc = json!({"uri": motor_uri});
+
+    let prep = c.request(
+        "textDocument/prepareRename",
+        json!({"textDocument": motor_doc, "position": pos(&motor, "system: B", 0, 8)}),
+    );
+    assert_eq!(
+        prep["result"],
+        json!({"range": span(&motor, "system: B", 0, 8, 1), "placeholder": "B"}),
+        "{prep}"
+    );
+    let r = c.request(
+        "textDocument/rename",
+        json!({"textDocument": motor_doc, "position": pos(&motor, "system: B", 0, 8), "newName": "B_mill"}),
+    );
+    assert_eq!(
+        r["result"],
+        json!({"changes": {
+            cells_uri.clone(): [edit(&cells, "system B {", 0, 7, 1, "B_mill")],
+            motor_uri.clone(): [edit(&motor, "system: B", 0, 8, 1, "B_mill")],
+        }}),
+        "{r}"
+    );
+
+    // The part `lid`: its declaration only; `kind: lid` is a kind, not the part.
+    let r = c.request(
+        "textDocument/rename",
+        json!({"textDocument": motor_doc, "position": pos(&motor, "part lid", 0, 5), "newName": "cover"}),
+    );
+    assert_eq!(
+        r["result"],
+        json!({"changes": {motor_uri.clone(): [edit(&motor, "part lid", 0, 5, 3, "cover")]}}),
+        "{r}"
+    );
+    // A condition: its declaration and the scenarios' keys.
+    let r = c.request(
+        "textDocument/rename",
+        json!({"textDocument": motor_doc, "position": pos(&motor, "screw3_stuck: 0.3", 0, 0), "newName": "s3"}),
+    );
+    let expected: Vec<Value> =
+        std::iter::once(edit(&motor, "condition screw3_stuck", 0, 10, 12, "s3"))
+            .chain((0..4).map(|k| edit(&motor, "screw3_stuck: ", k, 0, 12, "s3")))
+            .collect();
+    assert_eq!(r["result"]["changes"][&motor_uri], json!(expected), "{r}");
+
+    // The tool `mill`, from the library: `tools:` changes, `motion: mill` does not.
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": cells_uri, "languageId": "dsm", "version": 1, "text": cells}}),
+    );
+    let r = c.request(
+        "textDocument/rename",
+        json!({"textDocument": {"uri": cells_uri}, "position": pos(&cells, "tool mill", 0, 5), "newName": "router"}),
+    );
+    assert_eq!(
+        r["result"],
+        json!({"changes": {cells_uri.clone(): [
+            edit(&cells, "tool mill", 0, 5, 4, "router"),
+            edit(&cells, "screwdriver, mill]", 0, 13, 4, "router"),
+        ]}}),
+        "{r}"
+    );
+
+    let refuse = |c: &mut Client, doc: &Value, position: Value, new: &str| -> (i64, String) {
+        let r = c.request(
+            "textDocument/rename",
+            json!({"textDocument": doc, "position": position, "newName": new}),
+        );
+        assert!(r.get("result").is_none(), "refused: {r}");
+        (
+            r["error"]["code"].as_i64().unwrap_or(0),
+            r["error"]["message"].as_str().unwrap_or("").to_string(),
+        )
+    };
+    let at_screw1 = pos(&motor, "part screw1", 0, 5);
+    assert_eq!(
+        refuse(&mut c, &motor_doc, at_screw1.clone(), "2nd"),
+        (
+            -32602,
+            "`2nd` is not a name: names start with a letter or `_` and go on with letters, digits and `_`".into()
+        )
+    );
+    assert_eq!(
+        refuse(&mut c, &motor_doc, at_screw1.clone(), "part").1,
+        "`part` is a keyword of the language, not a name"
+    );
+    assert_eq!(
+        refuse(&mut c, &motor_doc, at_screw1, "screw2").1,
+        format!(
+            "a part called `screw2` already exists (in {}/examples/motor_one_lid.dsm)",
+            c.root
+        )
+    );
+    assert_eq!(
+        refuse(&mut c, &motor_doc, pos(&motor, "system: B", 0, 8), "A").1,
+        format!(
+            "a system called `A` already exists (in {}/examples/cells.dsm)",
+            c.root
+        )
+    );
+    let (code, message) = refuse(&mut c, &motor_doc, pos(&motor, "kind: screw", 0, 7), "bolt");
+    assert_eq!(code, -32803);
+    assert!(message.starts_with("nothing to rename here"), "{message}");
+
+    let step_rel = "tests/fixtures/step/lidbox_x8.dsm";
+    let step = repo_file(step_rel);
+    let step_uri = c.uri(step_rel);
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": step_uri, "languageId": "dsm", "version": 1, "text": step}}),
+    );
+    let prep = c.request(
+        "textDocument/prepareRename",
+        json!({"textDocument": {"uri": step_uri}, "position": pos(&step, "targets: [battery_1]", 0, 11)}),
+    );
+    assert_eq!(prep["error"]["code"], -32803, "{prep}");
+    assert_eq!(
+        prep["error"]["message"],
+        format!(
+            "`battery_1` is an instance of the STEP assembly `{}/tests/fixtures/step/lidbox_x8.step`: its name comes from the STEP file; rename the product there",
+            c.root
+        ),
+        "{prep}"
+    );
+}
+
+/// References asked in a library find its uses in the files of the workspace folder that
+/// import it, open or not (here none is open); without a workspace folder, the library's
+/// own folder is searched.
+#[test]
+fn references_in_a_library_reach_its_importers_on_disk() {
+    let (cells, grinder, two_lids) = (
+        repo_file("examples/cells.dsm"),
+        repo_file("examples/angle_grinder.dsm"),
+        repo_file("examples/motor_two_lids.dsm"),
+    );
+    for root in [Some("examples"), None] {
+        let mut c = Client::start();
+        let folders = root.map(|r| json!([{"uri": c.uri(r), "name": r}]));
+        c.request(
+            "initialize",
+            json!({"capabilities": {}, "processId": null, "rootUri": null, "workspaceFolders": folders}),
+        );
+        c.notify("initialized", json!({}));
+        let cells_uri = c.uri("examples/cells.dsm");
+        c.notify(
+            "textDocument/didOpen",
+            json!({"textDocument": {"uri": cells_uri, "languageId": "dsm", "version": 1, "text": cells}}),
+        );
+        let _ = c.diagnostics();
+        let refs = c.request(
+            "textDocument/references",
+            json!({"textDocument": {"uri": cells_uri}, "position": pos(&cells, "system A {", 0, 7), "context": {"includeDeclaration": true}}),
+        );
+        let loc = |rel: &str, text: &str, needle: &str, shift: usize| json!({"uri": c.uri(rel), "range": span(text, needle, 0, shift, 1)});
+        assert_eq!(
+            refs["result"],
+            json!([
+                loc("examples/cells.dsm", &cells, "system A {", 7),
+                loc("examples/angle_grinder.dsm", &grinder, "system: A", 8),
+                loc("examples/motor_two_lids.dsm", &two_lids, "system: A", 8),
+            ]),
+            "root {root:?}: {refs}"
+        );
+    }
+}

@@ -32,9 +32,12 @@ pub struct Symbol {
     pub span: Span,
 }
 
-/// A name used somewhere (a declaration's own name included).
+/// A name used somewhere (a declaration's own name included), with the kind of
+/// declaration it names: each kind has its own namespace (a part and a system may both be
+/// called `B`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Occurrence {
+    pub kind: DeclKind,
     pub name: String,
     pub file: FileId,
     pub span: Span,
@@ -91,41 +94,57 @@ impl Analysis {
         out
     }
 
-    /// Every name in every loaded file: declarations and the identifiers in values
-    /// (`targets: [rotor]`, `effect: stuck(screw1)`, `separates: [kind(screw)]`...) that
-    /// name a declaration or a part a STEP assembly provides.
+    /// Every name in every loaded file: declarations, the identifiers of values in the
+    /// places that name a declaration (`targets: [rotor]`, `effect: stuck(screw1)`,
+    /// `tools: [gripper]`; not `kind: screw` nor `separates: [kind(screw)]`, which are
+    /// words) and a scenario's keys (conditions), when they name a declaration or a part a
+    /// STEP assembly provides.
     pub fn occurrences(&self) -> Vec<Occurrence> {
-        let declared: std::collections::BTreeSet<String> = self
+        let declared: std::collections::BTreeSet<(DeclKind, String)> = self
             .symbols()
             .into_iter()
-            .map(|s| s.name)
-            .chain(self.assembly_parts.iter().map(|(n, _)| n.clone()))
+            .map(|s| (s.kind, s.name))
+            .chain(
+                self.assembly_parts
+                    .iter()
+                    .map(|(n, _)| (DeclKind::Part, n.clone())),
+            )
             .collect();
         let mut out = vec![];
         for l in &self.files {
             for item in &l.ast.items {
                 let Item::Decl(d) = item else { continue };
-                out.push(Occurrence {
-                    name: d.name.name.clone(),
-                    file: l.file,
-                    span: d.name.span,
-                    is_declaration: true,
-                });
+                let mut push = |kind: DeclKind, name: &str, span: Span, is_declaration: bool| {
+                    if declared.contains(&(kind, name.to_string())) {
+                        out.push(Occurrence {
+                            kind,
+                            name: name.to_string(),
+                            file: l.file,
+                            span,
+                            is_declaration,
+                        });
+                    }
+                };
+                push(d.kind, &d.name.name, d.name.span, true);
                 for p in &d.props {
-                    idents(&p.value, &mut |name, span| {
-                        if declared.contains(name) {
-                            out.push(Occurrence {
-                                name: name.to_string(),
-                                file: l.file,
-                                span,
-                                is_declaration: false,
-                            });
-                        }
+                    if d.kind == DeclKind::Scenario {
+                        push(DeclKind::Condition, &p.key.name, p.key.span, false);
+                    }
+                    references_in(d.kind, &p.key.name, &p.value, &mut |kind, name, span| {
+                        push(kind, name, span, false)
                     });
                 }
             }
         }
         out
+    }
+
+    /// Every occurrence of the declaration of `kind` called `name`.
+    pub fn occurrences_of(&self, kind: DeclKind, name: &str) -> Vec<Occurrence> {
+        self.occurrences()
+            .into_iter()
+            .filter(|o| o.kind == kind && o.name == name)
+            .collect()
     }
 
     /// The name at a byte offset of a file.
@@ -137,7 +156,9 @@ impl Analysis {
 
     pub fn definition(&self, file: FileId, offset: u32) -> Option<Symbol> {
         let o = self.at(file, offset)?;
-        self.symbols().into_iter().find(|s| s.name == o.name)
+        self.symbols()
+            .into_iter()
+            .find(|s| s.kind == o.kind && s.name == o.name)
     }
 
     pub fn references(
@@ -149,9 +170,9 @@ impl Analysis {
         let Some(o) = self.at(file, offset) else {
             return vec![];
         };
-        self.occurrences()
+        self.occurrences_of(o.kind, &o.name)
             .into_iter()
-            .filter(|x| x.name == o.name && (include_declaration || !x.is_declaration))
+            .filter(|x| include_declaration || !x.is_declaration)
             .collect()
     }
 
@@ -232,7 +253,7 @@ impl Analysis {
     }
 
     fn hover_instance(&self, file: FileId, offset: u32) -> Option<String> {
-        let o = self.at(file, offset)?;
+        let o = self.at(file, offset).filter(|o| o.kind == DeclKind::Part)?;
         let (_, from) = self.assembly_parts.iter().find(|(n, _)| *n == o.name)?;
         Some(format!(
             "**part `{}`** from the STEP assembly `{}`",
@@ -309,12 +330,58 @@ fn assembly_parts(
     out
 }
 
-/// Visits every identifier of a value with its span.
-fn idents(v: &Value, f: &mut impl FnMut(&str, Span)) {
+/// The kind of declaration that the bare names of a property's value refer to, by the
+/// declaration's kind and the key (as `resolve` reads them); `None` where names are words
+/// of the language or free labels (`motion: pull`, `kind: screw`, `detects: stuck`).
+fn reference_kind(decl: DeclKind, key: &str) -> Option<DeclKind> {
+    match (decl, key) {
+        (DeclKind::Product, "targets" | "keep" | "fixed")
+        | (DeclKind::Part, "on")
+        | (DeclKind::Tool, "separates" | "except")
+        | (DeclKind::Observer, "parts")
+        | (DeclKind::Condition, "effect") => Some(DeclKind::Part),
+        (DeclKind::Product, "system") => Some(DeclKind::System),
+        (DeclKind::System, "tools") => Some(DeclKind::Tool),
+        (DeclKind::System, "observers") => Some(DeclKind::Observer),
+        _ => None,
+    }
+}
+
+/// Visits the identifiers of a property's value that name a declaration, with the kind
+/// they name: bare names and list elements, except a tool's `any` and the words inside
+/// `kind(..)` / `tag(..)`; in a condition's `effect`, the operator's part arguments
+/// (positional and `with:`), never the operator itself.
+pub(crate) fn references_in(
+    decl: DeclKind,
+    key: &str,
+    v: &Value,
+    f: &mut impl FnMut(DeclKind, &str, Span),
+) {
+    let Some(kind) = reference_kind(decl, key) else {
+        return;
+    };
+    if decl == DeclKind::Condition {
+        if let ValueKind::Call { args, .. } = &v.kind {
+            for a in args {
+                if a.name.as_ref().is_none_or(|n| n.name == "with") {
+                    bare_names(&a.value, &mut |name, span| f(kind, name, span));
+                }
+            }
+        }
+        return;
+    }
+    bare_names(v, &mut |name, span| {
+        if !(decl == DeclKind::Tool && name == "any") {
+            f(kind, name, span)
+        }
+    });
+}
+
+/// Visits the bare identifiers of a value and of its lists, not those inside calls.
+fn bare_names(v: &Value, f: &mut impl FnMut(&str, Span)) {
     match &v.kind {
         ValueKind::Ident(name) => f(name, v.span),
-        ValueKind::List { items, .. } => items.iter().for_each(|x| idents(x, f)),
-        ValueKind::Call { args, .. } => args.iter().for_each(|a| idents(&a.value, f)),
+        ValueKind::List { items, .. } => items.iter().for_each(|x| bare_names(x, f)),
         _ => {}
     }
 }

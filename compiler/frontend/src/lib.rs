@@ -17,6 +17,7 @@ pub mod error;
 pub mod ide;
 pub mod load;
 pub mod model;
+pub mod rename;
 pub mod resolve;
 pub mod source;
 pub mod units;

@@ -5,7 +5,9 @@
 
 use dsm_frontend::diagnostic::{Diagnostic, Severity};
 use dsm_frontend::ide::Analysis;
-use dsm_frontend::source::{FileId, World};
+use dsm_frontend::rename::RenameError;
+use dsm_frontend::source::{FileId, Provider, World};
+use dsm_grammar::ast::DeclKind;
 use lsp_server::{Connection, ErrorCode, Message, Notification, Request, Response};
 use lsp_types as lt;
 use std::path::{Path, PathBuf};
@@ -95,11 +97,196 @@ struct Server {
     world: World,
     open: std::collections::BTreeMap<String, (lt::Uri, Option<i32>)>,
     stale: bool,
+    /// The workspace folders the editor named at initialize (where importers are looked
+    /// for, and what untitled documents' imports are relative to).
+    roots: Vec<PathBuf>,
 }
+
+/// At most this many `.dsm` files are read when looking for a library's importers on disk:
+/// one request's work stays bounded in a large folder.
+const MAX_SCANNED_FILES: usize = 400;
+
+/// Folders never looked into for importers: build output and dependencies.
+const SKIPPED_FOLDERS: [&str; 2] = ["target", "node_modules"];
 
 impl Server {
     fn analysis(&self, root: &Path) -> Analysis {
         Analysis::new(root, &self.world)
+    }
+
+    /// The path a document's URI stands for.
+    fn path(&self, uri: &lt::Uri) -> Option<PathBuf> {
+        path_of(uri)
+    }
+
+    /// The URI of a path an analysis loaded.
+    fn uri(&self, path: &Path) -> Option<lt::Uri> {
+        uri_of(path)
+    }
+
+    /// The `.dsm` files that may import a library: the open documents, then the files of
+    /// the workspace folders (the library's own folder when the editor named none),
+    /// breadth first in name order, skipping hidden folders, `target/` and
+    /// `node_modules/`, at most [`MAX_SCANNED_FILES`].
+    fn candidates(&self, library: &Path) -> Vec<PathBuf> {
+        let mut out: Vec<PathBuf> = self
+            .open
+            .values()
+            .filter_map(|(u, _)| self.path(u))
+            .collect();
+        let mut folders: std::collections::VecDeque<PathBuf> = if self.roots.is_empty() {
+            library
+                .parent()
+                .map(Path::to_path_buf)
+                .into_iter()
+                .collect()
+        } else {
+            self.roots.iter().cloned().collect()
+        };
+        let mut scanned = 0;
+        while let Some(dir) = folders.pop_front() {
+            let Ok(entries) = std::fs::read_dir(&dir) else {
+                continue;
+            };
+            let mut entries: Vec<PathBuf> = entries.filter_map(|e| Some(e.ok()?.path())).collect();
+            entries.sort();
+            for path in entries {
+                let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+                let name = name.unwrap_or_default();
+                if path.is_dir() {
+                    if !name.starts_with('.') && !SKIPPED_FOLDERS.contains(&name.as_str()) {
+                        folders.push_back(path);
+                    }
+                } else if path.extension().is_some_and(|e| e == "dsm") {
+                    if scanned == MAX_SCANNED_FILES {
+                        return out;
+                    }
+                    scanned += 1;
+                    out.push(path);
+                }
+            }
+        }
+        out
+    }
+
+    /// Analyses of the files that import `library` (directly or through other imports)
+    /// and mention `name`: the uses of its declarations that its own analysis cannot see.
+    /// Files are read through the World, so open buffers count and unchanged files are
+    /// not read again.
+    fn importers(&self, library: &Path, name: &str) -> Vec<Analysis> {
+        let lib = self.world.canonical(library);
+        let mut seen = std::collections::BTreeSet::new();
+        let mut out = vec![];
+        for path in self.candidates(library) {
+            let canonical = self.world.canonical(&path);
+            if canonical == lib || !seen.insert(canonical) {
+                continue;
+            }
+            let Ok(text) = self.world.read(&path) else {
+                continue;
+            };
+            if !text.contains("import") || !text.contains(name) {
+                continue;
+            }
+            let a = self.analysis(&path);
+            if a.db
+                .iter()
+                .any(|(_, f)| self.world.canonical(&f.path) == lib)
+            {
+                out.push(a);
+            }
+        }
+        out
+    }
+
+    /// Every occurrence of the declaration of `kind` called `name` declared in
+    /// `declared_in` of `a`: in `a`'s files and in the importers of the declaring file on
+    /// disk, each place once, with whether it is the declaration.
+    fn occurrences_everywhere(
+        &self,
+        a: &Analysis,
+        kind: DeclKind,
+        name: &str,
+        declared_in: FileId,
+    ) -> Vec<(lt::Location, bool)> {
+        let importers = self.importers(&a.db.get(declared_in).path, name);
+        let mut seen = std::collections::BTreeSet::new();
+        let mut out = vec![];
+        for an in std::iter::once(a).chain(importers.iter()) {
+            for o in an.occurrences_of(kind, name) {
+                let Some(loc) = self.location(an, o.file, o.span) else {
+                    continue;
+                };
+                let key = (
+                    loc.uri.as_str().to_string(),
+                    loc.range.start.line,
+                    loc.range.start.character,
+                );
+                if seen.insert(key) {
+                    out.push((loc, o.is_declaration));
+                }
+            }
+        }
+        out
+    }
+
+    /// The references of the name at a position, across the analysis's files and the
+    /// importers on disk of the file that declares it.
+    fn references(&self, p: &lt::ReferenceParams) -> Vec<lt::Location> {
+        let Some((a, file, off)) = self.at(&p.text_document_position) else {
+            return vec![];
+        };
+        let Some(o) = a.at(file, off) else {
+            return vec![];
+        };
+        let declared_in = a
+            .symbols()
+            .into_iter()
+            .find(|s| s.kind == o.kind && s.name == o.name)
+            .map_or(o.file, |s| s.file);
+        self.occurrences_everywhere(&a, o.kind, &o.name, declared_in)
+            .into_iter()
+            .filter(|(_, decl)| p.context.include_declaration || !decl)
+            .map(|(l, _)| l)
+            .collect()
+    }
+
+    /// The range a rename at a position would change, or why it cannot.
+    fn prepare_rename(
+        &self,
+        p: &lt::TextDocumentPositionParams,
+    ) -> Result<lt::PrepareRenameResponse, RenameError> {
+        let (a, file, off) = self.at(p).ok_or(RenameError::NoName)?;
+        let t = a.rename_target(file, off)?;
+        Ok(lt::PrepareRenameResponse::RangeWithPlaceholder {
+            range: range(&a.db.get(file).text, t.span),
+            placeholder: t.name,
+        })
+    }
+
+    /// The edits of a rename, by document URI in sorted order (a JSON object, so the
+    /// answer is the same on every run): every occurrence in the analysis and in the
+    /// declaring file's importers on disk, after the new name was checked in each.
+    fn rename(&self, p: &lt::RenameParams) -> Result<serde_json::Value, RenameError> {
+        let (a, file, off) = self
+            .at(&p.text_document_position)
+            .ok_or(RenameError::NoName)?;
+        let t = a.rename_target(file, off)?;
+        a.check_new_name(&t, &p.new_name)?;
+        for other in self.importers(&a.db.get(t.declared_in).path, &t.name) {
+            other.check_new_name(&t, &p.new_name)?;
+        }
+        let mut changes: std::collections::BTreeMap<String, Vec<lt::TextEdit>> = Default::default();
+        for (loc, _) in self.occurrences_everywhere(&a, t.kind, &t.name, t.declared_in) {
+            changes
+                .entry(loc.uri.as_str().to_string())
+                .or_default()
+                .push(lt::TextEdit {
+                    range: loc.range,
+                    new_text: p.new_name.clone(),
+                });
+        }
+        Ok(serde_json::json!({ "changes": changes }))
     }
 
     fn location(
@@ -110,7 +297,7 @@ impl Server {
     ) -> Option<lt::Location> {
         let f = a.db.get(file);
         Some(lt::Location {
-            uri: uri_of(&f.path)?,
+            uri: self.uri(&f.path)?,
             range: range(&f.text, span),
         })
     }
@@ -153,7 +340,7 @@ impl Server {
     }
 
     fn publish(&self, conn: &Connection, uri: lt::Uri, version: Option<i32>) {
-        let Some(path) = path_of(&uri) else { return };
+        let Some(path) = self.path(&uri) else { return };
         let diagnostics = self.diagnostics(&path);
         send_diagnostics(conn, uri, diagnostics, version);
     }
@@ -175,7 +362,7 @@ impl Server {
             "textDocument/didOpen" => {
                 if let Ok(p) = serde_json::from_value::<lt::DidOpenTextDocumentParams>(n.params) {
                     let doc = p.text_document;
-                    if let Some(path) = path_of(&doc.uri) {
+                    if let Some(path) = self.path(&doc.uri) {
                         self.world.set_buffer(path, doc.text);
                     }
                     self.open
@@ -187,7 +374,7 @@ impl Server {
                 if let Ok(p) = serde_json::from_value::<lt::DidChangeTextDocumentParams>(n.params) {
                     let doc = p.text_document;
                     if let (Some(path), Some(change)) =
-                        (path_of(&doc.uri), p.content_changes.into_iter().last())
+                        (self.path(&doc.uri), p.content_changes.into_iter().last())
                     {
                         self.world.set_buffer(path, change.text);
                     }
@@ -200,7 +387,7 @@ impl Server {
             "textDocument/didClose" => {
                 if let Ok(p) = serde_json::from_value::<lt::DidCloseTextDocumentParams>(n.params) {
                     let uri = p.text_document.uri;
-                    if let Some(path) = path_of(&uri) {
+                    if let Some(path) = self.path(&uri) {
                         self.world.close_buffer(&path);
                     }
                     self.open.remove(uri.as_str());
@@ -215,7 +402,7 @@ impl Server {
 
     /// The document and byte offset a positional request is about.
     fn at(&self, doc: &lt::TextDocumentPositionParams) -> Option<(Analysis, FileId, u32)> {
-        let path = path_of(&doc.text_document.uri)?;
+        let path = self.path(&doc.text_document.uri)?;
         let a = self.analysis(&path);
         let file = a.file(&path)?;
         let off = offset(&a.db.get(file).text, doc.position);
@@ -229,6 +416,15 @@ impl Server {
             Response::new_err(id.clone(), ErrorCode::InvalidParams as i32, e.to_string())
         };
         let json = |v: Option<serde_json::Value>| ok(v.unwrap_or(serde_json::Value::Null));
+        // A refused rename says why: a bad new name is a bad parameter, a name that
+        // cannot be renamed a failed request.
+        let refused = |e: RenameError| {
+            let code = match e {
+                RenameError::NoName | RenameError::FromAssembly { .. } => ErrorCode::RequestFailed,
+                _ => ErrorCode::InvalidParams,
+            };
+            Response::new_err(id.clone(), code as i32, e.to_string())
+        };
         match req.method.as_str() {
             "textDocument/hover" => match serde_json::from_value::<lt::HoverParams>(req.params) {
                 Ok(p) => json(
@@ -260,17 +456,26 @@ impl Server {
             }
             "textDocument/references" => {
                 match serde_json::from_value::<lt::ReferenceParams>(req.params) {
-                    Ok(p) => json(self.at(&p.text_document_position).map(|(a, f, o)| {
-                        let locs: Vec<lt::Location> = a
-                            .references(f, o, p.context.include_declaration)
-                            .iter()
-                            .filter_map(|r| self.location(&a, r.file, r.span))
-                            .collect();
-                        serde_json::to_value(locs).unwrap_or_default()
-                    })),
+                    Ok(p) => json(serde_json::to_value(self.references(&p)).ok()),
                     Err(e) => bad(e),
                 }
             }
+            "textDocument/prepareRename" => {
+                match serde_json::from_value::<lt::TextDocumentPositionParams>(req.params) {
+                    Ok(p) => match self.prepare_rename(&p) {
+                        Ok(r) => json(serde_json::to_value(r).ok()),
+                        Err(e) => refused(e),
+                    },
+                    Err(e) => bad(e),
+                }
+            }
+            "textDocument/rename" => match serde_json::from_value::<lt::RenameParams>(req.params) {
+                Ok(p) => match self.rename(&p) {
+                    Ok(edit) => ok(edit),
+                    Err(e) => refused(e),
+                },
+                Err(e) => bad(e),
+            },
             "textDocument/completion" => {
                 match serde_json::from_value::<lt::CompletionParams>(req.params) {
                     Ok(p) => json(self.at(&p.text_document_position).map(|(a, f, o)| {
@@ -286,7 +491,7 @@ impl Server {
             }
             "textDocument/documentSymbol" => {
                 match serde_json::from_value::<lt::DocumentSymbolParams>(req.params) {
-                    Ok(p) => json(path_of(&p.text_document.uri).map(|path| {
+                    Ok(p) => json(self.path(&p.text_document.uri).map(|path| {
                         let a = self.analysis(&path);
                         let file = a.file(&path);
                         let text = file.map(|f| a.db.get(f).text.clone()).unwrap_or_default();
@@ -319,7 +524,7 @@ impl Server {
             }
             "textDocument/formatting" => {
                 match serde_json::from_value::<lt::DocumentFormattingParams>(req.params) {
-                    Ok(p) => json(path_of(&p.text_document.uri).and_then(|path| {
+                    Ok(p) => json(self.path(&p.text_document.uri).and_then(|path| {
                         let text = self.world.buffer(&path)?;
                         // A document that does not parse is left alone (its errors are shown).
                         let ast = dsm_grammar::parse(text).ok()?;
@@ -353,6 +558,10 @@ fn capabilities() -> lt::ServerCapabilities {
         hover_provider: Some(lt::HoverProviderCapability::Simple(true)),
         definition_provider: Some(lt::OneOf::Left(true)),
         references_provider: Some(lt::OneOf::Left(true)),
+        rename_provider: Some(lt::OneOf::Right(lt::RenameOptions {
+            prepare_provider: Some(true),
+            work_done_progress_options: Default::default(),
+        })),
         // Completion is by context: after `:`, `[`, `(` and `,` the editor asks unprompted.
         completion_provider: Some(lt::CompletionOptions {
             trigger_characters: Some([":", "[", "(", ","].map(String::from).to_vec()),
@@ -377,15 +586,19 @@ impl Args {
 fn serve() -> ExitCode {
     let (conn, io) = Connection::stdio();
     let caps = serde_json::to_value(capabilities()).unwrap_or_default();
-    if let Err(e) = conn.initialize(caps) {
-        eprintln!("error: dsmc lsp: {e}");
-        return ExitCode::from(1);
-    }
+    let init = match conn.initialize(caps) {
+        Ok(init) => init,
+        Err(e) => {
+            eprintln!("error: dsmc lsp: {e}");
+            return ExitCode::from(1);
+        }
+    };
     // Its own World, not the process's: the server holds editors' buffers in it.
     let mut server = Server {
         world: dsm_pipeline::disk_world(),
         open: Default::default(),
         stale: false,
+        roots: workspace_roots(init),
     };
     for msg in &conn.receiver {
         match msg {
@@ -406,6 +619,27 @@ fn serve() -> ExitCode {
     drop(conn);
     let _ = io.join();
     ExitCode::SUCCESS
+}
+
+/// The workspace folders of the initialize request: its `workspaceFolders`, else the
+/// older `rootUri`; none when the editor opened single files.
+fn workspace_roots(init: serde_json::Value) -> Vec<PathBuf> {
+    let Ok(p) = serde_json::from_value::<lt::InitializeParams>(init) else {
+        return vec![];
+    };
+    let folders: Vec<PathBuf> = p
+        .workspace_folders
+        .iter()
+        .flatten()
+        .filter_map(|f| path_of(&f.uri))
+        .collect();
+    #[allow(deprecated)]
+    let root = p.root_uri.as_ref().and_then(path_of);
+    if folders.is_empty() {
+        root.into_iter().collect()
+    } else {
+        folders
+    }
 }
 
 fn send_diagnostics(
