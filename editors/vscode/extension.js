@@ -1,5 +1,5 @@
 // Starts `dsmc lsp` for .dsm files: diagnostics as you type, hover, go-to-definition,
-// references, completion, outline and formatting.
+// references, rename, completion, outline, semantic highlighting and formatting.
 const vscode = require("vscode");
 const { LanguageClient } = require("vscode-languageclient/node");
 

@@ -633,3 +633,82 @@ fn references_in_a_library_reach_its_importers_on_disk() {
         );
     }
 }
+
+/// Semantic tokens of a small document, decoded back to (line, column, text, type,
+/// modifiers) through the legend the server advertised: keywords (`import`, `assembly`,
+/// declarations), names by kind (a part's `kind: lid` is a word), keys, strings, numbers
+/// and units, calls, comments; columns count UTF-16 units after a non-ASCII comment.
+#[test]
+fn semantic_tokens_classify_every_token() {
+    let mut c = Client::start();
+    let init = c.request(
+        "initialize",
+        json!({"capabilities": {}, "processId": null, "rootUri": null}),
+    );
+    let legend = init["result"]["capabilities"]["semanticTokensProvider"]["legend"].clone();
+    c.notify("initialized", json!({}));
+    let text = "import \"cells.dsm\"\nassembly \"x.step\" // ü ok\npart lid {\n  kind: lid\n  value: 12 s\n}\ntool t {\n  separates: [kind(screw), lid]\n}\nscenario s {\n  c1: 0.5\n}\ncondition c1 {\n  effect: stuck(lid)\n}\n";
+    let uri = c.uri("examples/tokens_in_memory.dsm");
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": text}}),
+    );
+    let _ = c.diagnostics();
+    let r = c.request(
+        "textDocument/semanticTokens/full",
+        json!({"textDocument": {"uri": uri}}),
+    );
+    let data: Vec<u64> = r["result"]["data"]
+        .as_array()
+        .expect("data")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    let lines: Vec<Vec<u16>> = text.lines().map(|l| l.encode_utf16().collect()).collect();
+    let (mut line, mut col) = (0usize, 0usize);
+    let mut shown = vec![];
+    for t in data.chunks(5) {
+        if t[0] > 0 {
+            col = 0;
+        }
+        line += t[0] as usize;
+        col += t[1] as usize;
+        let word = String::from_utf16_lossy(&lines[line][col..col + t[2] as usize]);
+        let ty = legend["tokenTypes"][t[3] as usize].as_str().unwrap_or("?");
+        let decl = if t[4] == 1 { " declaration" } else { "" };
+        shown.push(format!("{line}:{col} {word} {ty}{decl}"));
+    }
+    assert_eq!(
+        shown,
+        [
+            "0:0 import keyword",
+            "0:7 \"cells.dsm\" string",
+            "1:0 assembly keyword",
+            "1:9 \"x.step\" string",
+            "1:18 // ü ok comment",
+            "2:0 part keyword",
+            "2:5 lid class declaration",
+            "3:2 kind property",
+            "3:8 lid enumMember",
+            "4:2 value property",
+            "4:9 12 number",
+            "4:12 s type",
+            "6:0 tool keyword",
+            "6:5 t function declaration",
+            "7:2 separates property",
+            "7:14 kind macro",
+            "7:19 screw enumMember",
+            "7:27 lid class",
+            "9:0 scenario keyword",
+            "9:9 s enum declaration",
+            "10:2 c1 event",
+            "10:6 0.5 number",
+            "12:0 condition keyword",
+            "12:10 c1 event declaration",
+            "13:2 effect property",
+            "13:10 stuck macro",
+            "13:16 lid class",
+        ]
+    );
+    assert_eq!(legend["tokenModifiers"], json!(["declaration"]));
+}

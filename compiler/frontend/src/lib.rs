@@ -14,6 +14,7 @@ pub mod checks;
 pub mod complete;
 pub mod diagnostic;
 pub mod error;
+pub mod highlight;
 pub mod ide;
 pub mod load;
 pub mod model;

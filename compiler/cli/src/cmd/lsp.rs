@@ -4,6 +4,7 @@
 //! `dsm_frontend::ide`. It never exits on a broken document: every request gets an answer.
 
 use dsm_frontend::diagnostic::{Diagnostic, Severity};
+use dsm_frontend::highlight::{Token, TokenKind};
 use dsm_frontend::ide::Analysis;
 use dsm_frontend::rename::RenameError;
 use dsm_frontend::source::{FileId, Provider, World};
@@ -522,6 +523,21 @@ impl Server {
                     Err(e) => bad(e),
                 }
             }
+            "textDocument/semanticTokens/full" => {
+                match serde_json::from_value::<lt::SemanticTokensParams>(req.params) {
+                    Ok(p) => json(self.path(&p.text_document.uri).and_then(|path| {
+                        let a = self.analysis(&path);
+                        let file = a.file(&path)?;
+                        let tokens = a.semantic_tokens(file)?;
+                        serde_json::to_value(lt::SemanticTokens {
+                            result_id: None,
+                            data: encode_tokens(&a.db.get(file).text, &tokens),
+                        })
+                        .ok()
+                    })),
+                    Err(e) => bad(e),
+                }
+            }
             "textDocument/formatting" => {
                 match serde_json::from_value::<lt::DocumentFormattingParams>(req.params) {
                     Ok(p) => json(self.path(&p.text_document.uri).and_then(|path| {
@@ -569,8 +585,95 @@ fn capabilities() -> lt::ServerCapabilities {
         }),
         document_symbol_provider: Some(lt::OneOf::Left(true)),
         document_formatting_provider: Some(lt::OneOf::Left(true)),
+        semantic_tokens_provider: Some(
+            lt::SemanticTokensServerCapabilities::SemanticTokensOptions(
+                lt::SemanticTokensOptions {
+                    legend: lt::SemanticTokensLegend {
+                        token_types: TOKEN_TYPES.to_vec(),
+                        token_modifiers: vec![lt::SemanticTokenModifier::DECLARATION],
+                    },
+                    full: Some(lt::SemanticTokensFullOptions::Bool(true)),
+                    range: None,
+                    work_done_progress_options: Default::default(),
+                },
+            ),
+        ),
         ..Default::default()
     }
+}
+
+/// The legend of semantic tokens: the standard types editors' themes colour, one per
+/// [`TokenKind`] (a kind of declaration each: products are namespaces, parts classes,
+/// tools functions, systems structs, observers interfaces, conditions events, scenarios
+/// enums; units are types, words enum members, callees macros).
+const TOKEN_TYPES: [lt::SemanticTokenType; 16] = [
+    lt::SemanticTokenType::KEYWORD,
+    lt::SemanticTokenType::NAMESPACE,
+    lt::SemanticTokenType::CLASS,
+    lt::SemanticTokenType::FUNCTION,
+    lt::SemanticTokenType::STRUCT,
+    lt::SemanticTokenType::INTERFACE,
+    lt::SemanticTokenType::EVENT,
+    lt::SemanticTokenType::ENUM,
+    lt::SemanticTokenType::PROPERTY,
+    lt::SemanticTokenType::PARAMETER,
+    lt::SemanticTokenType::STRING,
+    lt::SemanticTokenType::NUMBER,
+    lt::SemanticTokenType::TYPE,
+    lt::SemanticTokenType::ENUM_MEMBER,
+    lt::SemanticTokenType::MACRO,
+    lt::SemanticTokenType::COMMENT,
+];
+
+/// The index of a token's type in [`TOKEN_TYPES`].
+fn token_type(kind: TokenKind) -> u32 {
+    match kind {
+        TokenKind::Keyword => 0,
+        TokenKind::Name(k) => match k {
+            DeclKind::Product => 1,
+            DeclKind::Part => 2,
+            DeclKind::Tool => 3,
+            DeclKind::System => 4,
+            DeclKind::Observer => 5,
+            DeclKind::Condition => 6,
+            DeclKind::Scenario => 7,
+        },
+        TokenKind::Property => 8,
+        TokenKind::Parameter => 9,
+        TokenKind::String => 10,
+        TokenKind::Number => 11,
+        TokenKind::Unit => 12,
+        TokenKind::Word => 13,
+        TokenKind::Call => 14,
+        TokenKind::Comment => 15,
+    }
+}
+
+/// Tokens in the protocol's relative encoding: each one's line and start from the
+/// previous token's, lengths and columns in UTF-16 units (every token is on one line).
+fn encode_tokens(text: &str, tokens: &[Token]) -> Vec<lt::SemanticToken> {
+    let mut out = Vec::with_capacity(tokens.len());
+    let mut last = lt::Position::default();
+    for t in tokens {
+        let (start, end) = (position(text, t.span.start), position(text, t.span.end));
+        if end.line != start.line {
+            continue;
+        }
+        let delta_line = start.line - last.line;
+        out.push(lt::SemanticToken {
+            delta_line,
+            delta_start: if delta_line == 0 {
+                start.character - last.character
+            } else {
+                start.character
+            },
+            length: end.character - start.character,
+            token_type: token_type(t.kind),
+            token_modifiers_bitset: u32::from(t.declaration),
+        });
+        last = start;
+    }
+    out
 }
 
 /// `dsmc lsp` takes no options: the editor configures it through LSP.
