@@ -12,7 +12,13 @@ function activate(context) {
     "dsm",
     "dsm language server",
     { run: server, debug: server },
-    { documentSelector: [{ scheme: "file", language: "dsm" }] }
+    {
+      // Untitled buffers too: the server resolves their imports in the workspace folder.
+      documentSelector: [
+        { scheme: "file", language: "dsm" },
+        { scheme: "untitled", language: "dsm" },
+      ],
+    }
   );
   context.subscriptions.push({ dispose: () => client && client.stop() });
   return client.start();

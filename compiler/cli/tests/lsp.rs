@@ -712,3 +712,106 @@ fn semantic_tokens_classify_every_token() {
     );
     assert_eq!(legend["tokenModifiers"], json!(["declaration"]));
 }
+
+/// An untitled document (no file on disk) is served like a file of the workspace folder:
+/// its import of `cells.dsm` and its meshes resolve there (no diagnostics), and hover,
+/// definition into the library, references (under its own URI), completion, outline and
+/// formatting answer. Without a workspace folder, its import is reported unresolvable,
+/// saying why.
+#[test]
+fn untitled_documents_resolve_against_the_workspace_folder() {
+    let motor = repo_file("examples/motor_one_lid.dsm");
+    let mut c = Client::start();
+    let examples = c.uri("examples");
+    c.request(
+        "initialize",
+        json!({"capabilities": {}, "processId": null, "rootUri": examples}),
+    );
+    c.notify("initialized", json!({}));
+    let uri = "untitled:Untitled-1";
+    let doc = json!({"uri": uri});
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": motor}}),
+    );
+    let d = c.diagnostics();
+    assert_eq!(
+        (&d["uri"], &d["diagnostics"]),
+        (&json!(uri), &json!([])),
+        "{d}"
+    );
+    let hover = c.request(
+        "textDocument/hover",
+        json!({"textDocument": doc, "position": pos(&motor, "system: B", 0, 8)}),
+    );
+    let hover = hover["result"]["contents"]["value"].as_str().unwrap_or("");
+    assert!(
+        hover.starts_with(&format!("**system `B`** ({}/examples/cells.dsm)", c.root)),
+        "{hover}"
+    );
+    let def = c.request(
+        "textDocument/definition",
+        json!({"textDocument": doc, "position": pos(&motor, "system: B", 0, 8)}),
+    );
+    let cells = repo_file("examples/cells.dsm");
+    assert_eq!(
+        def["result"],
+        json!({"uri": c.uri("examples/cells.dsm"), "range": span(&cells, "system B {", 0, 7, 1)})
+    );
+    let refs = c.request(
+        "textDocument/references",
+        json!({"textDocument": doc, "position": pos(&motor, "part screw2", 0, 5), "context": {"includeDeclaration": true}}),
+    );
+    assert_eq!(
+        refs["result"],
+        json!([
+            {"uri": uri, "range": span(&motor, "part screw2", 0, 5, 6)},
+            {"uri": uri, "range": span(&motor, "stuck(screw2)", 0, 6, 6)},
+        ])
+    );
+    let r = c.request(
+        "textDocument/completion",
+        json!({"textDocument": doc, "position": pos(&motor, "system: B", 0, 8)}),
+    );
+    let labels: Vec<&str> = r["result"]
+        .as_array()
+        .expect("items")
+        .iter()
+        .filter_map(|i| i["label"].as_str())
+        .collect();
+    assert_eq!(labels, ["A", "B"], "the systems of the imported library");
+    let outline = c.request("textDocument/documentSymbol", json!({"textDocument": doc}));
+    assert_eq!(outline["result"][0]["name"], "motor_one_lid", "{outline}");
+    let messy = motor.replacen("value: 600 s", "value:   600 s", 1);
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": uri, "version": 2}, "contentChanges": [{"text": messy}]}),
+    );
+    let _ = c.diagnostics();
+    let fmt = c.request(
+        "textDocument/formatting",
+        json!({"textDocument": doc, "options": {"tabSize": 2, "insertSpaces": true}}),
+    );
+    assert_eq!(fmt["result"][0]["newText"], json!(motor));
+    c.notify("textDocument/didClose", json!({"textDocument": doc}));
+    let cleared = c.diagnostics();
+    assert_eq!(cleared["diagnostics"], json!([]), "{cleared}");
+
+    let mut lone = Client::initialized();
+    let text = "import \"cells.dsm\"\n";
+    lone.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": text}}),
+    );
+    let d = lone.diagnostics();
+    assert_eq!(d["uri"], json!(uri));
+    assert_eq!(d["diagnostics"].as_array().map(Vec::len), Some(1), "{d}");
+    assert_eq!(
+        d["diagnostics"][0]["range"],
+        span(text, "\"cells.dsm\"", 0, 0, 11)
+    );
+    assert_eq!(
+        d["diagnostics"][0]["message"],
+        "imports of an untitled document resolve against the workspace folder, and the editor opened none: open the folder of the files it imports, or save the document beside them"
+    );
+}

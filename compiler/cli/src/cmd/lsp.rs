@@ -101,7 +101,17 @@ struct Server {
     /// The workspace folders the editor named at initialize (where importers are looked
     /// for, and what untitled documents' imports are relative to).
     roots: Vec<PathBuf>,
+    /// The stand-in paths of open untitled documents, with their URIs.
+    untitled: std::collections::BTreeMap<PathBuf, lt::Uri>,
 }
+
+/// The folder untitled documents stand in when the editor named no workspace folder: one
+/// that does not exist, so that their imports are reported unresolvable, never resolved
+/// against the server's working directory.
+const NO_FOLDER: &str = "/nonexistent-dsm-workspace";
+
+/// What an untitled document's unresolvable import says when no workspace folder is open.
+const UNTITLED_IMPORT: &str = "imports of an untitled document resolve against the workspace folder, and the editor opened none: open the folder of the files it imports, or save the document beside them";
 
 /// At most this many `.dsm` files are read when looking for a library's importers on disk:
 /// one request's work stays bounded in a large folder.
@@ -115,14 +125,40 @@ impl Server {
         Analysis::new(root, &self.world)
     }
 
-    /// The path a document's URI stands for.
+    /// The path a document's URI stands for: a `file:` URI's path; for an `untitled:`
+    /// document (a buffer with no file yet), a path of its own in the first workspace
+    /// folder, so that its imports and meshes resolve there.
     fn path(&self, uri: &lt::Uri) -> Option<PathBuf> {
-        path_of(uri)
+        match uri.as_str().strip_prefix("untitled:") {
+            Some(name) => Some(self.untitled_path(name)),
+            None => path_of(uri),
+        }
     }
 
-    /// The URI of a path an analysis loaded.
+    /// Where an untitled document stands: `untitled:NAME` in the first workspace folder
+    /// (no file of a workspace is called so in practice); with no folder, under
+    /// [`NO_FOLDER`], where nothing it imports exists (its diagnostics say why).
+    fn untitled_path(&self, name: &str) -> PathBuf {
+        let name = format!("untitled:{}", name.replace(['/', '\\'], "_"));
+        match self.roots.first() {
+            Some(root) => root.join(name),
+            None => Path::new(NO_FOLDER).join(name),
+        }
+    }
+
+    /// The URI of a path an analysis loaded (an untitled document's own URI for its
+    /// stand-in path).
     fn uri(&self, path: &Path) -> Option<lt::Uri> {
-        uri_of(path)
+        match self.untitled.get(path) {
+            Some(uri) => Some(uri.clone()),
+            None => uri_of(path),
+        }
+    }
+
+    /// Whether `path` is an untitled document's while the editor named no workspace
+    /// folder: the case where its imports cannot resolve.
+    fn untitled_without_folder(&self, path: &Path) -> bool {
+        self.roots.is_empty() && self.untitled.contains_key(path)
     }
 
     /// The `.dsm` files that may import a library: the open documents, then the files of
@@ -322,7 +358,9 @@ impl Server {
                     ),
                     None => (lt::Range::default(), d.message.clone()),
                 };
-                if let Some(h) = &d.hint {
+                if d.code == "unreadable-file" && self.untitled_without_folder(path) {
+                    message = UNTITLED_IMPORT.to_string();
+                } else if let Some(h) = &d.hint {
                     message = format!("{message}\nhint: {h}");
                 }
                 lt::Diagnostic {
@@ -364,6 +402,9 @@ impl Server {
                 if let Ok(p) = serde_json::from_value::<lt::DidOpenTextDocumentParams>(n.params) {
                     let doc = p.text_document;
                     if let Some(path) = self.path(&doc.uri) {
+                        if doc.uri.as_str().starts_with("untitled:") {
+                            self.untitled.insert(path.clone(), doc.uri.clone());
+                        }
                         self.world.set_buffer(path, doc.text);
                     }
                     self.open
@@ -390,6 +431,7 @@ impl Server {
                     let uri = p.text_document.uri;
                     if let Some(path) = self.path(&uri) {
                         self.world.close_buffer(&path);
+                        self.untitled.remove(&path);
                     }
                     self.open.remove(uri.as_str());
                     // A closed document keeps no diagnostics; its importers see the disk.
@@ -702,6 +744,7 @@ fn serve() -> ExitCode {
         open: Default::default(),
         stale: false,
         roots: workspace_roots(init),
+        untitled: Default::default(),
     };
     for msg in &conn.receiver {
         match msg {
