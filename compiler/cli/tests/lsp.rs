@@ -321,6 +321,27 @@ fn step_instances_hover_and_complete_while_the_spec_is_broken() {
             && instance.contains("lidbox_x8.step"),
         "{instance}"
     );
+    // The product tree: the root assembly, the first lidbox occurrence, its battery.
+    assert!(
+        instance.ends_with("in the product tree: `lidbox_x8/lidbox:1/battery`"),
+        "{instance}"
+    );
+    // Definition: the STEP file at the line of the battery's PRODUCT entity.
+    let step = repo_file("tests/fixtures/step/lidbox_x8.step");
+    let product_line = step
+        .lines()
+        .position(|l| l.contains("PRODUCT('battery'"))
+        .expect("the battery's PRODUCT");
+    let def = c.request(
+        "textDocument/definition",
+        json!({"textDocument": {"uri": uri}, "position": pos(&clean, "targets: [battery_1]", 0, 11)}),
+    );
+    let at = json!({"line": product_line, "character": 0});
+    assert_eq!(
+        def["result"],
+        json!({"uri": c.uri("tests/fixtures/step/lidbox_x8.step"), "range": {"start": at, "end": at}}),
+        "{def}"
+    );
     let assembly = hover(&mut c, "assembly \"lidbox_x8.step\"", 12);
     assert!(assembly.contains("56 part instances"), "{assembly}");
     let key = hover(&mut c, "t_change: 15 s", 2);

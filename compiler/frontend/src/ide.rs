@@ -6,10 +6,10 @@ use crate::diagnostic::Diagnostic;
 use crate::error::CheckError;
 use crate::load::{self, Loaded};
 use crate::model::Model;
-use crate::source::{FileId, Provider, SourceDb};
+use crate::source::{AssemblyInstance, FileId, Provider, SourceDb};
 use dsm_grammar::Span;
 use dsm_grammar::ast::{DeclKind, Item, Value, ValueKind};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// One check of a root file and its imports, kept for the editor's questions.
 pub struct Analysis {
@@ -17,9 +17,9 @@ pub struct Analysis {
     pub files: Vec<Loaded>,
     pub model: Option<Model>,
     pub errors: Vec<CheckError>,
-    /// The instance names of the STEP files that `assembly` items name, with the file
-    /// (for completion and hover while the spec does not resolve).
-    pub assembly_parts: Vec<(String, std::path::PathBuf)>,
+    /// The instances of the STEP files that `assembly` items name, with the file (for
+    /// completion and hover while the spec does not resolve, and go-to-definition).
+    pub assembly_parts: Vec<(AssemblyInstance, PathBuf)>,
 }
 
 /// A declaration: its kind, name and where it is.
@@ -30,6 +30,15 @@ pub struct Symbol {
     pub file: FileId,
     pub name_span: Span,
     pub span: Span,
+}
+
+/// Where a part a STEP assembly provides comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum InstanceDefinition {
+    /// The STEP file, at the 1-based line of the instance's PRODUCT entity.
+    Step { path: PathBuf, line: usize },
+    /// The string of the `assembly` item naming the STEP file.
+    Assembly { file: FileId, span: Span },
 }
 
 /// A name used somewhere (a declaration's own name included), with the kind of
@@ -107,7 +116,7 @@ impl Analysis {
             .chain(
                 self.assembly_parts
                     .iter()
-                    .map(|(n, _)| (DeclKind::Part, n.clone())),
+                    .map(|(i, _)| (DeclKind::Part, i.name.clone())),
             )
             .collect();
         let mut out = vec![];
@@ -253,13 +262,47 @@ impl Analysis {
     }
 
     fn hover_instance(&self, file: FileId, offset: u32) -> Option<String> {
-        let o = self.at(file, offset).filter(|o| o.kind == DeclKind::Part)?;
-        let (_, from) = self.assembly_parts.iter().find(|(n, _)| *n == o.name)?;
-        Some(format!(
+        let (i, from) = self.instance_at(file, offset)?;
+        let mut out = format!(
             "**part `{}`** from the STEP assembly `{}`",
-            o.name,
+            i.name,
             from.display()
-        ))
+        );
+        if !i.tree.is_empty() {
+            out.push_str(&format!("\n\nin the product tree: `{}`", i.tree));
+        }
+        Some(out)
+    }
+
+    /// The STEP instance whose name is at an offset, with its STEP file.
+    pub fn instance_at(&self, file: FileId, offset: u32) -> Option<&(AssemblyInstance, PathBuf)> {
+        let o = self.at(file, offset).filter(|o| o.kind == DeclKind::Part)?;
+        self.assembly_parts.iter().find(|(i, _)| i.name == o.name)
+    }
+
+    /// Where a part a STEP assembly provides is defined: the STEP file at the line of its
+    /// PRODUCT entity when the reader tells it, else the string of the `assembly` item
+    /// that names the file (in the analysis's files).
+    pub fn instance_definition(&self, file: FileId, offset: u32) -> Option<InstanceDefinition> {
+        let (i, step) = self.instance_at(file, offset)?;
+        if i.line > 0 {
+            return Some(InstanceDefinition::Step {
+                path: step.clone(),
+                line: i.line,
+            });
+        }
+        self.files.iter().find_map(|l| {
+            let base = &self.db.get(l.file).path;
+            l.ast.items.iter().find_map(|item| match item {
+                Item::Assembly(a) if crate::source::relative_to(base, &a.path.value) == *step => {
+                    Some(InstanceDefinition::Assembly {
+                        file: l.file,
+                        span: a.path.span,
+                    })
+                }
+                _ => None,
+            })
+        })
     }
 
     /// What may be typed at byte `offset` of `file`: keys of the enclosing declaration,
@@ -286,7 +329,7 @@ impl Analysis {
             v
         };
         let mut parts = declared(DeclKind::Part);
-        parts.extend(self.assembly_parts.iter().map(|(n, _)| n.clone()));
+        parts.extend(self.assembly_parts.iter().map(|(i, _)| i.name.clone()));
         let (mut kinds, mut tags) = (vec![], vec![]);
         if let Some(m) = &self.model {
             parts.extend(m.parts.iter().map(|p| p.name.clone()));
@@ -309,21 +352,34 @@ impl Analysis {
     }
 }
 
-/// The instance names of every readable STEP file an `assembly` item names (the provider
-/// caches them per file version, so this costs no parse while the file is unchanged).
+/// The instances of every readable STEP file an `assembly` item names (the provider
+/// caches them per file version, so this costs no parse while the file is unchanged); from
+/// a provider that knows names but no tree, names without tree or line.
 fn assembly_parts(
     files: &[Loaded],
     db: &SourceDb,
     provider: &dyn Provider,
-) -> Vec<(String, std::path::PathBuf)> {
+) -> Vec<(AssemblyInstance, PathBuf)> {
     let mut out = vec![];
     for f in files {
         for item in &f.ast.items {
             if let Item::Assembly(a) = item {
                 let path = crate::source::relative_to(&db.get(f.file).path, &a.path.value);
-                if let Ok(names) = provider.assembly_instances(&path) {
-                    out.extend(names.iter().map(|n| (n.clone(), path.clone())));
-                }
+                let tree: Vec<AssemblyInstance> = match provider.assembly_tree(&path) {
+                    Ok(tree) => tree.to_vec(),
+                    Err(_) => match provider.assembly_instances(&path) {
+                        Ok(names) => names
+                            .iter()
+                            .map(|n| AssemblyInstance {
+                                name: n.clone(),
+                                tree: String::new(),
+                                line: 0,
+                            })
+                            .collect(),
+                        Err(_) => vec![],
+                    },
+                };
+                out.extend(tree.into_iter().map(|i| (i, path.clone())));
             }
         }
     }
@@ -449,5 +505,52 @@ fn model_facts(m: &Model, s: &Symbol) -> Option<String> {
             ))
         }
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::source::{AssemblyError, AssemblyReader, MemProvider, World};
+    use std::sync::Arc;
+
+    /// A reader that knows names only, as the trait's default `instances` gives them.
+    struct NamesOnly;
+
+    impl AssemblyReader for NamesOnly {
+        fn instance_names(
+            &self,
+            _: &dyn Provider,
+            _: &Path,
+        ) -> Result<Arc<[String]>, AssemblyError> {
+            Ok(Arc::from(vec!["bolt_1".to_string()]))
+        }
+    }
+
+    /// Without a line in the STEP file, a STEP part's definition is the `assembly` string
+    /// naming the file, and its hover names no product tree.
+    #[test]
+    fn a_step_part_without_a_line_is_defined_by_its_assembly_string() {
+        let text = "assembly \"a.step\"\nproduct p {\n  targets: [bolt_1]\n}\n";
+        let world = World::memory(MemProvider::default().with("s.dsm", text))
+            .with_assemblies(Box::new(NamesOnly));
+        let a = Analysis::new(Path::new("s.dsm"), &world);
+        let file = a.file(Path::new("s.dsm")).expect("loaded");
+        let at = text.find("bolt_1]").map_or(0, |i| i as u32);
+        let string = text.find("\"a.step\"").map_or(0, |i| i as u32);
+        assert_eq!(
+            a.instance_definition(file, at),
+            Some(InstanceDefinition::Assembly {
+                file,
+                span: Span {
+                    start: string,
+                    end: string + 8
+                }
+            })
+        );
+        assert_eq!(
+            a.hover(file, at).as_deref(),
+            Some("**part `bolt_1`** from the STEP assembly `a.step`")
+        );
     }
 }

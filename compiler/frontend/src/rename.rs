@@ -106,7 +106,7 @@ impl Analysis {
     pub fn rename_target(&self, file: FileId, offset: u32) -> Result<Target, RenameError> {
         let o = self.at(file, offset).ok_or(RenameError::NoName)?;
         if o.kind == DeclKind::Part {
-            if let Some((_, from)) = self.assembly_parts.iter().find(|(n, _)| *n == o.name) {
+            if let Some((_, from)) = self.assembly_parts.iter().find(|(i, _)| i.name == o.name) {
                 return Err(RenameError::FromAssembly {
                     name: o.name,
                     assembly: from.clone(),
@@ -156,7 +156,7 @@ impl Analysis {
             });
         }
         if target.kind == DeclKind::Part {
-            if let Some((_, from)) = self.assembly_parts.iter().find(|(n, _)| n == new) {
+            if let Some((_, from)) = self.assembly_parts.iter().find(|(i, _)| i.name == new) {
                 return Err(RenameError::Taken {
                     kind: DeclKind::Part,
                     name: name(),

@@ -58,6 +58,24 @@ pub trait Provider: Sync {
         let _ = path;
         Err(AssemblyError::Unsupported)
     }
+    /// The instances of the CAD assembly at `path` with where they come from (for an
+    /// editor's hover and go-to-definition), in the order of [`Provider::assembly_instances`].
+    fn assembly_tree(&self, path: &Path) -> Result<Arc<[AssemblyInstance]>, AssemblyError> {
+        let _ = path;
+        Err(AssemblyError::Unsupported)
+    }
+}
+
+/// One instance of a CAD assembly as an editor shows it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct AssemblyInstance {
+    /// The part name the spec uses (`bolt_2`).
+    pub name: String,
+    /// The occurrence path from the root product through its parent assemblies
+    /// (`lidbox/box_1/bolt`), as the file names them; empty when the reader cannot tell.
+    pub tree: String,
+    /// The 1-based line of the instance's product entity in the file; 0 when unknown.
+    pub line: usize,
 }
 
 /// A value computed from a file, shared between the caller and the cache.
@@ -119,6 +137,24 @@ pub trait AssemblyReader: Send + Sync {
         provider: &dyn Provider,
         path: &Path,
     ) -> Result<Arc<[String]>, AssemblyError>;
+
+    /// The instances with their place in the product tree and the file; by default the
+    /// names only (no tree, no line).
+    fn instances(
+        &self,
+        provider: &dyn Provider,
+        path: &Path,
+    ) -> Result<Arc<[AssemblyInstance]>, AssemblyError> {
+        let names = self.instance_names(provider, path)?;
+        Ok(names
+            .iter()
+            .map(|n| AssemblyInstance {
+                name: n.clone(),
+                tree: String::new(),
+                line: 0,
+            })
+            .collect())
+    }
 }
 
 /// The real file system.
@@ -348,6 +384,12 @@ impl Provider for World {
     fn assembly_instances(&self, path: &Path) -> Result<Arc<[String]>, AssemblyError> {
         match &self.assemblies {
             Some(r) => r.instance_names(self, path),
+            None => Err(AssemblyError::Unsupported),
+        }
+    }
+    fn assembly_tree(&self, path: &Path) -> Result<Arc<[AssemblyInstance]>, AssemblyError> {
+        match &self.assemblies {
+            Some(r) => r.instances(self, path),
             None => Err(AssemblyError::Unsupported),
         }
     }

@@ -7,7 +7,7 @@
 //! files can refer to).
 
 use crate::mesh::{Mesh, V3};
-use dsm_frontend::source::{AssemblyError, AssemblyReader, Provider};
+use dsm_frontend::source::{AssemblyError, AssemblyInstance, AssemblyReader, Provider};
 use nalgebra::{Matrix3, Matrix4, Vector3};
 use ruststep::ast::{EntityInstance, Name, Parameter, Record};
 use std::collections::BTreeMap;
@@ -199,14 +199,16 @@ impl<'a> Reader<'a> {
         Ok(m)
     }
 
+    /// PRODUCT_DEFINITION -> its PRODUCT entity.
+    fn product(&self, pd: u64) -> Result<u64, StepError> {
+        let pdf = self.ref_at(pd, "PRODUCT_DEFINITION", 2)?;
+        self.ref_at(pdf, "PRODUCT_DEFINITION_FORMATION", 2)
+            .or_else(|_| self.ref_at(pdf, "PRODUCT_DEFINITION_FORMATION_WITH_SPECIFIED_SOURCE", 2))
+    }
+
     /// PRODUCT_DEFINITION -> the product's name.
     fn product_name(&self, pd: u64) -> Result<String, StepError> {
-        let pdf = self.ref_at(pd, "PRODUCT_DEFINITION", 2)?;
-        let product = self
-            .ref_at(pdf, "PRODUCT_DEFINITION_FORMATION", 2)
-            .or_else(|_| {
-                self.ref_at(pdf, "PRODUCT_DEFINITION_FORMATION_WITH_SPECIFIED_SOURCE", 2)
-            })?;
+        let product = self.product(pd)?;
         let r = self
             .record(product, "PRODUCT")
             .ok_or_else(|| self.bad(product, "expected a PRODUCT"))?;
@@ -401,7 +403,8 @@ fn transformed(mesh: &Mesh, m: &Matrix4<f64>) -> Mesh {
     }
 }
 
-type Instance = (String, String, u64, Matrix4<f64>);
+/// (product name, occurrence path, shell, placement, product definition).
+type Instance = (String, String, u64, Matrix4<f64>, u64);
 
 /// The instances of the tree, depth first from the roots: (product, path, shell, placement).
 /// The records of a data section by entity id (a complex entity has several).
@@ -450,7 +453,7 @@ fn walk(r: &Reader<'_>) -> Result<Vec<Instance>, StepError> {
     while let Some((pd, m, path)) = stack.pop() {
         if let Some(shape) = r.shape_of(pd) {
             for shell in r.shells(shape)? {
-                instances.push((r.product_name(pd)?, path.clone(), shell, m));
+                instances.push((r.product_name(pd)?, path.clone(), shell, m, pd));
             }
         }
         if let Some(kids) = children.get(&pd) {
@@ -514,6 +517,25 @@ pub fn part_names(text: &str) -> Result<Vec<String>, StepError> {
     Ok(names(&walk(&reader(data, text))?))
 }
 
+/// The instances a STEP assembly provides with their occurrence paths and the line of
+/// their PRODUCT entity, without tessellating it (what an editor shows of a part).
+pub fn part_instances(text: &str) -> Result<Vec<AssemblyInstance>, StepError> {
+    let exchange = parse(text)?;
+    let data = exchange.data.first().ok_or(StepError::NoSolids)?;
+    let r = reader(data, text);
+    let instances = walk(&r)?;
+    let names = names(&instances);
+    Ok(instances
+        .into_iter()
+        .zip(names)
+        .map(|((_, tree, _, _, pd), name)| AssemblyInstance {
+            name,
+            tree,
+            line: r.product(pd).map_or(0, |p| r.line(p)),
+        })
+        .collect())
+}
+
 /// A shell tessellated in its own frame, with the exact axes of its cylindrical faces.
 type Shell = (Mesh, Vec<Vector3<f64>>);
 
@@ -547,7 +569,7 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
     let tessellated: Vec<Shell> = tessellated.into_iter().collect::<Result<_, _>>()?;
     let meshes: BTreeMap<u64, Shell> = shells.into_iter().zip(tessellated).collect();
     let mut out = vec![];
-    for ((product, path, shell, m), name) in instances.into_iter().zip(names) {
+    for ((product, path, shell, m, _), name) in instances.into_iter().zip(names) {
         let (mesh, axes) = &meshes[&shell];
         let rot = m.fixed_view::<3, 3>(0, 0).into_owned();
         let mesh = transformed(mesh, &m);
@@ -603,7 +625,15 @@ ENDSEC;\nEND-ISO-10303-21;\n";
     fn product_names_become_identifiers() {
         assert_eq!(identifier("l-bracket"), "l_bracket");
         assert_eq!(identifier("3 way valve"), "_3_way_valve");
-        let inst = |p: &str| (p.to_string(), String::new(), 0u64, Matrix4::identity());
+        let inst = |p: &str| {
+            (
+                p.to_string(),
+                String::new(),
+                0u64,
+                Matrix4::identity(),
+                0u64,
+            )
+        };
         let n = names(&[inst("bolt"), inst("plate"), inst("bolt")]);
         assert_eq!(n, ["bolt_1", "plate", "bolt_2"]);
     }
@@ -612,28 +642,40 @@ ENDSEC;\nEND-ISO-10303-21;\n";
 impl std::error::Error for StepError {}
 
 /// The geometry stage's answer to the front end's one question about STEP files - which
-/// instances they hold - parsed once per version of the file through the provider's cache.
+/// instances they hold, where in the product tree and on which line - parsed once per
+/// version of the file through the provider's cache.
 pub struct StepReader;
 
 impl AssemblyReader for StepReader {
+    /// The names of [`AssemblyReader::instances`]: one parse per version of the file
+    /// serves the checker's names and the editor's tree.
     fn instance_names(
         &self,
         provider: &dyn Provider,
         path: &Path,
     ) -> Result<Arc<[String]>, AssemblyError> {
-        type Names = Result<Arc<[String]>, AssemblyError>;
+        let tree = self.instances(provider, path)?;
+        Ok(tree.iter().map(|i| i.name.clone()).collect())
+    }
+
+    fn instances(
+        &self,
+        provider: &dyn Provider,
+        path: &Path,
+    ) -> Result<Arc<[AssemblyInstance]>, AssemblyError> {
+        type Tree = Result<Arc<[AssemblyInstance]>, AssemblyError>;
         let derived = provider
-            .derived(path, "step-instance-names", &|bytes| {
-                let names: Names = std::str::from_utf8(bytes)
+            .derived(path, "step-instance-tree", &|bytes| {
+                let tree: Tree = std::str::from_utf8(bytes)
                     .map_err(|_| StepError::Syntax("not UTF-8 text".into()))
-                    .and_then(part_names)
+                    .and_then(part_instances)
                     .map(Arc::from)
                     .map_err(|e| AssemblyError::Invalid(Arc::new(e)));
-                Arc::new(names)
+                Arc::new(tree)
             })
             .map_err(|e| AssemblyError::Unreadable(Arc::new(e)))?;
-        match derived.downcast_ref::<Names>() {
-            Some(names) => names.clone(),
+        match derived.downcast_ref::<Tree>() {
+            Some(tree) => tree.clone(),
             None => Err(AssemblyError::Unsupported),
         }
     }

@@ -5,7 +5,7 @@
 
 use dsm_frontend::diagnostic::{Diagnostic, Severity};
 use dsm_frontend::highlight::{Token, TokenKind};
-use dsm_frontend::ide::Analysis;
+use dsm_frontend::ide::{Analysis, InstanceDefinition};
 use dsm_frontend::rename::RenameError;
 use dsm_frontend::source::{FileId, Provider, World};
 use dsm_grammar::ast::DeclKind;
@@ -267,6 +267,27 @@ impl Server {
         out
     }
 
+    /// Where the name at an offset is defined: its declaration; for a part a STEP assembly
+    /// provides, the STEP file at its PRODUCT entity's line (or the `assembly` string).
+    fn definition(&self, a: &Analysis, file: FileId, off: u32) -> Option<lt::Location> {
+        if let Some(s) = a.definition(file, off) {
+            return self.location(a, s.file, s.name_span);
+        }
+        match a.instance_definition(file, off)? {
+            InstanceDefinition::Step { path, line } => {
+                let at = lt::Position {
+                    line: line.saturating_sub(1) as u32,
+                    character: 0,
+                };
+                Some(lt::Location {
+                    uri: self.uri(&path)?,
+                    range: lt::Range { start: at, end: at },
+                })
+            }
+            InstanceDefinition::Assembly { file, span } => self.location(a, file, span),
+        }
+    }
+
     /// The references of the name at a position, across the analysis's files and the
     /// importers on disk of the file that declares it.
     fn references(&self, p: &lt::ReferenceParams) -> Vec<lt::Location> {
@@ -489,10 +510,7 @@ impl Server {
             "textDocument/definition" => {
                 match serde_json::from_value::<lt::GotoDefinitionParams>(req.params) {
                     Ok(p) => json(self.at(&p.text_document_position_params).and_then(
-                        |(a, f, o)| {
-                            let s = a.definition(f, o)?;
-                            serde_json::to_value(self.location(&a, s.file, s.name_span)?).ok()
-                        },
+                        |(a, f, o)| serde_json::to_value(self.definition(&a, f, o)?).ok(),
                     )),
                     Err(e) => bad(e),
                 }
