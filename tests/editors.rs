@@ -46,3 +46,30 @@ fn the_extension_packages_into_a_vsix() {
         "dsm.vsix built"
     );
 }
+
+/// The extension ships under the workspace's licence: package.json's `license` is the
+/// root Cargo.toml's, and its LICENSE holds the text of each licence the expression names.
+#[test]
+fn the_extension_is_licensed_like_the_workspace() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let read = |rel: &str| {
+        std::fs::read_to_string(root.join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"))
+    };
+    let cargo = read("Cargo.toml");
+    let license = cargo
+        .lines()
+        .find_map(|l| l.strip_prefix("license = "))
+        .map(|v| v.trim().trim_matches('"').to_string())
+        .expect("the workspace's licence");
+    let package: serde_json::Value =
+        serde_json::from_str(&read("editors/vscode/package.json")).expect("package.json");
+    assert_eq!(package["license"], serde_json::json!(license));
+    let text = read("editors/vscode/LICENSE");
+    assert_eq!(
+        license, "MIT OR Apache-2.0",
+        "the texts below are these two"
+    );
+    assert!(text.contains("Permission is hereby granted, free of charge"));
+    assert!(text.contains("Apache License\n                        Version 2.0, January 2004"));
+    assert!(text.contains("END OF TERMS AND CONDITIONS"));
+}
