@@ -236,17 +236,16 @@ impl Server {
         out
     }
 
-    /// Every occurrence of the declaration of `kind` called `name` declared in
-    /// `declared_in` of `a`: in `a`'s files and in the importers of the declaring file on
-    /// disk, each place once, with whether it is the declaration.
+    /// Every occurrence of the declaration of `kind` called `name` in the files of
+    /// `a` and of `importers` (the declaring file's importers on disk), each place once
+    /// (the shared library is in all of them), with whether it is the declaration.
     fn occurrences_everywhere(
         &self,
         a: &Analysis,
+        importers: &[Analysis],
         kind: DeclKind,
         name: &str,
-        declared_in: FileId,
     ) -> Vec<(lt::Location, bool)> {
-        let importers = self.importers(&a.db.get(declared_in).path, name);
         let mut seen = std::collections::BTreeSet::new();
         let mut out = vec![];
         for an in std::iter::once(a).chain(importers.iter()) {
@@ -302,7 +301,8 @@ impl Server {
             .into_iter()
             .find(|s| s.kind == o.kind && s.name == o.name)
             .map_or(o.file, |s| s.file);
-        self.occurrences_everywhere(&a, o.kind, &o.name, declared_in)
+        let importers = self.importers(&a.db.get(declared_in).path, &o.name);
+        self.occurrences_everywhere(&a, &importers, o.kind, &o.name)
             .into_iter()
             .filter(|(_, decl)| p.context.include_declaration || !decl)
             .map(|(l, _)| l)
@@ -331,11 +331,12 @@ impl Server {
             .ok_or(RenameError::NoName)?;
         let t = a.rename_target(file, off)?;
         a.check_new_name(&t, &p.new_name)?;
-        for other in self.importers(&a.db.get(t.declared_in).path, &t.name) {
+        let importers = self.importers(&a.db.get(t.declared_in).path, &t.name);
+        for other in &importers {
             other.check_new_name(&t, &p.new_name)?;
         }
         let mut changes: std::collections::BTreeMap<String, Vec<lt::TextEdit>> = Default::default();
-        for (loc, _) in self.occurrences_everywhere(&a, t.kind, &t.name, t.declared_in) {
+        for (loc, _) in self.occurrences_everywhere(&a, &importers, t.kind, &t.name) {
             changes
                 .entry(loc.uri.as_str().to_string())
                 .or_default()
