@@ -469,6 +469,7 @@ fn edit(text: &str, needle: &str, nth: usize, shift: usize, len: usize, new: &st
 /// Rename across files: a system used by the open spec and declared in the imported
 /// library changes in both (the library's other importers on disk use `A`, so they are
 /// untouched); a tool renamed in the library changes in `tools:` but not in `motion: mill`;
+/// the system `A` renamed in the library changes in its importers on disk, not open;
 /// a part renamed leaves `kind: lid` alone. Refused, with the reason: a new name that is no
 /// identifier, a keyword, a name taken by a declaration of the same kind, a word that is no
 /// declaration's name, and a part a STEP assembly provides.
@@ -548,6 +549,26 @@ fn rename_changes_every_occurrence_and_refuses_with_a_reason() {
             edit(&cells, "tool mill", 0, 5, 4, "router"),
             edit(&cells, "screwdriver, mill]", 0, 13, 4, "router"),
         ]}}),
+        "{r}"
+    );
+
+    // The system `A`, from the library: its importers on disk that use it change too,
+    // though none of them is open.
+    let (grinder, two_lids) = (
+        repo_file("examples/angle_grinder.dsm"),
+        repo_file("examples/motor_two_lids.dsm"),
+    );
+    let r = c.request(
+        "textDocument/rename",
+        json!({"textDocument": {"uri": cells_uri}, "position": pos(&cells, "system A {", 0, 7), "newName": "A1"}),
+    );
+    assert_eq!(
+        r["result"],
+        json!({"changes": {
+            c.uri("examples/angle_grinder.dsm"): [edit(&grinder, "system: A", 0, 8, 1, "A1")],
+            cells_uri.clone(): [edit(&cells, "system A {", 0, 7, 1, "A1")],
+            c.uri("examples/motor_two_lids.dsm"): [edit(&two_lids, "system: A", 0, 8, 1, "A1")],
+        }}),
         "{r}"
     );
 
