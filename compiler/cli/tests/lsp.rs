@@ -857,3 +857,49 @@ fn untitled_documents_resolve_against_the_workspace_folder() {
         "imports of an untitled document resolve against the workspace folder, and the editor opened none: open the folder of the files it imports, or save the document beside them"
     );
 }
+
+/// The search for importers skips hidden folders, `target/` and links to folders (a link
+/// back up is no endless walk) and finds the importer in a subfolder.
+#[cfg(unix)]
+#[test]
+fn the_importer_search_skips_hidden_build_and_linked_folders() {
+    let dir = std::env::temp_dir().join(format!("dsm-lsp-scan-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let lib = "tool gripper {\n  motion: pull\n  separates: any\n}\n";
+    let user = "import \"../lib.dsm\"\n\nsystem S {\n  tools: [gripper]\n}\n";
+    for (rel, text) in [
+        ("lib.dsm", lib),
+        ("a/use.dsm", user),
+        (".hidden/use.dsm", user),
+        ("target/use.dsm", user),
+    ] {
+        let path = dir.join(rel);
+        std::fs::create_dir_all(path.parent().expect("a folder")).expect("folder");
+        std::fs::write(&path, text).expect("written");
+    }
+    std::os::unix::fs::symlink(&dir, dir.join("a/up")).expect("a link back up");
+    let dir = std::fs::canonicalize(&dir).expect("canonical");
+    let uri = |rel: &str| format!("file://{}/{rel}", dir.display());
+
+    let mut c = Client::start();
+    c.request(
+        "initialize",
+        json!({"capabilities": {}, "processId": null, "rootUri": uri("")}),
+    );
+    c.notify("initialized", json!({}));
+    c.notify(
+        "textDocument/didOpen",
+        json!({"textDocument": {"uri": uri("lib.dsm"), "languageId": "dsm", "version": 1, "text": lib}}),
+    );
+    let _ = c.diagnostics();
+    let refs = c.request(
+        "textDocument/references",
+        json!({"textDocument": {"uri": uri("lib.dsm")}, "position": pos(lib, "gripper", 0, 0), "context": {"includeDeclaration": false}}),
+    );
+    assert_eq!(
+        refs["result"],
+        json!([{"uri": uri("a/use.dsm"), "range": span(user, "gripper]", 0, 0, 7)}]),
+        "{refs}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

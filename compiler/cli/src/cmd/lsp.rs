@@ -117,6 +117,10 @@ const UNTITLED_IMPORT: &str = "imports of an untitled document resolve against t
 /// one request's work stays bounded in a large folder.
 const MAX_SCANNED_FILES: usize = 400;
 
+/// At most this many folders are listed in that search (a tree of folders without specs
+/// costs no more).
+const MAX_SCANNED_FOLDERS: usize = 2000;
+
 /// Folders never looked into for importers: build output and dependencies.
 const SKIPPED_FOLDERS: [&str; 2] = ["target", "node_modules"];
 
@@ -163,8 +167,9 @@ impl Server {
 
     /// The `.dsm` files that may import a library: the open documents, then the files of
     /// the workspace folders (the library's own folder when the editor named none),
-    /// breadth first in name order, skipping hidden folders, `target/` and
-    /// `node_modules/`, at most [`MAX_SCANNED_FILES`].
+    /// breadth first in name order, skipping hidden folders, `target/`, `node_modules/`
+    /// and links to folders, at most [`MAX_SCANNED_FILES`] files in
+    /// [`MAX_SCANNED_FOLDERS`] folders.
     fn candidates(&self, library: &Path) -> Vec<PathBuf> {
         let mut out: Vec<PathBuf> = self
             .open
@@ -180,17 +185,27 @@ impl Server {
         } else {
             self.roots.iter().cloned().collect()
         };
-        let mut scanned = 0;
+        let (mut scanned, mut visited) = (0, 0);
         while let Some(dir) = folders.pop_front() {
+            visited += 1;
+            if visited > MAX_SCANNED_FOLDERS {
+                break;
+            }
             let Ok(entries) = std::fs::read_dir(&dir) else {
                 continue;
             };
-            let mut entries: Vec<PathBuf> = entries.filter_map(|e| Some(e.ok()?.path())).collect();
+            // Symbolic links to folders are not followed: a link back up is no endless walk.
+            let mut entries: Vec<(PathBuf, bool)> = entries
+                .filter_map(|e| {
+                    let e = e.ok()?;
+                    Some((e.path(), e.file_type().ok()?.is_dir()))
+                })
+                .collect();
             entries.sort();
-            for path in entries {
+            for (path, is_dir) in entries {
                 let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
                 let name = name.unwrap_or_default();
-                if path.is_dir() {
+                if is_dir {
                     if !name.starts_with('.') && !SKIPPED_FOLDERS.contains(&name.as_str()) {
                         folders.push_back(path);
                     }
