@@ -113,6 +113,18 @@ pub fn min_discount(g: &Graph) -> f64 {
         .filter(|o| o.result == ActionResult::NotMoved)
         .map(|o| -o.reward)
         .fold(f64::INFINITY, f64::min);
+    // Without ideal feedback the flat model lets an attempt at a part that is gone take its
+    // time (`pomdp::flatten`): a futile step too.
+    let believable = !g.observers.feedback.as_ref().is_some_and(|f| f.is_ideal());
+    let cheapest = if believable {
+        g.actions
+            .iter()
+            .filter(|a| a.kind != ActionKind::GiveUp)
+            .map(|a| a.time_s)
+            .fold(cheapest, f64::min)
+    } else {
+        cheapest
+    };
     if !cheapest.is_finite() || penalty <= 0.0 {
         return 0.0;
     }

@@ -4,11 +4,13 @@
 use crate::model::graph::Graph;
 use crate::model::subgraph::restrict;
 use crate::policy::{
-    Alpha, Branch, FORMAT, PolicyFile, QRow, Rule, StateRow, VERSION, feasible_string,
+    Alpha, Branch, FORMAT, PolicyFile, QRow, Rule, StateAlpha, StateRow, VERSION, feasible_string,
 };
 use crate::pomdp::flatten;
 use crate::simulate;
-use crate::solve::{Evaluation, SolveError, deterministic, exact, expectation, pbvi, qlearning};
+use crate::solve::{
+    Evaluation, SolveError, deterministic, exact, expectation, pbvi, qlearning, sarsop,
+};
 use std::time::Instant;
 
 pub trait Planner {
@@ -94,6 +96,12 @@ pub struct Pbvi {
     pub gamma: f64,
     pub config: pbvi::Config,
 }
+/// The SARSOP-class solver on the flat model, blocks of one graph state (see
+/// `solve::sarsop`); `config.block` is set from the graph.
+pub struct Sarsop {
+    pub gamma: f64,
+    pub config: sarsop::Config,
+}
 
 /// The planner a command line names; `None` for an unknown name.
 pub fn by_name(name: &str, q: qlearning::Config, gamma: f64) -> Option<Box<dyn Planner>> {
@@ -106,16 +114,21 @@ pub fn by_name(name: &str, q: qlearning::Config, gamma: f64) -> Option<Box<dyn P
             gamma,
             config: pbvi::Config::default(),
         })),
+        "sarsop" => Some(Box::new(Sarsop {
+            gamma,
+            config: sarsop::Config::product(),
+        })),
         _ => None,
     }
 }
 
-pub const NAMES: [&str; 5] = [
+pub const NAMES: [&str; 6] = [
     "deterministic",
     "exact",
     "qlearning",
     "belief-qlearning",
     "pbvi",
+    "sarsop",
 ];
 
 impl Planner for Deterministic {
@@ -288,6 +301,49 @@ impl Planner for Pbvi {
                     .alphas
                     .into_iter()
                     .map(|(action, vector)| Alpha { action, vector })
+                    .collect(),
+            },
+            evaluation: None,
+            lower: Some(p.lower),
+            upper: Some(p.upper),
+            graph: None,
+        })
+    }
+}
+
+impl Planner for Sarsop {
+    fn name(&self) -> &'static str {
+        "sarsop"
+    }
+    fn rule(&self, g: &Graph, _: &[f64], scenario: Option<&str>) -> Result<Solved, SolveError> {
+        if !g.give_up.is_economic() {
+            return Err(SolveError::GiveUpFlat(g.give_up.name()));
+        }
+        let m = flatten(g, scenario, self.gamma)?;
+        // One block per graph state: the flat index is state * 2^hidden + assignment.
+        let per_state = 1usize << g.hidden.len();
+        let p = sarsop::solve(
+            &m,
+            sarsop::Config {
+                block: per_state,
+                ..self.config
+            },
+        )?;
+        Ok(Solved {
+            rule: Rule::Sarsop {
+                discount: m.discount,
+                actions: m.actions.clone(),
+                floor: p.floor,
+                backups: p.backups,
+                converged: p.converged,
+                alphas: p
+                    .alphas
+                    .into_iter()
+                    .map(|a| StateAlpha {
+                        action: a.action,
+                        states: a.blocks,
+                        values: a.values,
+                    })
                     .collect(),
             },
             evaluation: None,

@@ -75,6 +75,17 @@ pub enum Rule {
         actions: Vec<String>,
         alphas: Vec<Alpha>,
     },
+    /// `sarsop`: alpha vectors over the flat model, each stored over the graph states of the
+    /// belief it was backed up at (every hidden assignment of each), `floor` elsewhere.
+    Sarsop {
+        discount: f64,
+        actions: Vec<String>,
+        floor: f64,
+        /// Bound backups the solve took, and whether it reached its target gap.
+        backups: usize,
+        converged: bool,
+        alphas: Vec<StateAlpha>,
+    },
 }
 
 /// One combination of start readings and the probability of seeing it.
@@ -107,6 +118,93 @@ pub struct StateRow {
 pub struct Alpha {
     pub action: usize,
     pub vector: Vec<f64>,
+}
+
+/// A SARSOP vector: over `states` (sorted graph states), `values` holds 2^hidden entries per
+/// state, the flat model's order (bit v of the index: hidden variable v).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StateAlpha {
+    pub action: usize,
+    pub states: Vec<usize>,
+    pub values: Vec<f64>,
+}
+
+impl StateAlpha {
+    /// alpha . b for a belief given per graph state (its flat weights), the floor outside.
+    fn value(&self, b: &[(usize, Vec<f64>)], floor: f64) -> f64 {
+        b.iter()
+            .map(|(s, w)| match self.states.binary_search(s) {
+                Ok(i) => {
+                    let n = w.len();
+                    dot(&self.values[i * n..(i + 1) * n], w)
+                }
+                Err(_) => floor * w.iter().sum::<f64>(),
+            })
+            .sum()
+    }
+}
+
+/// The flat model's state count a vector rule's file needs: a discount in (0, 1) and a
+/// graph small enough to flatten.
+fn flat_states(discount: f64, ns: usize, nh: usize) -> Result<usize, Invalid> {
+    if !(discount > 0.0 && discount < 1.0) {
+        return Err(Invalid::new(
+            "rule.discount",
+            format!("{discount} is not in (0, 1)"),
+        ));
+    }
+    // Beyond MAX_FLAT_VARS there is no flat model (and the shift could overflow).
+    (nh <= MAX_FLAT_VARS)
+        .then(|| ns.checked_mul(1 << nh))
+        .flatten()
+        .filter(|&n| n <= MAX_FLAT_STATES)
+        .ok_or_else(|| {
+            Invalid::new(
+                "graph",
+                format!("{ns} states over {nh} hidden variables are too many for a flat model"),
+            )
+        })
+}
+
+/// A SARSOP vector names an action of the rule, sorted distinct graph states, and finite
+/// values, `per_state` of them for each.
+fn check_state_alpha(
+    i: usize,
+    a: &StateAlpha,
+    na: usize,
+    ns: usize,
+    per_state: usize,
+) -> Result<(), Invalid> {
+    check::index(
+        || format!("rule.alphas[{i}].action"),
+        a.action,
+        na,
+        "action",
+    )?;
+    for (k, &s) in a.states.iter().enumerate() {
+        check::index(|| format!("rule.alphas[{i}].states[{k}]"), s, ns, "state")?;
+        if k > 0 && a.states[k - 1] >= s {
+            return Err(Invalid::new(
+                format!("rule.alphas[{i}].states[{k}]"),
+                "states must be sorted and distinct".to_string(),
+            ));
+        }
+    }
+    let want = a.states.len().saturating_mul(per_state);
+    if a.values.len() != want {
+        return Err(Invalid::new(
+            format!("rule.alphas[{i}].values"),
+            format!(
+                "{} entries, but {} states of {per_state} assignments need {want}",
+                a.values.len(),
+                a.states.len()
+            ),
+        ));
+    }
+    for (k, &x) in a.values.iter().enumerate() {
+        check::finite(|| format!("rule.alphas[{i}].values[{k}]"), x, MAX_MAGNITUDE)?;
+    }
+    Ok(())
 }
 
 /// Why a policy file was refused.
@@ -359,25 +457,7 @@ impl PolicyFile {
                 actions,
                 alphas,
             } => {
-                if !(*discount > 0.0 && *discount < 1.0) {
-                    return Err(Invalid::new(
-                        "rule.discount",
-                        format!("{discount} is not in (0, 1)"),
-                    ));
-                }
-                // Beyond MAX_FLAT_VARS there is no flat model (and the shift could overflow).
-                let flat = (nh <= MAX_FLAT_VARS)
-                    .then(|| ns.checked_mul(1 << nh))
-                    .flatten()
-                    .filter(|&n| n <= MAX_FLAT_STATES);
-                let Some(flat) = flat else {
-                    return Err(Invalid::new(
-                        "graph",
-                        format!(
-                            "{ns} states over {nh} hidden variables are too many for a flat model"
-                        ),
-                    ));
-                };
+                let flat = flat_states(*discount, ns, nh)?;
                 for (i, a) in alphas.iter().enumerate() {
                     check::index(
                         || format!("rule.alphas[{i}].action"),
@@ -401,6 +481,19 @@ impl PolicyFile {
                             MAX_MAGNITUDE,
                         )?;
                     }
+                }
+            }
+            Rule::Sarsop {
+                discount,
+                actions,
+                floor,
+                alphas,
+                ..
+            } => {
+                flat_states(*discount, ns, nh)?;
+                check::finite(|| "rule.floor".into(), *floor, MAX_MAGNITUDE)?;
+                for (i, a) in alphas.iter().enumerate() {
+                    check_state_alpha(i, a, actions.len(), ns, 1 << nh)?;
                 }
             }
         }
@@ -443,7 +536,7 @@ impl PolicyFile {
                     rows.iter().map(|r| (r.state, r.actions.clone())).collect(),
                 );
             }
-            Rule::Pbvi { .. } => {
+            Rule::Pbvi { .. } | Rule::Sarsop { .. } => {
                 for a in &g.actions {
                     flat_keys
                         .entry(flat_label(g, a))
@@ -554,6 +647,29 @@ impl Executor<'_> {
         if progress.steps >= step_limit(g.parts.len()) {
             return give_up;
         }
+        if let Rule::Sarsop {
+            alphas,
+            actions,
+            floor,
+            ..
+        } = &self.file.rule
+        {
+            // The flat model's action is a label, which the likeliest state need not offer:
+            // with a noisy sensor the robot may be unsure a part came off, and an attempt
+            // at a part that is gone takes its time and finds it so, in the flat model as
+            // in the cell.
+            let b = self.state_belief(progress);
+            let best = alphas.iter().map(|a| (a, a.value(&b, *floor))).fold(
+                None,
+                |best: Option<(&StateAlpha, f64)>, (a, v)| match best {
+                    Some((_, bv)) if bv >= v => best,
+                    _ => Some((a, v)),
+                },
+            );
+            return best
+                .and_then(|(a, _)| self.flat_keys.get(&actions[a.action]).copied())
+                .or(give_up);
+        }
         let chosen = match &self.file.rule {
             Rule::Deterministic => self.replan(s, progress),
             Rule::Exact { branches, .. } => {
@@ -598,6 +714,8 @@ impl Executor<'_> {
                     .and_then(|k| k.find(g, s))
                     .map(|a| a.id)
             }
+            // Chosen above.
+            Rule::Sarsop { .. } => None,
         };
         chosen.map(|a| ActionKey::of(&g.actions[a])).or(give_up)
     }
@@ -613,6 +731,17 @@ impl Executor<'_> {
             .most_nominal(n)
             .unwrap_or_else(|| vec![false; n]);
         plan(g, s, &assumed)
+    }
+
+    /// The belief per graph state with mass: the flat weights of its hidden assignments.
+    fn state_belief(&self, progress: &Progress) -> Vec<(usize, Vec<f64>)> {
+        let n = self.graph().hidden.len();
+        progress
+            .belief
+            .mass
+            .keys()
+            .filter_map(|&s| progress.belief.flat(s, n).map(|w| (s, w)))
+            .collect()
     }
 
     fn flat_belief(&self, progress: &Progress) -> Vec<f64> {

@@ -266,6 +266,18 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
         .flat_map(|a| a.outcomes.iter().map(|o| o.reward.abs()))
         .fold(g.failure_penalty, f64::max);
     let invalid_reward = -10.0 * (worst + 1.0);
+    // An action the state does not offer. With ideal feedback the graph state is known and
+    // such an action is a mistake: a loop well below any real plan. With a noisy (or no)
+    // feedback observer the robot may believe a part is still there: the attempt then takes
+    // its time and finds the part gone or blocked, as the runtime executes it
+    // (`simulate`), so that the flat model does not fear a retry more than giving up.
+    let believable = !g.observers.feedback.as_ref().is_some_and(|f| f.is_ideal());
+    let attempt_time: BTreeMap<String, f64> =
+        g.actions.iter().map(|a| (label(a), a.time_s)).collect();
+    let attempt_reward = |l: &str| match attempt_time.get(l) {
+        Some(&t) if believable => -t,
+        _ => invalid_reward,
+    };
     let na = labels.len();
     let ns = states.len();
     let mut t = vec![vec![BTreeMap::new(); ns]; na];
@@ -300,7 +312,7 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
                     }
                     (None, None) => {
                         t[ai][s].insert(s, 1.0);
-                        r[ai][s].insert(s, vec![invalid_reward; 4]);
+                        r[ai][s].insert(s, vec![attempt_reward(l); 4]);
                     }
                     (Some(_), _) => {
                         t[ai][s].insert(s, 1.0);

@@ -9,7 +9,7 @@ mod common;
 use common::cap_graph;
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::model::observation::Observation;
-use dsm_runtime::planner::{self, Pbvi};
+use dsm_runtime::planner::{self, Pbvi, Sarsop};
 use dsm_runtime::policy::PolicyFile;
 use dsm_runtime::pomdp;
 use dsm_runtime::protocol;
@@ -602,7 +602,17 @@ fn thousands_of_mutated_policies_never_panic_and_errors_name_file_and_field() {
     )
     .expect("pbvi solves the cap");
     let p = policy_campaign("pbvi", &pbvi.to_json(), 400, 4);
-    for c in [exact, q, p] {
+    let sarsop = planner::solve(
+        &Sarsop {
+            gamma: 0.95,
+            config: Default::default(),
+        },
+        &g,
+        None,
+    )
+    .expect("sarsop solves the cap");
+    let s = policy_campaign("sarsop", &sarsop.to_json(), 400, 5);
+    for c in [exact, q, p, s] {
         assert!(
             c.refused > c.cases / 3,
             "{} of {} refused",

@@ -16,7 +16,7 @@ use dsm_runtime::model::observation::Observation;
 use dsm_runtime::planner::{self, Exact};
 use dsm_runtime::policy::{Executor, PolicyFile, Progress};
 use dsm_runtime::pomdp::{Pomdp, flat_label, flatten};
-use dsm_runtime::solve::{DISCOUNT, pbvi};
+use dsm_runtime::solve::{DISCOUNT, pbvi, sarsop};
 use std::collections::BTreeMap;
 
 const PRODUCTS: [&str; 3] = ["motor_one_lid", "motor_two_lids", "angle_grinder"];
@@ -230,9 +230,37 @@ fn the_exact_policy_is_worth_the_same_in_the_flat_model_and_nothing_there_beats_
                 );
                 pbvi_note = format!(", pbvi [{:.3}, {:.3}]", p.lower, p.upper);
             }
+            // SARSOP on the same flat model closes its gap. Without start readings (which
+            // the exact policy has and the flat model does not) the exact policy is one of
+            // the flat model's: SARSOP's upper bound is above its value, and SARSOP's policy
+            // is as good to 0.1 % (not exactly: the exact planner optimises the rewards
+            // undiscounted, SARSOP discounted).
+            let tag = format!("{}/{}/{sc}", g.product, g.system);
+            let mut sarsop_note = String::new();
+            if g.observers.direct.is_empty() {
+                let cfg = sarsop::Config {
+                    block: 1 << g.hidden.len(),
+                    ..sarsop::Config::product()
+                };
+                let s = sarsop::solve(&m, cfg).expect("sarsop solves");
+                assert!(s.converged, "{tag}: sarsop stopped at gap {}", s.gap());
+                assert!(
+                    s.upper >= reference - 1e-6,
+                    "{tag}: sarsop's upper bound {} is below the exact policy's {reference}",
+                    s.upper
+                );
+                assert!(
+                    s.lower >= reference - 1e-3 * reference.abs(),
+                    "{tag}: sarsop's policy {} is short of the exact one {reference}",
+                    s.lower
+                );
+                sarsop_note = format!(
+                    ", sarsop [{:.4}, {:.4}] in {} backups",
+                    s.lower, s.upper, s.backups
+                );
+            }
             report.push(format!(
-                "{}/{}/{sc}: exact {exact:.4}, flat {flat:.4}; at {gamma}: exact policy {reference:.4}{pbvi_note}",
-                g.product, g.system
+                "{tag}: exact {exact:.4}, flat {flat:.4}; at {gamma}: exact policy {reference:.4}{pbvi_note}{sarsop_note}"
             ));
         }
     }

@@ -66,6 +66,19 @@ pub fn fastener_grid(parts: usize) -> Vec<Solid> {
 /// `examples/meshes/lid_family` (in `meshes`), each stuck with prior q; a cell that can
 /// unscrew the screws or mill the lid off to reach the core.
 pub fn lid_family_spec(n: usize, q: f64, meshes: &std::path::Path) -> String {
+    lid_family_cell_spec(n, q, meshes, 1.0, 0.0)
+}
+
+/// [`lid_family_spec`] in a cell whose screwdriver succeeds on a free screw with
+/// probability `p_success` and whose pose check reports a part that came off as not moved
+/// with probability `p_fp`: the noisy family `dsmc bench planners --lids` solves with SARSOP.
+pub fn lid_family_cell_spec(
+    n: usize,
+    q: f64,
+    meshes: &std::path::Path,
+    p_success: f64,
+    p_fp: f64,
+) -> String {
     let mesh = |name: &str| meshes.join(format!("{name}.stl")).display().to_string();
     let mut s = format!(
         "product lid_{n} {{\n  targets: [core]\n  system: cell\n}}\n\n\
@@ -84,10 +97,12 @@ pub fn lid_family_spec(n: usize, q: f64, meshes: &std::path::Path) -> String {
         );
     }
     s += "tool gripper {\n  motion: pull\n  separates: [core, lid]\n  pull_distance: 100 mm\n  speed: 50 mm/s\n}\n\n\
-          tool screwdriver {\n  motion: unscrew\n  separates: kind(screw)\n  time: 25 s\n}\n\n\
           tool mill {\n  motion: mill\n  separates: [lid]\n  feed: 4 mm/s\n}\n\n\
-          observer pose_check {\n  mode: action_feedback\n  detects: stuck\n  p_tp: 1.0\n  p_fp: 0.0\n}\n\n\
-          system cell {\n  tools: [gripper, screwdriver, mill]\n  observers: [pose_check]\n  t_change: 20 s\n  t_place: 8 s\n}\n";
+          system cell {\n  tools: [gripper, screwdriver, mill]\n  observers: [pose_check]\n  t_change: 20 s\n  t_place: 8 s\n}\n\n";
+    s += &format!(
+        "tool screwdriver {{\n  motion: unscrew\n  separates: kind(screw)\n  time: 25 s\n  p_success: {p_success}\n}}\n\n\
+         observer pose_check {{\n  mode: action_feedback\n  detects: stuck\n  p_tp: 1.0\n  p_fp: {p_fp}\n}}\n"
+    );
     s
 }
 

@@ -7,6 +7,7 @@ pub mod expectation;
 pub mod give_up;
 pub mod pbvi;
 pub mod qlearning;
+pub mod sarsop;
 
 use crate::model::graph::{ActionKind, ActionResult, Graph};
 use crate::model::limits::MAX_READINGS;
@@ -95,7 +96,7 @@ pub enum SolveError {
     UnknownScenario(String),
     /// The exact solver needs outcomes that the hidden state decides.
     #[error(
-        "the exact planner needs deterministic outcomes and observations, but {0}; a point-based or online planner handles this case"
+        "the exact planner needs deterministic outcomes and observations, but {0}; `--planner sarsop` solves this case (bounds on the flat model)"
     )]
     NotDeterministic(Nondeterminism),
     /// More hidden variables (or start readings) than the planner enumerates.

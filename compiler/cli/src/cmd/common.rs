@@ -10,7 +10,7 @@ use dsm_frontend::source::{Provider, SourceDb};
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::planner::{self, Planner};
 use dsm_runtime::policy::PolicyFile;
-use dsm_runtime::solve::qlearning;
+use dsm_runtime::solve::{qlearning, sarsop};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -103,12 +103,16 @@ pub enum PlannerKind {
     BeliefQlearning,
     /// Point-based value iteration on the flat POMDP, with lower and upper bounds.
     Pbvi,
+    /// Bound-guided point-based search (SARSOP class) on the flat POMDP: noisy sensors,
+    /// tools that fail at random; lower and upper bounds to a target gap.
+    Sarsop,
 }
 
 impl PlannerKind {
     /// The one place a command-line planner becomes a runtime planner: `q` configures
-    /// Q-learning, `gamma` is PBVI's discount on a product's flat model.
-    pub fn planner(self, q: qlearning::Config, gamma: f64) -> Box<dyn Planner> {
+    /// Q-learning, `gamma` is the point-based planners' discount on a product's flat model,
+    /// `s` SARSOP's stopping rule.
+    pub fn planner(self, q: qlearning::Config, gamma: f64, s: sarsop::Config) -> Box<dyn Planner> {
         match self {
             PlannerKind::Deterministic => Box::new(planner::Deterministic),
             PlannerKind::Exact => Box::new(planner::Exact),
@@ -118,6 +122,7 @@ impl PlannerKind {
                 gamma,
                 config: Default::default(),
             }),
+            PlannerKind::Sarsop => Box::new(planner::Sarsop { gamma, config: s }),
         }
     }
 }
@@ -134,9 +139,36 @@ pub struct PlannerArgs {
     /// Q-learning: the random seed (same seed, same policy).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// sarsop: stop when upper - lower at the start belief is at most this [default: 0.001].
+    #[arg(long)]
+    pub target_gap: Option<f64>,
+    /// sarsop: ... or at most this fraction of the value's magnitude [default: 0.0001 on a
+    /// product, 0 on a .pomdp file].
+    #[arg(long)]
+    pub relative_gap: Option<f64>,
+    /// sarsop: stop after this many bound backups (work, not time: the same policy on any
+    /// machine).
+    #[arg(long, default_value_t = sarsop::Config::default().max_backups)]
+    pub max_backups: usize,
 }
 
 impl PlannerArgs {
+    /// SARSOP's stopping rule from the flags, over `base` (the product's or the file's).
+    pub fn sarsop(&self, base: sarsop::Config) -> sarsop::Config {
+        sarsop::Config {
+            target_gap: self.target_gap.unwrap_or(base.target_gap),
+            relative_gap: self.relative_gap.unwrap_or(base.relative_gap),
+            max_backups: self.max_backups,
+            ..base
+        }
+    }
+
+    /// The runtime planner the flags name; `gamma`: the flat model's discount.
+    pub fn planner(&self, gamma: f64) -> Box<dyn Planner> {
+        let s = self.sarsop(sarsop::Config::product());
+        self.planner.planner(self.qlearning(), gamma, s)
+    }
+
     /// Q-learning's configuration from the flags.
     pub fn qlearning(&self) -> qlearning::Config {
         qlearning::Config {

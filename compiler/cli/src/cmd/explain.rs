@@ -48,13 +48,12 @@ impl Args {
                 names.join(", ")
             ));
         }
-        let q = self.planner.qlearning();
         let gamma = dsm_runtime::export::flat_discount(&g, dsm_runtime::solve::DISCOUNT);
         // An explanation weighs the actions the policy does not take: the exact policy keeps
         // the whole graph here (a policy file written by `solve` keeps only what it reaches).
         let planner = match self.planner.planner {
             PlannerKind::Exact => Box::new(planner::ExactWholeGraph),
-            other => other.planner(q, gamma),
+            _ => self.planner.planner(gamma),
         };
         let policy = match planner::solve(planner.as_ref(), &g, scenario) {
             Ok(p) => p,

@@ -106,16 +106,18 @@ impl Args {
                 names.join(", ")
             ));
         }
-        let q = self.planner.qlearning();
         let gamma = self.gamma.unwrap_or_else(|| {
             dsm_runtime::export::flat_discount(&g, dsm_runtime::solve::DISCOUNT)
         });
-        if matches!(self.planner.planner, PlannerKind::Pbvi) {
+        if matches!(
+            self.planner.planner,
+            PlannerKind::Pbvi | PlannerKind::Sarsop
+        ) {
             if let Some(w) = dsm_runtime::export::discount_warning(&g, gamma) {
                 eprintln!("warning: {w}");
             }
         }
-        let planner = self.planner.planner.planner(q, gamma);
+        let planner = self.planner.planner(gamma);
         let file = match planner::solve(planner.as_ref(), &g, scenario) {
             Ok(f) => f,
             Err(e) => return fail(e),
@@ -218,10 +220,71 @@ impl Args {
             Ok(m) => m,
             Err(e) => return fail(format_args!("{}: {e}", self.input.display())),
         };
-        if self.planner.planner != PlannerKind::Pbvi {
-            return usage("a .pomdp file is solved with `--planner pbvi`");
+        match self.planner.planner {
+            PlannerKind::Pbvi => self.pbvi_report(&model),
+            PlannerKind::Sarsop => self.sarsop_report(&model),
+            _ => usage("a .pomdp file is solved with `--planner sarsop` or `--planner pbvi`"),
         }
-        self.pbvi_report(&model)
+    }
+
+    /// SARSOP's bounds at the file's start belief (the whole file one block).
+    fn sarsop_report(&self, model: &dsm_runtime::pomdp::Pomdp) -> ExitCode {
+        let t = Instant::now();
+        let p =
+            match dsm_runtime::solve::sarsop::solve(model, self.planner.sarsop(Default::default()))
+            {
+                Ok(p) => p,
+                Err(e) => return fail(e),
+            };
+        let summary = serde_json::json!({
+            "planner": "sarsop",
+            "product": serde_json::Value::Null,
+            "scenario": self.scenario,
+            "discount": model.discount,
+            "value": p.lower,
+            "lower": p.lower,
+            "upper": p.upper,
+            "gap": p.gap(),
+            "converged": p.converged,
+            "backups": p.backups,
+            "trials": p.trials,
+            "alpha_vectors": p.alphas.len(),
+            "upper_points": p.points,
+            "first_action": p.action(&model.start).map(|a| model.actions[a].clone()),
+            "solve_ms": t.elapsed().as_secs_f64() * 1e3,
+        });
+        if let Some(out) = &self.output {
+            let mut doc = summary.clone();
+            doc["floor"] = serde_json::json!(p.floor);
+            doc["alphas"] = serde_json::json!(
+                p.alphas
+                    .iter()
+                    .map(|a| serde_json::json!({"action": model.actions[a.action], "vector": a.values}))
+                    .collect::<Vec<_>>()
+            );
+            if let Err(code) = write_json(out, &doc) {
+                return code;
+            }
+        }
+        if self.json {
+            print_json(&summary);
+        } else {
+            println!(
+                "sarsop: value at the start belief in [{:.4}, {:.4}], gap {:.2e} (discount {}), {} backups, {} alpha vectors{}",
+                p.lower,
+                p.upper,
+                p.gap(),
+                model.discount,
+                p.backups,
+                p.alphas.len(),
+                if p.converged {
+                    ""
+                } else {
+                    "; stopped by --max-backups before the target gap"
+                }
+            );
+        }
+        ExitCode::SUCCESS
     }
 
     /// PBVI's bounds at the file's start belief; a flat file names no product.
@@ -310,6 +373,20 @@ pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
                 .collect::<Vec<_>>()
         );
         v["decisions"] = serde_json::json!(decisions.len());
+    }
+    if let (Some(l), Some(u)) = (file.lower, file.upper) {
+        v["gap"] = serde_json::json!(u - l);
+    }
+    if let Rule::Sarsop {
+        backups,
+        converged,
+        alphas,
+        ..
+    } = &file.rule
+    {
+        v["backups"] = serde_json::json!(backups);
+        v["converged"] = serde_json::json!(converged);
+        v["alpha_vectors"] = serde_json::json!(alphas.len());
     }
     v
 }

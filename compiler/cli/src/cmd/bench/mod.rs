@@ -1,6 +1,7 @@
 //! `dsmc bench STAGE`: the README's figures measured on this machine in one run, so that
 //! they are compared as ratios within a run, never against absolute targets.
 
+mod flat;
 mod lsp;
 mod planners;
 mod psi;
@@ -30,13 +31,18 @@ pub struct Args {
     /// 2,4,8,12,20,40; a row of k brackets has 5k + 4 parts).
     #[arg(long, value_delimiter = ',')]
     brackets: Option<Vec<usize>>,
+    /// `planners`: also the N-screw family in a noisy cell, from these meshes
+    /// (examples/meshes/lid_family), N = 1..=4.
+    #[arg(long)]
+    lids: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
 enum Stage {
     /// psi: raw parry queries, each product, scaling with parts and directions.
     Psi,
-    /// Planners: solve time, memory and value per product, scenario and planner.
+    /// Planners: solve time, memory and value per product, scenario and planner; SARSOP and
+    /// PBVI on `.pomdp` files (or folders of them) against a VALUES.md beside them.
     Planners,
     /// Runtime: per-step decision + belief update latency, simulated episodes per second.
     Runtime,
@@ -76,7 +82,7 @@ fn products(specs: &[PathBuf]) -> Result<Vec<PathBuf>, ExitCode> {
 impl Args {
     pub fn run(self) -> ExitCode {
         let specs = match self.stage {
-            Stage::Symmetry | Stage::Lsp => self.specs.clone(),
+            Stage::Symmetry | Stage::Lsp | Stage::Planners => self.specs.clone(),
             _ => match products(&self.specs) {
                 Ok(s) => s,
                 Err(code) => return code,
@@ -85,7 +91,7 @@ impl Args {
         let specs = &specs;
         match self.stage {
             Stage::Psi => psi::psi(specs, self.geometry.options()),
-            Stage::Planners => planners::planners(specs),
+            Stage::Planners => self.planners(),
             Stage::Runtime => planners::runtime(specs),
             Stage::Lsp => lsp::lsp(specs),
             Stage::Scale => scale::scale(
@@ -102,5 +108,28 @@ impl Args {
                 0.2,
             ),
         }
+    }
+}
+
+impl Args {
+    /// Products, flat models (`.pomdp` files and folders) and the noisy lid family, each
+    /// table for the inputs that call for it.
+    fn planners(&self) -> ExitCode {
+        let (flat, products_given): (Vec<PathBuf>, Vec<PathBuf>) =
+            self.specs.iter().cloned().partition(|p| flat::is_flat(p));
+        let mut code = ExitCode::SUCCESS;
+        if !products_given.is_empty() || (flat.is_empty() && self.lids.is_none()) {
+            code = match products(&products_given) {
+                Ok(s) => planners::planners(&s),
+                Err(c) => return c,
+            };
+        }
+        if !flat.is_empty() {
+            code = flat::pomdp_files(&flat);
+        }
+        if let Some(meshes) = &self.lids {
+            code = flat::noisy_lids(meshes, &[1, 2, 3, 4], 0.1);
+        }
+        code
     }
 }

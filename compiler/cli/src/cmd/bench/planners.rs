@@ -45,7 +45,7 @@ const PLANNERS: [PlannerKind; 4] = [
 ];
 
 fn planner_of(kind: PlannerKind) -> Box<dyn Planner> {
-    kind.planner(qlearning::Config::default(), 0.99)
+    kind.planner(qlearning::Config::default(), 0.99, Default::default())
 }
 
 /// Per-step decision + belief update latency (one thread) and episodes per second.
