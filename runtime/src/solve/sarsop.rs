@@ -694,9 +694,11 @@ impl Search<'_, '_> {
                     _ => Some((w, nb)),
                 });
             let Some((_, nb)) = next else { break };
-            // A cycle (the same belief again): its backups, on the way back, are the ones
-            // that matter; descending round it would only repeat them.
-            if nb == b || path.contains(&nb) {
+            // The same belief again (an action that changes nothing): its fixed point is
+            // in the upper bound's Q already (`q_upper`), descending into it would only
+            // repeat the backups on the way back. Longer cycles are followed, as HSVI does:
+            // the excess they must close grows with depth.
+            if nb == b {
                 path.push(b);
                 break;
             }
