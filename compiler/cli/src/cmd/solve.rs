@@ -253,38 +253,27 @@ impl Args {
             "first_action": p.action(&model.start).map(|a| model.actions[a].clone()),
             "solve_ms": t.elapsed().as_secs_f64() * 1e3,
         });
-        if let Some(out) = &self.output {
-            let mut doc = summary.clone();
-            doc["floor"] = serde_json::json!(p.floor);
-            doc["alphas"] = serde_json::json!(
-                p.alphas
-                    .iter()
-                    .map(|a| serde_json::json!({"action": model.actions[a.action], "vector": a.values}))
-                    .collect::<Vec<_>>()
-            );
-            if let Err(code) = write_json(out, &doc) {
-                return code;
+        let alphas: Vec<serde_json::Value> = p
+            .alphas
+            .iter()
+            .map(|a| serde_json::json!({"action": model.actions[a.action], "vector": a.values}))
+            .collect();
+        let text = format!(
+            "sarsop: value at the start belief in [{:.4}, {:.4}], gap {:.2e} (discount {}), {} backups, {} alpha vectors{}",
+            p.lower,
+            p.upper,
+            p.gap(),
+            model.discount,
+            p.backups,
+            p.alphas.len(),
+            if p.converged {
+                ""
+            } else {
+                "; stopped by --max-backups before the target gap"
             }
-        }
-        if self.json {
-            print_json(&summary);
-        } else {
-            println!(
-                "sarsop: value at the start belief in [{:.4}, {:.4}], gap {:.2e} (discount {}), {} backups, {} alpha vectors{}",
-                p.lower,
-                p.upper,
-                p.gap(),
-                model.discount,
-                p.backups,
-                p.alphas.len(),
-                if p.converged {
-                    ""
-                } else {
-                    "; stopped by --max-backups before the target gap"
-                }
-            );
-        }
-        ExitCode::SUCCESS
+        );
+        let extra = serde_json::json!({"floor": p.floor, "alphas": alphas});
+        self.flat_report(&summary, extra, &text)
     }
 
     /// PBVI's bounds at the file's start belief; a flat file names no product.
@@ -307,25 +296,39 @@ impl Args {
             "first_action": p.action(&model.start).map(|a| model.actions[a].clone()),
             "solve_ms": t.elapsed().as_secs_f64() * 1e3,
         });
+        let alphas: Vec<serde_json::Value> = p
+            .alphas
+            .iter()
+            .map(|(a, v)| serde_json::json!({"action": model.actions[*a], "vector": v}))
+            .collect();
+        let text = format!(
+            "pbvi: value at the start belief in [{:.4}, {:.4}] (discount {}), {} beliefs",
+            p.lower, p.upper, model.discount, p.beliefs
+        );
+        self.flat_report(&summary, serde_json::json!({"alphas": alphas}), &text)
+    }
+
+    /// A flat model's solution: `-o` writes the summary with `extra` (the vectors), then
+    /// the summary as JSON or the line of text.
+    fn flat_report(
+        &self,
+        summary: &serde_json::Value,
+        extra: serde_json::Value,
+        text: &str,
+    ) -> ExitCode {
         if let Some(out) = &self.output {
             let mut doc = summary.clone();
-            doc["alphas"] = serde_json::json!(
-                p.alphas
-                    .iter()
-                    .map(|(a, v)| serde_json::json!({"action": model.actions[*a], "vector": v}))
-                    .collect::<Vec<_>>()
-            );
+            if let (Some(d), serde_json::Value::Object(e)) = (doc.as_object_mut(), extra) {
+                d.extend(e);
+            }
             if let Err(code) = write_json(out, &doc) {
                 return code;
             }
         }
         if self.json {
-            print_json(&summary);
+            print_json(summary);
         } else {
-            println!(
-                "pbvi: value at the start belief in [{:.4}, {:.4}] (discount {}), {} beliefs",
-                p.lower, p.upper, model.discount, p.beliefs
-            );
+            println!("{text}");
         }
         ExitCode::SUCCESS
     }

@@ -132,20 +132,9 @@ fn flat_row(file: &Path, model: &Pomdp) {
 /// off: SARSOP on each flat model, PBVI while it stays within a few minutes (N <= 2).
 pub fn noisy_lids(meshes: &Path, ns: &[usize], q: f64) -> ExitCode {
     use dsm_geometry::synthetic::lid_family_cell_spec;
-    let dir = std::env::temp_dir().join(format!("dsm-noisy-lids-{}", std::process::id()));
-    if let Err(e) = std::fs::create_dir_all(&dir) {
-        eprintln!("error: cannot create {}: {e}", dir.display());
-        return ExitCode::from(1);
-    }
-    let meshes = match std::fs::canonicalize(meshes) {
-        Ok(m) => m,
-        Err(e) => {
-            eprintln!(
-                "error: {}: {e} (the meshes of examples/meshes/lid_family)",
-                meshes.display()
-            );
-            return ExitCode::from(1);
-        }
+    let (dir, meshes) = match super::planners::lid_family_dir(meshes, "noisy-lids") {
+        Ok(x) => x,
+        Err(code) => return code,
     };
     println!(
         "\n## N-screw family in a noisy cell: screws stuck with prior {q}; the flat model at the discount `solve` uses (0.99, or higher where stalling would pay), SARSOP to a gap of 1e-4 of the value\n"

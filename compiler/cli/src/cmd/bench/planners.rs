@@ -198,24 +198,34 @@ pub fn planners(specs: &[PathBuf]) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// A fresh temp folder for the N-screw family's specs and the absolute path of its meshes
+/// (the specs name them from there); the error is printed.
+pub(super) fn lid_family_dir(
+    meshes: &std::path::Path,
+    tag: &str,
+) -> Result<(PathBuf, PathBuf), ExitCode> {
+    let dir = std::env::temp_dir().join(format!("dsm-{tag}-{}", std::process::id()));
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        eprintln!("error: cannot create {}: {e}", dir.display());
+        return Err(ExitCode::from(1));
+    }
+    let meshes = std::fs::canonicalize(meshes).map_err(|e| {
+        eprintln!(
+            "error: {}: {e} (the meshes of examples/meshes/lid_family)",
+            meshes.display()
+        );
+        ExitCode::from(1)
+    })?;
+    Ok((dir, meshes))
+}
+
 /// The N-screw family: exact on the symmetric graph, exact on the plain graph and PBVI on
 /// its flat export while they stay tractable.
 pub fn symmetry(meshes: &std::path::Path, ns: &[usize], q: f64) -> ExitCode {
     use dsm_geometry::synthetic::lid_family_spec;
-    let dir = std::env::temp_dir().join(format!("dsm-lid-family-{}", std::process::id()));
-    if let Err(e) = std::fs::create_dir_all(&dir) {
-        eprintln!("error: cannot create {}: {e}", dir.display());
-        return ExitCode::from(1);
-    }
-    let meshes = match std::fs::canonicalize(meshes) {
-        Ok(m) => m,
-        Err(e) => {
-            eprintln!(
-                "error: {}: {e} (the meshes of examples/meshes/lid_family)",
-                meshes.display()
-            );
-            return ExitCode::from(1);
-        }
+    let (dir, meshes) = match lid_family_dir(meshes, "lid-family") {
+        Ok(x) => x,
+        Err(code) => return code,
     };
     println!(
         "## N-screw family: one lid, N screws each stuck with prior {q}, unscrew or mill (exact solves, release, 2 cores)\n"
