@@ -289,13 +289,54 @@ impl Lower {
         })
     }
 
+    /// For each vector, the vector that stands for it: itself, or one over the same blocks
+    /// that is at least as large in every state (equal vectors: the first). Strict
+    /// domination is acyclic and equal vectors go to the lowest index, so this is final.
+    fn dominators(&self) -> Vec<usize> {
+        let mut alias: Vec<usize> = (0..self.alphas.len()).collect();
+        let mut groups: std::collections::BTreeMap<&[usize], Vec<usize>> = Default::default();
+        for (id, a) in self.alphas.iter().enumerate() {
+            groups.entry(&a.blocks).or_default().push(id);
+        }
+        let geq = |x: &Alpha, y: &Alpha| x.values.iter().zip(&y.values).all(|(u, v)| u >= v);
+        for ids in groups.values() {
+            // The undominated ones, found by comparing each with the others.
+            let tops: Vec<usize> = ids
+                .iter()
+                .copied()
+                .filter(|&i| {
+                    !ids.iter().any(|&j| {
+                        j != i
+                            && geq(&self.alphas[j], &self.alphas[i])
+                            && (j < i || !geq(&self.alphas[i], &self.alphas[j]))
+                    })
+                })
+                .collect();
+            for &i in ids {
+                if let Some(&t) = tops
+                    .iter()
+                    .find(|&&t| t == i || geq(&self.alphas[t], &self.alphas[i]))
+                {
+                    alias[i] = t;
+                }
+            }
+        }
+        alias
+    }
+
     /// Keeps the vectors best at some belief of `beliefs` and the plans they continue with;
     /// returns how many were removed.
     fn prune(&mut self, beliefs: &[Belief], blocks_of: impl Fn(&Belief) -> Vec<usize>) -> usize {
+        // A vector another one over the same blocks dominates everywhere is never needed:
+        // plans continue with the dominating one instead, which is worth at least as much.
+        let alias = self.dominators();
+        for a in &mut self.alphas {
+            a.next.iter_mut().for_each(|n| *n = n.map(|n| alias[n]));
+        }
         let mut used = vec![false; self.alphas.len()];
         let mut stack: Vec<usize> = beliefs
             .iter()
-            .filter_map(|b| self.best(b, &blocks_of(b)).0)
+            .filter_map(|b| self.best(b, &blocks_of(b)).0.map(|id| alias[id]))
             .collect();
         while let Some(id) = stack.pop() {
             if !std::mem::replace(&mut used[id], true) {
