@@ -19,6 +19,11 @@ pub const MAX_FLAT_VARS: usize = 20;
 /// states, and point-based solvers store vectors of this length.
 pub const MAX_FLAT_STATES: usize = 500_000;
 
+/// (action, state) pairs a point-based solver tabulates at most: SARSOP and PBVI keep
+/// expected rewards and bound vectors per pair (8 bytes each, a few tables), so this caps
+/// them near a gigabyte whatever a `.pomdp` file declares within its own limits.
+pub const MAX_SOLVER_PAIRS: usize = 20_000_000;
+
 /// Hidden variables at most for the planners that play out every full assignment (the
 /// deterministic baseline and Q-learning's exact evaluation): 2^18 episodes per evaluation.
 pub const MAX_ENUMERATED_VARS: usize = 18;

@@ -105,6 +105,15 @@ pub enum SolveError {
     /// The graph could not be flattened for a point-based planner.
     #[error("{0}")]
     Flat(#[from] ExportError),
+    /// A flat model with more (action, state) pairs than a point-based solver tabulates.
+    #[error(
+        "{actions} actions x {states} states are more (action, state) pairs than the point-based planners tabulate ({max})"
+    )]
+    TooLarge {
+        actions: usize,
+        states: usize,
+        max: usize,
+    },
     /// Point-based planning needs a discount below 1.
     #[error("discount {0} must be below 1 for point-based planning")]
     Discount(f64),

@@ -163,6 +163,7 @@ pub fn solve(m: &Pomdp, cfg: Config) -> Result<PbviPolicy, SolveError> {
     if m.discount.is_nan() || m.discount >= 1.0 {
         return Err(SolveError::Discount(m.discount));
     }
+    super::sarsop::tabulable(m.actions.len(), m.states.len())?;
     let mut backups = 0usize;
     let (na, ns) = (m.actions.len(), m.states.len());
     let no = m.observations.len().max(1);

@@ -17,6 +17,7 @@
 //! one block: the plain algorithm.
 
 use super::SolveError;
+use crate::model::limits::MAX_SOLVER_PAIRS;
 use crate::pomdp::Pomdp;
 use std::collections::HashSet;
 
@@ -454,6 +455,7 @@ pub fn solve(m: &Pomdp, cfg: Config) -> Result<Solution, SolveError> {
     if m.discount.is_nan() || m.discount >= 1.0 || m.discount <= 0.0 {
         return Err(SolveError::Discount(m.discount));
     }
+    tabulable(m.actions.len(), m.states.len())?;
     let f = flat(m, cfg.block);
     let mut scratch = Scratch::new(f.ns);
     let (mut lower, mut upper) = initial_bounds(&f);
@@ -513,6 +515,19 @@ pub fn solve(m: &Pomdp, cfg: Config) -> Result<Solution, SolveError> {
         converged,
         alphas: lower.alphas,
     })
+}
+
+/// Refuses, before allocating, a model whose (action, state) tables would not fit.
+pub fn tabulable(actions: usize, states: usize) -> Result<(), SolveError> {
+    let max = MAX_SOLVER_PAIRS;
+    match actions.checked_mul(states) {
+        Some(n) if n <= max => Ok(()),
+        _ => Err(SolveError::TooLarge {
+            actions,
+            states,
+            max,
+        }),
+    }
 }
 
 fn flat(m: &Pomdp, block: usize) -> Flat<'_> {
@@ -885,5 +900,19 @@ impl Search<'_, '_> {
         let beliefs: Vec<Belief> = self.sampled.iter().map(|k| unkey(k)).collect();
         let f = self.f;
         self.pruned += lower.prune(&beliefs, |b| f.blocks_of(b));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_model_too_large_to_tabulate_is_refused_before_allocating() {
+        assert!(tabulable(10_000, 500_000).is_err());
+        assert!(tabulable(usize::MAX, 2).is_err());
+        assert!(tabulable(50, 400_000).is_ok());
+        let msg = tabulable(10_000, 500_000).err().map(|e| e.to_string());
+        assert!(msg.is_some_and(|m| m.contains("10000 actions x 500000 states")));
     }
 }
