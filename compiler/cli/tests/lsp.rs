@@ -89,6 +89,14 @@ impl Client {
         }
     }
 
+    /// Opens a document at version 1, as an editor does.
+    fn open(&mut self, uri: &str, text: &str) {
+        self.notify(
+            "textDocument/didOpen",
+            json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": text}}),
+        );
+    }
+
     fn uri(&self, rel: &str) -> String {
         format!("file://{}/{rel}", self.root)
     }
@@ -156,10 +164,7 @@ fn the_language_server_answers_an_editor() {
     )
     .expect("example");
     let uri = c.uri(rel);
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": text}}),
-    );
+    c.open(&uri, &text);
     let clean = c.diagnostics();
     assert_eq!(clean["diagnostics"], json!([]), "{clean}");
 
@@ -300,10 +305,7 @@ fn step_instances_hover_and_complete_while_the_spec_is_broken() {
     let rel = "tests/fixtures/step/lidbox_x8.dsm";
     let clean = repo_file(rel);
     let uri = c.uri(rel);
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": clean}}),
-    );
+    c.open(&uri, &clean);
     let _ = c.diagnostics();
     let hover = |c: &mut Client, needle: &str, shift: usize| -> String {
         let r = c.request(
@@ -391,10 +393,7 @@ fn diagnostics_follow_versions_importers_and_closing() {
         c.uri("examples/motor_one_lid.dsm"),
         c.uri("examples/cells.dsm"),
     );
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": motor_uri, "languageId": "dsm", "version": 1, "text": motor}}),
-    );
+    c.open(&motor_uri, &motor);
     let first = c.diagnostics();
     assert_eq!(first["version"], 1, "{first}");
     assert_eq!(first["diagnostics"], json!([]), "{first}");
@@ -416,10 +415,7 @@ fn diagnostics_follow_versions_importers_and_closing() {
     }
 
     // Break system B in the imported library: the motor, which uses it, is told.
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": cells_uri, "languageId": "dsm", "version": 1, "text": cells.replacen("system B {", "system B2 {", 1)}}),
-    );
+    c.open(&cells_uri, &cells.replacen("system B {", "system B2 {", 1));
     let mut motor_broken = None;
     for _ in 0..4 {
         let d = c.diagnostics();
@@ -484,10 +480,7 @@ fn rename_changes_every_occurrence_and_refuses_with_a_reason() {
         c.uri("examples/motor_one_lid.dsm"),
         c.uri("examples/cells.dsm"),
     );
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": motor_uri, "languageId": "dsm", "version": 1, "text": motor}}),
-    );
+    c.open(&motor_uri, &motor);
     let _ = c.diagnostics();
     let motor_doc = json!({"uri": motor_uri});
 
@@ -535,10 +528,7 @@ fn rename_changes_every_occurrence_and_refuses_with_a_reason() {
     assert_eq!(r["result"]["changes"][&motor_uri], json!(expected), "{r}");
 
     // The tool `mill`, from the library: `tools:` changes, `motion: mill` does not.
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": cells_uri, "languageId": "dsm", "version": 1, "text": cells}}),
-    );
+    c.open(&cells_uri, &cells);
     let r = c.request(
         "textDocument/rename",
         json!({"textDocument": {"uri": cells_uri}, "position": pos(&cells, "tool mill", 0, 5), "newName": "router"}),
@@ -616,10 +606,7 @@ fn rename_changes_every_occurrence_and_refuses_with_a_reason() {
     let step_rel = "tests/fixtures/step/lidbox_x8.dsm";
     let step = repo_file(step_rel);
     let step_uri = c.uri(step_rel);
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": step_uri, "languageId": "dsm", "version": 1, "text": step}}),
-    );
+    c.open(&step_uri, &step);
     let prep = c.request(
         "textDocument/prepareRename",
         json!({"textDocument": {"uri": step_uri}, "position": pos(&step, "targets: [battery_1]", 0, 11)}),
@@ -654,10 +641,7 @@ fn references_in_a_library_reach_its_importers_on_disk() {
         );
         c.notify("initialized", json!({}));
         let cells_uri = c.uri("examples/cells.dsm");
-        c.notify(
-            "textDocument/didOpen",
-            json!({"textDocument": {"uri": cells_uri, "languageId": "dsm", "version": 1, "text": cells}}),
-        );
+        c.open(&cells_uri, &cells);
         let _ = c.diagnostics();
         let refs = c.request(
             "textDocument/references",
@@ -691,10 +675,7 @@ fn semantic_tokens_classify_every_token() {
     c.notify("initialized", json!({}));
     let text = "import \"cells.dsm\"\nassembly \"x.step\" // ü ok\npart lid {\n  kind: lid\n  value: 12 s\n}\ntool t {\n  separates: [kind(screw), lid]\n}\nscenario s {\n  c1: 0.5\n}\ncondition c1 {\n  effect: stuck(lid)\n}\n";
     let uri = c.uri("examples/tokens_in_memory.dsm");
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": text}}),
-    );
+    c.open(&uri, text);
     let _ = c.diagnostics();
     let r = c.request(
         "textDocument/semanticTokens/full",
@@ -772,10 +753,7 @@ fn untitled_documents_resolve_against_the_workspace_folder() {
     c.notify("initialized", json!({}));
     let uri = "untitled:Untitled-1";
     let doc = json!({"uri": uri});
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": motor}}),
-    );
+    c.open(uri, &motor);
     let d = c.diagnostics();
     assert_eq!(
         (&d["uri"], &d["diagnostics"]),
@@ -841,10 +819,7 @@ fn untitled_documents_resolve_against_the_workspace_folder() {
 
     let mut lone = Client::initialized();
     let text = "import \"cells.dsm\"\n";
-    lone.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": uri, "languageId": "dsm", "version": 1, "text": text}}),
-    );
+    lone.open(uri, text);
     let d = lone.diagnostics();
     assert_eq!(d["uri"], json!(uri));
     assert_eq!(d["diagnostics"].as_array().map(Vec::len), Some(1), "{d}");
@@ -887,10 +862,7 @@ fn the_importer_search_skips_hidden_build_and_linked_folders() {
         json!({"capabilities": {}, "processId": null, "rootUri": uri("")}),
     );
     c.notify("initialized", json!({}));
-    c.notify(
-        "textDocument/didOpen",
-        json!({"textDocument": {"uri": uri("lib.dsm"), "languageId": "dsm", "version": 1, "text": lib}}),
-    );
+    c.open(&uri("lib.dsm"), lib);
     let _ = c.diagnostics();
     let refs = c.request(
         "textDocument/references",
