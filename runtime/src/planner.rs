@@ -283,15 +283,25 @@ impl Planner for BeliefQLearning {
     }
 }
 
+/// The flat model the point-based planners solve. It has no beliefs to tell when the goal
+/// became unreachable, so only economic giving up is modelled.
+fn flat_model(
+    g: &Graph,
+    scenario: Option<&str>,
+    gamma: f64,
+) -> Result<crate::pomdp::Pomdp, SolveError> {
+    if !g.give_up.is_economic() {
+        return Err(SolveError::GiveUpFlat(g.give_up.name()));
+    }
+    Ok(flatten(g, scenario, gamma)?)
+}
+
 impl Planner for Pbvi {
     fn name(&self) -> &'static str {
         "pbvi"
     }
     fn rule(&self, g: &Graph, _: &[f64], scenario: Option<&str>) -> Result<Solved, SolveError> {
-        if !g.give_up.is_economic() {
-            return Err(SolveError::GiveUpFlat(g.give_up.name()));
-        }
-        let m = flatten(g, scenario, self.gamma)?;
+        let m = flat_model(g, scenario, self.gamma)?;
         let p = pbvi::solve(&m, self.config)?;
         Ok(Solved {
             rule: Rule::Pbvi {
@@ -316,10 +326,7 @@ impl Planner for Sarsop {
         "sarsop"
     }
     fn rule(&self, g: &Graph, _: &[f64], scenario: Option<&str>) -> Result<Solved, SolveError> {
-        if !g.give_up.is_economic() {
-            return Err(SolveError::GiveUpFlat(g.give_up.name()));
-        }
-        let m = flatten(g, scenario, self.gamma)?;
+        let m = flat_model(g, scenario, self.gamma)?;
         // One block per graph state: the flat index is state * 2^hidden + assignment.
         let per_state = 1usize << g.hidden.len();
         let p = sarsop::solve(
