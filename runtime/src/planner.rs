@@ -197,6 +197,7 @@ impl Exact {
             rule: Rule::Exact {
                 branches,
                 decisions: p.decisions,
+                error_bound: p.error_bound,
             },
             evaluation: Some(p.evaluation),
             lower: None,

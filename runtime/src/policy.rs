@@ -44,6 +44,10 @@ pub struct PolicyFile {
     pub graph: Graph,
 }
 
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
 /// How a planner's policy chooses, as stored.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -54,6 +58,10 @@ pub enum Rule {
     Exact {
         branches: Vec<Branch>,
         decisions: Vec<Decision>,
+        /// Tools that fail at random: how far the value may be from the policy's true
+        /// value, from the mass the planner took as settled (`solve::exact`); 0 otherwise.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        error_bound: f64,
     },
     /// The paper's method: the Q-table of the expectation-MDP, one row per graph state,
     /// executed on the filter's most likely state with preq (`solve::expectation`).
@@ -381,7 +389,9 @@ impl PolicyFile {
             Rule::Exact {
                 decisions,
                 branches,
+                error_bound,
             } => {
+                check::finite(|| "rule.error_bound".into(), *error_bound, MAX_MAGNITUDE)?;
                 for (i, b) in branches.iter().enumerate() {
                     if b.readings.len() != g.observers.direct.len() {
                         return Err(Invalid::new(
@@ -420,6 +430,19 @@ impl PolicyFile {
                     )?;
                     for (k, &p) in d.twin_priors.iter().enumerate() {
                         check::probability(|| format!("rule.decisions[{i}].twin_priors[{k}]"), p)?;
+                    }
+                    if !d.marginals.is_empty() && d.marginals.len() != g.hidden.len() {
+                        return Err(Invalid::new(
+                            field("marginals"),
+                            format!(
+                                "{} marginals, but the graph has {} hidden variables",
+                                d.marginals.len(),
+                                g.hidden.len()
+                            ),
+                        ));
+                    }
+                    for (k, &p) in d.marginals.iter().enumerate() {
+                        check::probability(|| format!("rule.decisions[{i}].marginals[{k}]"), p)?;
                     }
                 }
             }
@@ -504,12 +527,20 @@ impl PolicyFile {
     pub fn executor(&self) -> Executor<'_> {
         let g = &self.graph;
         let mut exact = BTreeMap::new();
+        let mut graded: Graded<'_> = BTreeMap::new();
         let mut q = BTreeMap::new();
         let mut flat_keys = BTreeMap::new();
         let mut expectation = ExpectationPolicy::default();
         match &self.rule {
             Rule::Exact { decisions, .. } => {
                 for d in decisions {
+                    if !d.marginals.is_empty() {
+                        graded
+                            .entry((d.branch, d.state))
+                            .or_default()
+                            .push((&d.marginals, d.action));
+                        continue;
+                    }
                     let twin = d.twin_priors.iter().map(|p| p.to_bits()).collect();
                     exact.insert(
                         (
@@ -548,6 +579,7 @@ impl PolicyFile {
         Executor {
             file: self,
             exact,
+            graded,
             q: QPolicy {
                 q,
                 evaluation: Evaluation::default(),
@@ -614,10 +646,17 @@ impl Progress {
     }
 }
 
+/// Exact decisions on tools that fail at random, per (branch, graph state): each belief's
+/// marginals and its action.
+type Graded<'p> = BTreeMap<(usize, usize), Vec<(&'p [f64], Option<usize>)>>;
+
 /// A policy file ready to answer "what next?".
 pub struct Executor<'p> {
     pub file: &'p PolicyFile,
     exact: BTreeMap<(usize, usize, Knowledge, Vec<u64>), Option<usize>>,
+    /// Exact decisions on tools that fail at random, per (branch, state): each belief's
+    /// marginals and its action.
+    graded: Graded<'p>,
     twins: Twins,
     q: QPolicy,
     expectation: ExpectationPolicy,
@@ -681,7 +720,12 @@ impl Executor<'_> {
                 let branch = branches.iter().position(|b| b.readings == readings);
                 let key = progress.knowledge.pruned(&progress.priors).relevant(g, s);
                 let twin = self.twins.prior_key(&progress.priors);
-                match branch.and_then(|b| self.exact.get(&(b, s, key, twin))) {
+                let found = if self.graded.is_empty() {
+                    branch.and_then(|b| self.exact.get(&(b, s, key, twin)))
+                } else {
+                    branch.and_then(|b| self.nearest(b, s, progress))
+                };
+                match found {
                     Some(a) => *a,
                     // Outside the solved beliefs (a report the model deemed impossible):
                     // fall back on the baseline rather than stop.
@@ -718,6 +762,41 @@ impl Executor<'_> {
             Rule::Sarsop { .. } => None,
         };
         chosen.map(|a| ActionKey::of(&g.actions[a])).or(give_up)
+    }
+
+    /// The decision, among an exact policy's beliefs in graph state `s` of branch `b`, whose
+    /// marginals are nearest the runtime's belief (over the variables of parts still
+    /// present: the planner forgets the others); `None` when none is within 1e-6, a belief
+    /// the planner did not reach. The planner's beliefs differ from the runtime's exact
+    /// Bayesian one only by rounding, or by a posterior below `limits::CERTAIN_BELOW` it
+    /// took as settled.
+    fn nearest(&self, b: usize, s: usize, progress: &Progress) -> Option<&Option<usize>> {
+        let g = self.graph();
+        let removed = &g.states[s].removed;
+        let present: Vec<usize> = (0..g.hidden.len())
+            .filter(|&v| {
+                let h = &g.hidden[v];
+                !removed.contains(&h.part) && !h.with.is_some_and(|w| removed.contains(&w))
+            })
+            .collect();
+        let ours: Vec<f64> = present
+            .iter()
+            .map(|&v| progress.belief.marginal(v))
+            .collect();
+        let distance = |m: &[f64]| {
+            present
+                .iter()
+                .zip(&ours)
+                .map(|(&v, x)| (m[v] - x).abs())
+                .fold(0.0, f64::max)
+        };
+        self.graded
+            .get(&(b, s))?
+            .iter()
+            .map(|(m, a)| (distance(m), a))
+            .filter(|(d, _)| *d <= 1e-6)
+            .min_by(|x, y| x.0.total_cmp(&y.0))
+            .map(|(_, a)| a)
     }
 
     /// The deterministic baseline's choice: the cheapest plan under the most nominal

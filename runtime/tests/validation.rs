@@ -9,7 +9,7 @@ mod common;
 use common::cap_graph;
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::model::observation::Observation;
-use dsm_runtime::planner::{self, Pbvi, Sarsop};
+use dsm_runtime::planner::{self, Exact, Pbvi, Sarsop};
 use dsm_runtime::policy::PolicyFile;
 use dsm_runtime::pomdp;
 use dsm_runtime::protocol;
@@ -612,7 +612,13 @@ fn thousands_of_mutated_policies_never_panic_and_errors_name_file_and_field() {
     )
     .expect("sarsop solves the cap");
     let s = policy_campaign("sarsop", &sarsop.to_json(), 400, 5);
-    for c in [exact, q, p, s] {
+    // The exact planner on a gripper that slips: decisions carry marginals, the rule an
+    // error bound.
+    let mut slipping = common::slipping_cap_graph(0.9);
+    slipping.give_up = dsm_runtime::model::graph::GiveUp::Unreachable;
+    let graded = planner::solve(&Exact, &slipping, None).expect("exact solves the slipping cap");
+    let e = policy_campaign("exact, slipping", &graded.to_json(), 400, 6);
+    for c in [exact, q, p, s, e] {
         assert!(
             c.refused > c.cases / 3,
             "{} of {} refused",

@@ -33,6 +33,11 @@ const FLAT: [Observation; 4] = [
 /// (unnormalised) flat belief `b`: the sum over every branch of observations.
 fn value_in(m: &Pomdp, exec: &Executor<'_>, b: &BTreeMap<usize, f64>, progress: &Progress) -> f64 {
     let g = &exec.file.graph;
+    // A tool that fails at random makes the branches endless: drop those below 1e-15 of
+    // mass (each worth at most the value's range, so the sum moves by less than 1e-9).
+    if b.values().sum::<f64>() < 1e-15 {
+        return 0.0;
+    }
     let Some(key) = exec.act(progress) else {
         return 0.0;
     };
@@ -295,4 +300,37 @@ fn at_0_99_stalling_on_the_grinder_s_cover_pays_and_the_export_s_discount_stops_
         }
     }
     let _ = ActionKey::of;
+}
+
+#[test]
+fn the_exact_policy_on_a_slipping_screwdriver_is_worth_its_value_in_the_flat_model() {
+    // The two-lid motor with a screwdriver that frees a free screw 9 times in 10 and an
+    // ideal pose check: the exact planner's beliefs learn from failures by degrees, the
+    // runtime matches them by their marginals, and executed inside the flat model the
+    // policy is worth what the planner says (discounted). SARSOP's bounds on the same model
+    // hold it: its upper bound is above, its policy as good to 0.1 %.
+    let g = compile("noisy_cell", "slipping");
+    let mut m = flatten(&g, None, DISCOUNT).expect("flattens");
+    for sc in g.scenarios.iter().map(|s| s.name.clone()) {
+        m.start = flatten_start(&g, &m, &sc);
+        let file = planner::solve(&Exact, &g, Some(&sc)).expect("solves");
+        let exact = file.evaluation.value;
+        let flat = policy_value(&m, &file);
+        assert!(
+            (flat - exact).abs() <= 1e-6 * exact.abs().max(1.0),
+            "{sc}: exact {exact}, in the flat model {flat}"
+        );
+        let cfg = sarsop::Config {
+            block: 1 << g.hidden.len(),
+            ..sarsop::Config::product()
+        };
+        let s = sarsop::solve(&m, cfg).expect("sarsop solves");
+        assert!(s.converged, "{sc}: sarsop stopped at gap {}", s.gap());
+        assert!(s.upper >= exact - 1e-6, "{sc}: {} < {exact}", s.upper);
+        assert!(
+            s.lower >= exact - 1e-3 * exact.abs(),
+            "{sc}: sarsop {} vs exact {exact}",
+            s.lower
+        );
+    }
 }

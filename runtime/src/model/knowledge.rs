@@ -190,14 +190,12 @@ impl Knowledge {
         v
     }
 
-    /// P(outcome | knowledge) and the knowledge after seeing it (outcomes must be certain
-    /// given the assignment: probabilities 0 or 1). `self` must already cover the action's
-    /// variables.
-    pub fn observe(&self, o: &Outcome, priors: &[f64], _n: usize) -> (f64, Knowledge) {
-        let (mut total, mut hit) = (0.0, 0.0);
-        let mut feasible = self.feasible.clone();
-        // Each case's variables as bit positions in this table, or settled values (a
-        // variable in neither counts as false). A case whose settled part fails never holds.
+    /// P(outcome | table entry k) for every entry of the table (infeasible ones included):
+    /// the likelihood Bayes' rule weighs the entries by. `self` must already cover the
+    /// action's variables; a variable in neither the table nor `fixed` counts as false.
+    pub fn likelihoods(&self, o: &Outcome) -> Vec<f64> {
+        // Each case's variables as bit positions in this table, or settled values. A case
+        // whose settled part fails never holds.
         type Lookup<'o> = (Vec<Option<usize>>, usize, &'o [u8], f64);
         let cases: Vec<Lookup> = o
             .cases
@@ -218,22 +216,37 @@ impl Knowledge {
                 (pos, constant, c.table.as_bytes(), c.p)
             })
             .collect();
+        (0..self.feasible.len())
+            .map(|k| {
+                cases
+                    .iter()
+                    .filter(|(pos, constant, table, _)| {
+                        let j = pos.iter().enumerate().fold(*constant, |j, (b, p)| {
+                            j | p.map_or(0, |p| (k >> p & 1) << b)
+                        });
+                        table.get(j) == Some(&b'1')
+                    })
+                    .map(|c| c.3)
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// P(outcome | knowledge) and the knowledge after seeing it: the entries under which
+    /// the outcome can happen. With outcomes left to chance the entries' weights change
+    /// too; the exact planner folds that into the priors (`solve::exact`). `self` must
+    /// already cover the action's variables.
+    pub fn observe(&self, o: &Outcome, priors: &[f64], _n: usize) -> (f64, Knowledge) {
+        let (mut total, mut hit) = (0.0, 0.0);
+        let mut feasible = self.feasible.clone();
+        let likelihoods = self.likelihoods(o);
         for (k, f) in feasible.iter_mut().enumerate() {
             if !*f {
                 continue;
             }
             let w = self.weight(k, priors);
             total += w;
-            let p: f64 = cases
-                .iter()
-                .filter(|(pos, constant, table, _)| {
-                    let j = pos.iter().enumerate().fold(*constant, |j, (b, p)| {
-                        j | p.map_or(0, |p| (k >> p & 1) << b)
-                    });
-                    table.get(j) == Some(&b'1')
-                })
-                .map(|c| c.3)
-                .sum();
+            let p = likelihoods[k];
             hit += w * p;
             // Assignments the priors rule out (a reading that is certain) are dropped too.
             *f = p > 0.0 && w > 0.0;

@@ -44,6 +44,16 @@ pub const fn step_limit(parts: usize) -> usize {
     STEPS_PER_PART * parts + EXTRA_STEPS
 }
 
+/// The exact planner on tools that fail at random: a variable that failed attempts taught
+/// about is taken as settled once its less likely value has a posterior below this. The
+/// mass so moved is what the planner's error bound counts (docs/planners.md).
+pub const CERTAIN_BELOW: f64 = 1e-12;
+
+/// ... and, whatever its posterior, once the search is this many beliefs deep (a tool that
+/// almost never works on a free part teaches little per attempt), so the recursion stays
+/// bounded; the mass moved counts in the error bound as well.
+pub const MAX_CHANCE_DEPTH: usize = 200;
+
 /// Bytes an input file (graph, policy, journal, `.pomdp`) may have: it is read whole, so
 /// anything larger, or endless (`/dev/zero`), is refused before it exhausts memory.
 pub const MAX_INPUT_BYTES: u64 = 256 << 20;

@@ -1,7 +1,17 @@
-//! The exact belief-space planner for deterministic outcomes and observations: every
-//! reachable belief is a graph state plus the hidden-variable assignments still possible,
-//! so the belief MDP is finite and acyclic (each step removes a part or rules assignments
-//! out) and memoised recursion solves it to optimality.
+//! The exact belief-space planner for ideal observations: every reachable belief is a
+//! graph state plus the hidden-variable assignments still possible, so with outcomes the
+//! hidden state decides the belief MDP is finite and acyclic (each step removes a part or
+//! rules assignments out) and memoised recursion solves it to optimality.
+//!
+//! Tools that fail at random (p_success < 1) add two things. A failure that the hidden
+//! state does not explain teaches nothing and returns to the same belief: a self-loop,
+//! solved as the fixed point of retrying (`Stats::closed_loop`). A failure that a stuck
+//! part explains better moves that variable's posterior, which the belief carries as its
+//! prior (Bayes' rule on a likelihood of one variable is a change of its prior); repeated
+//! failures make an infinite chain of beliefs converging to "stuck", cut where the less
+//! likely value's posterior falls below [`CERTAIN_BELOW`]: the variable is then taken as
+//! settled, and the mass so moved is reported (`collapsed`), so that the value is exact up
+//! to a stated error bound.
 //!
 //! The search is depth-first branch and bound over a [`Space`]: at each belief, an action
 //! whose bound (its rewards plus each outcome state's [`Space::value_bound`]) cannot beat
@@ -17,6 +27,7 @@ use super::{
 use crate::model::graph::{ActionKind, Graph, Outcome, Terminal};
 use crate::model::key::ActionKey;
 use crate::model::knowledge::{Knowledge, permute_priors};
+use crate::model::limits::{CERTAIN_BELOW, MAX_CHANCE_DEPTH, step_limit};
 use crate::model::space::{Space, Whole};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -34,6 +45,11 @@ pub struct ExactPolicy {
     pub beliefs: usize,
     /// Graph states whose actions the search looked at.
     pub states_expanded: usize,
+    /// Tools that fail at random: the probability mass the policy's value moved onto a
+    /// settled value of a chance-learnt variable, and the bound it gives on the value
+    /// (mass times the widest range a value can have); both 0 otherwise.
+    pub collapsed: f64,
+    pub error_bound: f64,
 }
 
 /// Why the exact planner stopped: the model is outside what it solves, or the space could
@@ -65,6 +81,11 @@ pub struct Decision {
     /// naming (they move with the renamings); empty otherwise.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub twin_priors: Vec<f64>,
+    /// Graphs with tools that fail at random: P(variable true) for every hidden variable in
+    /// this belief (failures teach by degrees); the runtime takes the decision whose
+    /// marginals are nearest its own belief's. Empty otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub marginals: Vec<f64>,
     pub action: Option<usize>,
 }
 
@@ -85,6 +106,12 @@ struct Solver<'s, S: Space> {
     twins: Twins,
     /// States expanded, a measure of the work (and of memory on an on-demand space).
     expanded: std::collections::BTreeSet<usize>,
+    /// Some outcome is left to chance: beliefs carry the priors failures taught, and the
+    /// memo keys on all of them.
+    chance: bool,
+    /// Depth of the recursion: chance-learnt variables are settled beyond
+    /// [`MAX_CHANCE_DEPTH`].
+    depth: usize,
 }
 
 /// The interchangeable parts of a graph compiled with symmetry, and their variables.
@@ -189,13 +216,18 @@ fn check_observers(g: &Graph) -> Result<(), SolveError> {
     }
 }
 
-/// Checks that an action's outcomes are decided by the hidden state alone.
-fn check_action(g: &Graph, a: &crate::model::graph::Action) -> Result<(), SolveError> {
-    if a.outcomes
+/// Whether an action's outcome is left to chance under some assignment.
+fn by_chance(a: &crate::model::graph::Action) -> bool {
+    a.outcomes
         .iter()
         .flat_map(|o| &o.cases)
         .any(|c| c.p != 0.0 && c.p != 1.0)
-    {
+}
+
+/// Checks that an action's chances can be tracked: not on a graph compiled with symmetry,
+/// whose renamings the chance-learnt priors would have to follow.
+fn check_action(g: &Graph, a: &crate::model::graph::Action) -> Result<(), SolveError> {
+    if !g.symmetry.is_empty() && by_chance(a) {
         return Err(SolveError::NotDeterministic(Nondeterminism::Chance(
             g.action_label(a),
         )));
@@ -239,7 +271,7 @@ pub fn solve(g: &Graph, priors: &[f64]) -> Result<ExactPolicy, SolveError> {
             SearchError::Solve(e) => e,
             SearchError::Space(never) => match never {},
         })?;
-    Ok(assemble(solved))
+    Ok(assemble(g, solved))
 }
 
 /// The optimal policy on a space that makes states on demand: the branches one after the
@@ -255,7 +287,7 @@ pub fn solve_in<S: Space>(
     for (branch, (p, post, readings)) in branches.into_iter().enumerate() {
         solved.push(solve_branch(space, &twins, branch, p, post, readings)?);
     }
-    Ok(assemble(solved))
+    Ok(assemble(space.graph(), solved))
 }
 
 fn solve_branch<S: Space>(
@@ -268,6 +300,7 @@ fn solve_branch<S: Space>(
 ) -> Result<BranchResult, SearchError<S::Error>> {
     let n = space.graph().hidden.len();
     let start = space.graph().start;
+    let chance = space.graph().actions.iter().any(by_chance);
     let mut s = Solver {
         space,
         priors: post.clone(),
@@ -277,6 +310,8 @@ fn solve_branch<S: Space>(
         action_vars: vec![],
         twins: twins.clone(),
         expanded: Default::default(),
+        chance,
+        depth: 0,
     };
     let (stats, action) = s.value(start, Knowledge::default(), post)?;
     let decisions = s.reachable(branch)?;
@@ -291,7 +326,7 @@ fn solve_branch<S: Space>(
     })
 }
 
-fn assemble(solved: Vec<BranchResult>) -> ExactPolicy {
+fn assemble(g: &Graph, solved: Vec<BranchResult>) -> ExactPolicy {
     let mut total = Stats::default();
     let mut policy = ExactPolicy {
         evaluation: Evaluation::default(),
@@ -300,6 +335,8 @@ fn assemble(solved: Vec<BranchResult>) -> ExactPolicy {
         decisions: vec![],
         beliefs: 0,
         states_expanded: 0,
+        collapsed: 0.0,
+        error_bound: 0.0,
     };
     let mut expanded = std::collections::BTreeSet::new();
     for b in solved {
@@ -312,7 +349,23 @@ fn assemble(solved: Vec<BranchResult>) -> ExactPolicy {
     }
     policy.evaluation = total.evaluation();
     policy.states_expanded = expanded.len();
+    policy.collapsed = total.collapsed;
+    policy.error_bound = total.collapsed * value_range(g);
     policy
+}
+
+/// The widest range a policy's total reward can have in the cell: every step the runtime
+/// allows at the costliest outcome, then the failure penalty. Where the planner took a
+/// nearly certain value as certain, the true value differs by at most the mass moved
+/// times this.
+fn value_range(g: &Graph) -> f64 {
+    let costliest = g
+        .actions
+        .iter()
+        .flat_map(|a| &a.outcomes)
+        .map(|o| -o.reward)
+        .fold(0.0, f64::max);
+    step_limit(g.parts.len()) as f64 * costliest + g.failure_penalty
 }
 
 /// An outcome of an action as the search weighs it: its probability, reward, next state,
@@ -324,6 +377,19 @@ struct Step {
     time: f64,
     after: Knowledge,
     priors: Vec<f64>,
+    /// Mass of the outcome's posterior moved onto a settled value (chance-learnt).
+    lost: f64,
+    /// The outcome returns to the belief the action was taken in.
+    looped: bool,
+}
+
+/// A belief after an outcome: P(outcome), the knowledge and priors after it, and the mass
+/// moved onto a settled value.
+struct After {
+    p: f64,
+    knowledge: Knowledge,
+    priors: Vec<f64>,
+    lost: f64,
 }
 
 impl<S: Space> Solver<'_, S> {
@@ -331,7 +397,7 @@ impl<S: Space> Solver<'_, S> {
         self.space.graph()
     }
 
-    /// The state's actions, made on demand (and checked to be deterministic once).
+    /// The state's actions, made on demand (and checked to be trackable once).
     fn expand(&mut self, state: usize) -> Result<(), SearchError<S::Error>> {
         if !self.expanded.insert(state) {
             return Ok(());
@@ -340,6 +406,7 @@ impl<S: Space> Solver<'_, S> {
         let g = self.space.graph();
         for &ai in &g.states[state].actions {
             check_action(g, &g.actions[ai])?;
+            self.chance |= by_chance(&g.actions[ai]);
         }
         while self.action_vars.len() < g.actions.len() {
             self.action_vars
@@ -358,7 +425,7 @@ impl<S: Space> Solver<'_, S> {
             if self.g().states[state].terminal.is_some() {
                 continue;
             }
-            let twin = self.twins.prior_key(&priors);
+            let twin = self.prior_bits(&priors);
             if !seen.insert((state, k.clone(), twin)) {
                 continue;
             }
@@ -374,6 +441,11 @@ impl<S: Space> Solver<'_, S> {
                     .collect(),
                 fixed: k.fixed.clone(),
                 twin_priors: self.twins.all_vars.iter().map(|&v| priors[v]).collect(),
+                marginals: if self.chance {
+                    marginals(&k, &priors)
+                } else {
+                    vec![]
+                },
                 action,
             });
             let Some(ai) = action else { continue };
@@ -382,33 +454,137 @@ impl<S: Space> Solver<'_, S> {
             };
             let outcomes = self.g().actions[ai].outcomes.clone();
             for o in outcomes.iter().rev() {
-                let (p, after, next_priors) = self.step(&kk, o, &priors);
-                if p > 0.0 {
-                    stack.push((o.next, after, next_priors));
+                let next = self.step(&kk, &self.g().actions[ai], o, &priors)?;
+                if next.p > 0.0 {
+                    stack.push((o.next, next.knowledge, next.priors));
                 }
             }
         }
         Ok(out)
     }
 
+    /// What identifies a belief's priors in the memo: every prior when failures can teach
+    /// by degrees, else only the twins' (the others never change within a branch).
+    fn prior_bits(&self, priors: &[f64]) -> Vec<u64> {
+        if self.chance {
+            priors.iter().map(|p| p.to_bits()).collect()
+        } else {
+            self.twins.prior_key(priors)
+        }
+    }
+
     /// P(outcome), the knowledge after it (renamed as the outcome says) and the priors in
-    /// the new naming.
-    fn step(&self, kk: &Knowledge, o: &Outcome, priors: &[f64]) -> (f64, Knowledge, Vec<f64>) {
-        let (p, after) = kk.observe(o, priors, self.n);
+    /// the new naming; a chance outcome also moves the prior of the variable it teaches
+    /// about, settling it when nearly certain.
+    fn step(
+        &self,
+        kk: &Knowledge,
+        a: &crate::model::graph::Action,
+        o: &Outcome,
+        priors: &[f64],
+    ) -> Result<After, SolveError> {
+        let (p, mut after) = kk.observe(o, priors, self.n);
+        let mut priors = priors.to_vec();
+        let mut lost = 0.0;
+        if self.chance
+            && p > 0.0
+            && let Some((v, l0, l1)) = self.taught(kk, o, &priors, a)?
+        {
+            let q = priors[v];
+            let post = q * l1 / (q * l1 + (1.0 - q) * l0);
+            let minority = post.min(1.0 - post);
+            if minority < CERTAIN_BELOW || self.depth >= MAX_CHANCE_DEPTH {
+                after = after.with_facts(&[(v, post > 0.5)]);
+                lost = minority;
+                priors[v] = self.priors[v];
+            } else {
+                priors[v] = post;
+            }
+        }
         if o.relabel.is_identity() {
-            return (p, after.relevant(self.g(), o.next), priors.to_vec());
+            let knowledge = after.relevant(self.g(), o.next);
+            if self.chance {
+                self.forget(&knowledge, o.next, &mut priors);
+            }
+            return Ok(After {
+                p,
+                knowledge,
+                priors,
+                lost,
+            });
         }
         // Rename first: the next state's removed parts are named the new way.
         let map = o.relabel.var_map(self.n);
-        let after = after.permuted(&map).relevant(self.g(), o.next);
-        (p, after, permute_priors(priors, &map))
+        let knowledge = after.permuted(&map).relevant(self.g(), o.next);
+        Ok(After {
+            p,
+            knowledge,
+            priors: permute_priors(&priors, &map),
+            lost,
+        })
+    }
+
+    /// The variable whose weights outcome `o` changes by other than a common factor, with
+    /// P(o | false) and P(o | true), among the entries of `kk` the outcome leaves possible;
+    /// `None` when it changes none (it rules entries out at most). A likelihood over
+    /// several variables that does not reduce to one is refused.
+    fn taught(
+        &self,
+        kk: &Knowledge,
+        o: &Outcome,
+        priors: &[f64],
+        a: &crate::model::graph::Action,
+    ) -> Result<Option<(usize, f64, f64)>, SolveError> {
+        let l = kk.likelihoods(o);
+        let live: Vec<usize> = (0..l.len())
+            .filter(|&k| kk.feasible[k] && l[k] > 0.0 && kk.weight(k, priors) > 0.0)
+            .collect();
+        let same = |x: f64, y: f64| (x - y).abs() <= 1e-12 * x.abs().max(y.abs());
+        let Some(&first) = live.first() else {
+            return Ok(None);
+        };
+        if live.iter().all(|&k| same(l[k], l[first])) {
+            return Ok(None);
+        }
+        for (b, &v) in kk.vars.iter().enumerate() {
+            let mut by_bit: [Option<f64>; 2] = [None, None];
+            let explains = live.iter().all(|&k| {
+                let slot = &mut by_bit[k >> b & 1];
+                match *slot {
+                    Some(x) => same(x, l[k]),
+                    None => {
+                        *slot = Some(l[k]);
+                        true
+                    }
+                }
+            });
+            if let (true, [Some(l0), Some(l1)]) = (explains, by_bit) {
+                return Ok(Some((v, l0, l1)));
+            }
+        }
+        Err(SolveError::NotDeterministic(Nondeterminism::Entangled(
+            self.g().action_label(a),
+        )))
+    }
+
+    /// Priors of variables that no longer matter in state `s` return to the branch's, so
+    /// that beliefs differing only in what failures taught about a part now gone are one.
+    fn forget(&self, k: &Knowledge, s: usize, priors: &mut [f64]) {
+        let removed = &self.g().states[s].removed;
+        for (v, h) in self.g().hidden.iter().enumerate() {
+            let gone = removed.contains(&h.part) || h.with.is_some_and(|w| removed.contains(&w));
+            let known = k.vars.contains(&v) || k.fixed.iter().any(|f| f.0 == v);
+            if gone && !known {
+                priors[v] = self.priors[v];
+            }
+        }
     }
 
     /// The memo key of a belief, and the renaming that made it canonical.
     fn key(&self, state: usize, k: &Knowledge, priors: &[f64]) -> (Key, Vec<usize>, Vec<f64>) {
         if self.twins.classes.is_empty() {
             return (
-                (state, k.clone(), vec![]),
+                (state, k.clone(), self.prior_bits(priors)),
                 (0..self.g().parts.len()).collect(),
                 priors.to_vec(),
             );
@@ -420,38 +596,63 @@ impl<S: Space> Solver<'_, S> {
         ((state, kc, twin), parts, pc)
     }
 
-    /// The outcomes of action `ai` with positive probability from (state, kk, priors), or
-    /// `None` when the action cannot be part of an optimal plan: a certain outcome that
-    /// removes nothing and teaches nothing (at most the tool changes) would only loop, and
-    /// one that returns to a belief on the recursion stack is a cycle.
-    fn steps(&self, state: usize, ai: usize, kk: &Knowledge, pc: &[f64]) -> Option<Vec<Step>> {
+    /// The outcomes of action `ai` with positive probability from belief `here` (state,
+    /// kk, priors), or `None` when the action cannot be part of an optimal plan: a certain
+    /// outcome that removes nothing and teaches nothing (at most the tool changes) would
+    /// only loop, and one that returns to another belief on the recursion stack is a
+    /// cycle. An uncertain return to `here` itself is a retry, kept and marked `looped`.
+    fn steps(
+        &self,
+        here: &Key,
+        state: usize,
+        ai: usize,
+        kk: &Knowledge,
+        pc: &[f64],
+    ) -> Result<Option<Vec<Step>>, SolveError> {
         let g = self.g();
         let a = &g.actions[ai];
         let mut out = vec![];
         for o in &a.outcomes {
-            let (p, after, next_priors) = self.step(kk, o, pc);
-            if p <= 0.0 {
+            let next = self.step(kk, a, o, pc)?;
+            if next.p <= 0.0 {
                 continue;
             }
             let live = g.states[o.next].terminal.is_none();
             let same_parts = live && g.states[o.next].removed == g.states[state].removed;
-            let cycle = live
-                && self
-                    .open
-                    .contains(&self.key(o.next, &after, &next_priors).0);
-            if (same_parts && after == *kk && p >= 1.0 - 1e-12) || cycle {
-                return None;
+            let key = live.then(|| self.key(o.next, &next.knowledge, &next.priors).0);
+            let looped = key.as_ref() == Some(here);
+            let certain = next.p >= 1.0 - 1e-12;
+            let cycle = !looped && key.is_some_and(|k| self.open.contains(&k));
+            if (same_parts && next.knowledge == *kk && certain) || (looped && certain) || cycle {
+                return Ok(None);
             }
             out.push(Step {
-                p,
+                p: next.p,
                 reward: o.reward,
                 next: o.next,
                 time: outcome_time(g, a.kind, a.part, o.result, o.reward),
-                after,
-                priors: next_priors,
+                after: next.knowledge,
+                priors: next.priors,
+                lost: next.lost,
+                looped,
             });
         }
-        Some(out)
+        Ok(Some(out))
+    }
+
+    /// An optimistic bound on an action's value: its rewards plus each outcome state's
+    /// bound, a retry closed as its fixed point.
+    fn bound(&self, steps: &[Step]) -> f64 {
+        let (mut sum, mut stay) = (0.0, 0.0);
+        for s in steps {
+            if s.looped {
+                stay += s.p;
+                sum += s.p * s.reward;
+            } else {
+                sum += s.p * (s.reward + self.space.value_bound(s.next, &s.after, &s.priors));
+            }
+        }
+        sum / (1.0 - stay)
     }
 
     /// The value of a belief and the best action in the caller's naming.
@@ -481,6 +682,23 @@ impl<S: Space> Solver<'_, S> {
         }
         self.expand(state)?;
         self.open.insert(key.clone());
+        self.depth += 1;
+        let result = self.choose(state, &key, &pc);
+        self.depth -= 1;
+        self.open.remove(&key);
+        let result = result?;
+        self.memo.insert(key, result);
+        Ok((result.0, back(self.g(), result.1)))
+    }
+
+    /// The best action at a belief (canonical naming) and its value: branch and bound over
+    /// the state's actions.
+    fn choose(
+        &mut self,
+        state: usize,
+        key: &Key,
+        pc: &[f64],
+    ) -> Result<(Stats, Option<ActionKey>), SearchError<S::Error>> {
         let kc = key.1.clone();
         let actions = self.g().states[state].actions.clone();
         // Every action worth weighing, with its bound: the rewards plus each outcome
@@ -496,13 +714,10 @@ impl<S: Space> Solver<'_, S> {
             let Some(kk) = kc.extended(&self.action_vars[ai]) else {
                 continue;
             };
-            let Some(steps) = self.steps(state, ai, &kk, &pc) else {
+            let Some(steps) = self.steps(key, state, ai, &kk, pc)? else {
                 continue;
             };
-            let bound: f64 = steps
-                .iter()
-                .map(|s| s.p * (s.reward + self.space.value_bound(s.next, &s.after, &s.priors)))
-                .sum();
+            let bound = self.bound(&steps);
             candidates.push((pos, ai, steps, bound));
         }
         // The most promising first, so that the best is found early and the bounds skip
@@ -513,10 +728,10 @@ impl<S: Space> Solver<'_, S> {
         candidates.sort_by(|x, y| y.3.total_cmp(&x.3).then(x.0.cmp(&y.0)));
         let alternative = !candidates.is_empty();
         for (pos, ai) in give_ups {
-            if !give_up::allowed(self.g(), state, &kc, &pc, alternative) {
+            if !give_up::allowed(self.g(), state, &kc, pc, alternative) {
                 continue;
             }
-            if let Some(steps) = self.steps(state, ai, &kc, &pc) {
+            if let Some(steps) = self.steps(key, state, ai, &kc, pc)? {
                 let bound = steps.iter().map(|s| s.p * s.reward).sum();
                 candidates.push((pos, ai, steps, bound));
             }
@@ -530,9 +745,18 @@ impl<S: Space> Solver<'_, S> {
                 continue;
             }
             let mut stats = Stats::default();
+            let mut stay = None;
             for s in steps {
+                if s.looped {
+                    stay = Some((s.p, s.reward, s.time));
+                    continue;
+                }
                 let (next, _) = self.value(s.next, s.after, s.priors)?;
                 stats.add(s.p, s.reward, s.time, &next);
+                stats.collapse(s.p, s.lost);
+            }
+            if let Some((p, r, t)) = stay {
+                stats = stats.closed_loop(p, r, t);
             }
             if best.is_none_or(|(v, at)| {
                 stats.value > v + 1e-9 || (stats.value >= v - 1e-9 && pos < at)
@@ -550,11 +774,43 @@ impl<S: Space> Solver<'_, S> {
             .filter(|x| x.1.value >= top - 1e-9)
             .min_by_key(|x| x.0)
             .map(|(_, stats, ai)| (stats, ai));
-        let result = best.map_or((Stats::FAILURE, None), |(s, a)| {
+        Ok(best.map_or((Stats::FAILURE, None), |(s, a)| {
             (s, Some(ActionKey::of(&self.g().actions[a])))
-        });
-        self.open.remove(&key);
-        self.memo.insert(key, result);
-        Ok((result.0, back(self.g(), result.1)))
+        }))
     }
+}
+
+/// P(variable true) for every hidden variable in a belief: the table's weighted entries,
+/// settled values, and the priors of the rest. What the runtime matches its own belief
+/// against when failures teach by degrees.
+pub fn marginals(k: &Knowledge, priors: &[f64]) -> Vec<f64> {
+    let weights: Vec<f64> = (0..k.feasible.len())
+        .map(|j| {
+            if k.feasible[j] {
+                k.weight(j, priors)
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let total: f64 = weights.iter().sum();
+    (0..priors.len())
+        .map(|v| {
+            if let Some(&(_, x)) = k.fixed.iter().find(|f| f.0 == v) {
+                return if x { 1.0 } else { 0.0 };
+            }
+            match k.vars.iter().position(|&w| w == v) {
+                Some(b) if total > 0.0 => {
+                    weights
+                        .iter()
+                        .enumerate()
+                        .filter(|(j, _)| j >> b & 1 == 1)
+                        .map(|(_, w)| w)
+                        .sum::<f64>()
+                        / total
+                }
+                _ => priors[v],
+            }
+        })
+        .collect()
 }

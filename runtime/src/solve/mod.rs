@@ -40,6 +40,9 @@ pub(crate) struct Stats {
     pub time: f64,
     pub time_sq: f64,
     pub success: f64,
+    /// Probability mass the exact planner moved onto a settled value of a variable learnt
+    /// by chance outcomes (`limits::CERTAIN_BELOW`): what its error bound counts.
+    pub collapsed: f64,
 }
 
 impl Stats {
@@ -49,6 +52,7 @@ impl Stats {
         time: 0.0,
         time_sq: 0.0,
         success: 1.0,
+        collapsed: 0.0,
     };
     pub const FAILURE: Stats = Stats {
         value: 0.0,
@@ -56,6 +60,7 @@ impl Stats {
         time: 0.0,
         time_sq: 0.0,
         success: 0.0,
+        collapsed: 0.0,
     };
 
     /// This step (reward r, time t) followed by `next`, with probability p.
@@ -65,6 +70,29 @@ impl Stats {
         self.time += p * (t + next.time);
         self.time_sq += p * (t * t + 2.0 * t * next.time + next.time_sq);
         self.success += p * next.success;
+        self.collapsed += p * next.collapsed;
+    }
+
+    /// The sums of an action whose other outcomes are in `self` and which returns to the
+    /// same belief with probability `p` (reward r, time t): the fixed point of taking it
+    /// until something else happens, which is what a stationary policy does (a tool that
+    /// slips regardless of the hidden state teaches nothing when it fails). `p < 1`.
+    pub fn closed_loop(self, p: f64, r: f64, t: f64) -> Stats {
+        let stay = 1.0 - p;
+        let time = (self.time + p * t) / stay;
+        Stats {
+            value: (self.value + p * r) / stay,
+            discounted: (self.discounted + p * r) / (1.0 - DISCOUNT * p),
+            time,
+            time_sq: (self.time_sq + p * (t * t + 2.0 * t * time)) / stay,
+            success: self.success / stay,
+            collapsed: self.collapsed / stay,
+        }
+    }
+
+    /// Mass `lost` of this step's probability p moved onto a settled value.
+    pub fn collapse(&mut self, p: f64, lost: f64) {
+        self.collapsed += p * lost;
     }
 
     /// `other` with probability p, no step taken: how the branches of the start readings (and
@@ -76,6 +104,7 @@ impl Stats {
         self.time += p * other.time;
         self.time_sq += p * other.time_sq;
         self.success += p * other.success;
+        self.collapsed += p * other.collapsed;
     }
 
     pub fn evaluation(&self) -> Evaluation {
@@ -94,9 +123,10 @@ impl Stats {
 pub enum SolveError {
     #[error("no scenario `{0}` in the graph")]
     UnknownScenario(String),
-    /// The exact solver needs outcomes that the hidden state decides.
+    /// The exact solver needs ideal observations, and outcomes whose chance folds into
+    /// one variable's prior (or that the hidden state decides).
     #[error(
-        "the exact planner needs deterministic outcomes and observations, but {0}; `--planner sarsop` solves this case (bounds on the flat model)"
+        "the exact planner needs ideal observations and outcomes whose chance it can track, but {0}; `--planner sarsop` solves this case (bounds on the flat model)"
     )]
     NotDeterministic(Nondeterminism),
     /// More hidden variables (or start readings) than the planner enumerates.
@@ -135,9 +165,15 @@ pub enum Nondeterminism {
     NoisyObserver(String),
     #[error("the system has no action-feedback observer")]
     NoFeedback,
-    /// An action (by label) whose outcome is left to chance.
-    #[error("`{0}` succeeds only sometimes")]
+    /// An action (by label) whose outcome is left to chance, on a graph compiled with
+    /// symmetry (whose renamings the chance-learnt priors do not follow).
+    #[error("`{0}` succeeds only sometimes on a graph compiled with `--symmetry`")]
     Chance(String),
+    /// An action (by label) whose chance of an outcome depends on several hidden variables
+    /// at once: its failures teach about their combination, which no prior per variable
+    /// holds.
+    #[error("the chance that `{0}` fails depends on several hidden variables at once")]
+    Entangled(String),
 }
 
 /// Every full assignment of the hidden variables with positive prior probability, with that

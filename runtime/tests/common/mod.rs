@@ -102,3 +102,26 @@ pub fn cap_graph() -> dsm_runtime::model::graph::Graph {
         symmetry: vec![],
     }
 }
+
+/// [`cap_graph`] with a gripper that moves a free cap only with probability `s`: a
+/// failure is then either bad luck or a stuck cap, and each one makes "stuck" likelier.
+pub fn slipping_cap_graph(s: f64) -> dsm_runtime::model::graph::Graph {
+    use dsm_runtime::model::graph::*;
+    let mut g = cap_graph();
+    for a in g
+        .actions
+        .iter_mut()
+        .filter(|a| a.kind == ActionKind::Remove)
+    {
+        a.outcomes[0].cases[0].p = s;
+        a.outcomes[1].cases.insert(
+            0,
+            Case {
+                vars: vec![0],
+                table: "10".into(),
+                p: 1.0 - s,
+            },
+        );
+    }
+    g
+}

@@ -186,8 +186,19 @@ impl Args {
             print_json(&v);
         } else {
             let e = file.evaluation;
-            let bounds = match (file.lower, file.upper) {
-                (Some(l), Some(u)) => format!(", discounted value in [{l:.1}, {u:.1}]"),
+            let bounds = match (file.lower, file.upper, &file.rule) {
+                (Some(l), Some(u), _) => format!(", discounted value in [{l:.1}, {u:.1}]"),
+                (
+                    _,
+                    _,
+                    Rule::Exact {
+                        decisions,
+                        error_bound,
+                        ..
+                    },
+                ) if decisions.iter().any(|d| !d.marginals.is_empty()) => {
+                    format!(", error bound {error_bound:.1e}")
+                }
                 _ => String::new(),
             };
             println!(
@@ -359,8 +370,13 @@ pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
     if let Rule::Exact {
         branches,
         decisions,
+        error_bound,
     } = &file.rule
     {
+        // Tools that fail at random: how far the value may be from the truth.
+        if decisions.iter().any(|d| !d.marginals.is_empty()) {
+            v["error_bound"] = serde_json::json!(error_bound);
+        }
         v["first_actions"] = serde_json::json!(
             branches
                 .iter()
