@@ -15,35 +15,66 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::str::FromStr;
 
-/// `file:///a%20b/c.dsm` -> `/a b/c.dsm`.
+/// `file:///a%20b/c.dsm` -> `/a b/c.dsm`: percent-decoded as UTF-8, the host `localhost`
+/// (or none) accepted, and a Windows drive (`file:///c%3A/x` or `file:///C:/x`) kept as
+/// `c:/x`. Another host, or a scheme other than `file`, is not a path.
 fn path_of(uri: &lt::Uri) -> Option<PathBuf> {
-    let s = uri.as_str().strip_prefix("file://")?;
-    let mut out = Vec::with_capacity(s.len());
+    let rest = uri.as_str().strip_prefix("file://")?;
+    let rest = rest.strip_prefix("localhost").unwrap_or(rest);
+    if !rest.starts_with('/') {
+        return None;
+    }
+    let decoded = percent_decoded(rest)?;
+    // `/c:/x` is the drive letter form; the leading slash is not part of the path.
+    let b = decoded.as_bytes();
+    if b.len() >= 3 && b[0] == b'/' && b[1].is_ascii_alphabetic() && b[2] == b':' {
+        return Some(PathBuf::from(&decoded[1..]));
+    }
+    Some(PathBuf::from(decoded))
+}
+
+/// `%XX` sequences decoded; `None` when the bytes are not UTF-8 (no path the editor
+/// opened), so a broken URI is refused rather than guessed.
+fn percent_decoded(s: &str) -> Option<String> {
     let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
     let mut i = 0;
     while i < b.len() {
-        if b[i] == b'%' && i + 2 < b.len() {
-            if let Ok(x) = u8::from_str_radix(&s[i + 1..i + 3], 16) {
-                out.push(x);
-                i += 3;
-                continue;
-            }
+        if b[i] == b'%'
+            && let Some(x) = s
+                .get(i + 1..i + 3)
+                .and_then(|h| u8::from_str_radix(h, 16).ok())
+        {
+            out.push(x);
+            i += 3;
+            continue;
         }
         out.push(b[i]);
         i += 1;
     }
-    Some(PathBuf::from(String::from_utf8_lossy(&out).into_owned()))
+    String::from_utf8(out).ok()
 }
 
+/// A path as a `file:` URI: every byte outside the unreserved set and `/` percent-encoded
+/// (spaces, `#`, `?`, `%`, non-ASCII names), Windows separators as `/` and a drive as
+/// `/C:/...`.
 fn uri_of(path: &Path) -> Option<lt::Uri> {
+    let mut text = path.to_string_lossy().into_owned();
+    let drive =
+        text.len() >= 2 && text.as_bytes()[0].is_ascii_alphabetic() && text.as_bytes()[1] == b':';
     let mut s = String::from("file://");
-    for c in path.to_string_lossy().chars() {
-        match c {
-            ' ' => s.push_str("%20"),
-            '#' => s.push_str("%23"),
-            '?' => s.push_str("%3F"),
-            '%' => s.push_str("%25"),
-            c => s.push(c),
+    if drive {
+        // A Windows path: its separators are `/` in a URI (elsewhere `\\` is a name's).
+        text = text.replace('\\', "/");
+        s.push('/');
+    }
+    let b = text.as_bytes();
+    for (i, &c) in b.iter().enumerate() {
+        let drive_colon = drive && i == 1;
+        if c.is_ascii_alphanumeric() || b"-._~/".contains(&c) || drive_colon {
+            s.push(c as char);
+        } else {
+            s.push_str(&format!("%{c:02X}"));
         }
     }
     lt::Uri::from_str(&s).ok()
@@ -857,5 +888,52 @@ fn completion_item(item: dsm_frontend::complete::Item) -> lt::CompletionItem {
         insert_text_format: snippet.then_some(lt::InsertTextFormat::SNIPPET),
         label: item.label,
         ..Default::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn uri(s: &str) -> lt::Uri {
+        lt::Uri::from_str(s).expect("a URI")
+    }
+
+    #[test]
+    fn file_uris_and_paths_round_trip_whatever_the_name() {
+        for p in [
+            "/a b/c#1?.dsm",
+            "/tmp/100%/x.dsm",
+            "/home/zoë/moteur ü.dsm",
+            "/plain/x.dsm",
+        ] {
+            let u = uri_of(Path::new(p)).expect("encodes");
+            assert!(u.as_str().is_ascii(), "{}", u.as_str());
+            assert_eq!(path_of(&u), Some(PathBuf::from(p)), "{}", u.as_str());
+        }
+    }
+
+    #[test]
+    fn localhost_drives_and_foreign_hosts() {
+        assert_eq!(
+            path_of(&uri("file://localhost/a/b.dsm")),
+            Some(PathBuf::from("/a/b.dsm"))
+        );
+        assert_eq!(
+            path_of(&uri("file:///c%3A/Users/x.dsm")),
+            Some(PathBuf::from("c:/Users/x.dsm"))
+        );
+        assert_eq!(
+            path_of(&uri("file:///C:/Users/x.dsm")),
+            Some(PathBuf::from("C:/Users/x.dsm"))
+        );
+        assert_eq!(
+            uri_of(Path::new("C:\\Users\\x.dsm")).map(|u| u.as_str().to_string()),
+            Some("file:///C:/Users/x.dsm".into())
+        );
+        assert_eq!(path_of(&uri("file://server/share/x.dsm")), None);
+        assert_eq!(path_of(&uri("untitled:Untitled-1")), None);
+        // Not UTF-8 once decoded: refused, not guessed.
+        assert_eq!(path_of(&uri("file:///a%FF.dsm")), None);
     }
 }
