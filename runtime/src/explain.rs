@@ -158,7 +158,7 @@ fn step_of(g: &Graph, ai: usize, cost_s: f64) -> Step {
     Step {
         action: g.action_label(a),
         part: a.part.map(|p| g.parts[p].name.clone()),
-        tool: a.tool.map(|t| g.tools[t].clone()),
+        tool: a.tool.map(|_| ActionKey::of(a).tool_name(g).to_string()),
         direction: a
             .motion
             .as_ref()
@@ -442,6 +442,8 @@ fn observation(result: ActionResult) -> Observation {
         ActionResult::Absent => Observation::Absent,
         ActionResult::Destroyed => Observation::Destroyed,
         ActionResult::GaveUp => Observation::None,
+        ActionResult::Detected => Observation::Detected,
+        ActionResult::Clear => Observation::Clear,
     }
 }
 

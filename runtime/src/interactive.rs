@@ -8,8 +8,8 @@ use crate::model::observation::Observation;
 use crate::session::{Request, Session};
 use std::io::{self, BufRead, Write};
 
-const HELP: &str = "answers: m = moved, n = not moved, a = absent, d = destroyed, x = cannot tell; \
-for an inspection y / n; b = belief, q = abort";
+const HELP: &str = "answers: m = moved, n = not moved, a = absent, d = destroyed, x = cannot tell, \
+t = detected, c = clear (an inspection); for a start reading y / n; b = belief, q = abort";
 
 fn observation(answer: &str) -> Option<Observation> {
     Some(match answer {
@@ -18,6 +18,8 @@ fn observation(answer: &str) -> Option<Observation> {
         "a" | "absent" => Observation::Absent,
         "d" | "destroyed" => Observation::Destroyed,
         "x" | "none" => Observation::None,
+        "t" | "detected" => Observation::Detected,
+        "c" | "clear" => Observation::Clear,
         _ => return None,
     })
 }
@@ -48,7 +50,7 @@ fn motion_words(a: &Action, g: &Graph) -> String {
         return String::new();
     };
     let along = direction_name(m.pull);
-    let tool = a.tool.map_or("", |t| g.tools[t].as_str());
+    let tool = crate::model::key::ActionKey::of(a).tool_name(g);
     match a.kind {
         ActionKind::Destroy => format!(", cut approaching along {}", direction_name(m.approach)),
         ActionKind::Remove if m.distance_mm > 0.0 => {
@@ -56,7 +58,7 @@ fn motion_words(a: &Action, g: &Graph) -> String {
         }
         // A tool without a pulling distance (a screwdriver) works along the axis.
         ActionKind::Remove => format!(", {tool} along {along}"),
-        ActionKind::GiveUp => String::new(),
+        ActionKind::GiveUp | ActionKind::Inspect => String::new(),
     }
 }
 
@@ -70,6 +72,8 @@ fn answers_for(a: &Action) -> String {
             ActionResult::Absent => "a",
             ActionResult::Destroyed => "d",
             ActionResult::GaveUp => "x",
+            ActionResult::Detected => "t",
+            ActionResult::Clear => "c",
         };
         if !out.contains(&key) {
             out.push(key);

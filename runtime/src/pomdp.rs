@@ -5,6 +5,7 @@
 use crate::model::graph::LoadError;
 use crate::model::graph::{Action, ActionKind, ActionResult, Graph};
 use crate::model::input::FileError;
+use crate::model::key::ActionKey;
 use crate::model::limits::{
     MAX_FLAT_STATES, MAX_FLAT_VARS, MAX_POMDP_ACTIONS, MAX_POMDP_ENTRIES, MAX_POMDP_OBSERVATIONS,
     MAX_POMDP_STATES,
@@ -208,11 +209,12 @@ const FLAT_OBSERVATIONS: [Observation; 4] = [
 /// The flat model's name of an action, the same in every state: `remove-screw1-gripper`.
 pub fn flat_label(g: &Graph, a: &Action) -> String {
     let part = a.part.map_or("", |p| g.parts[p].name.as_str());
-    let tool = a.tool.map_or("", |t| g.tools[t].as_str());
+    let tool = ActionKey::of(a).tool_name(g);
     match a.kind {
         ActionKind::Remove => format!("remove-{part}-{tool}"),
         ActionKind::Destroy => format!("destroy-{part}-{tool}"),
         ActionKind::GiveUp => "give-up".to_string(),
+        ActionKind::Inspect => format!("inspect-{part}-{tool}"),
     }
 }
 
@@ -257,9 +259,16 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
             labels.push(l);
         }
     }
-    let observations: Vec<String> = FLAT_OBSERVATIONS
+    // Inspections add their two reports.
+    let mut flat_observations = FLAT_OBSERVATIONS.to_vec();
+    if !g.observers.inspections.is_empty() {
+        flat_observations.extend([Observation::Detected, Observation::Clear]);
+    }
+    let nz = flat_observations.len();
+    let observations: Vec<String> = flat_observations
+        .iter()
         .map(|z| z.name().replace('_', "-"))
-        .to_vec();
+        .collect();
     let worst = g
         .actions
         .iter()
@@ -282,7 +291,7 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
     let ns = states.len();
     let mut t = vec![vec![BTreeMap::new(); ns]; na];
     let mut r = vec![vec![BTreeMap::new(); ns]; na];
-    let mut o = vec![vec![vec![0.0; 4]; ns]; na];
+    let mut o = vec![vec![vec![0.0; nz]; ns]; na];
     for (n, state) in g.states.iter().enumerate() {
         let available: BTreeMap<String, &Action> = state
             .actions
@@ -307,12 +316,12 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
                             }
                         }
                         for &s2 in t[ai][s].keys() {
-                            r[ai][s].insert(s2, vec![expected; 4]);
+                            r[ai][s].insert(s2, vec![expected; nz]);
                         }
                     }
                     (None, None) => {
                         t[ai][s].insert(s, 1.0);
-                        r[ai][s].insert(s, vec![attempt_reward(l); 4]);
+                        r[ai][s].insert(s, vec![attempt_reward(l); nz]);
                     }
                     (Some(_), _) => {
                         t[ai][s].insert(s, 1.0);
@@ -321,13 +330,32 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
             }
         }
     }
-    // Observations, from the end state: did the attempted part leave?
+    // Observations, from the end state: did the attempted part leave? An inspection's
+    // report depends on the hidden assignment, which the end state holds.
     for (ai, l) in labels.iter().enumerate() {
         let sample = g.actions.iter().find(|a| &label(a) == l);
         for (n, state) in g.states.iter().enumerate() {
             for h in 0..h_count {
                 let s2 = idx(n, h);
                 let row = &mut o[ai][s2];
+                if let Some(a) = sample.filter(|a| a.kind == ActionKind::Inspect) {
+                    let part = a.part.unwrap_or(0);
+                    let gone = state.terminal.is_some() || state.removed.contains(&part);
+                    for out in a.outcomes.iter().filter(|_| !gone) {
+                        let z = out.result;
+                        let at = flat_observations
+                            .iter()
+                            .position(|&x| x.likelihood(g, a.kind, z) > 0.0);
+                        if let Some(at) = at {
+                            row[at] += out.probability(&assignment(h));
+                        }
+                    }
+                    if gone || row.iter().sum::<f64>() <= 0.0 {
+                        row.iter_mut().for_each(|x| *x = 0.0);
+                        row[2] = 1.0;
+                    }
+                    continue;
+                }
                 let Some(a) = sample.filter(|a| a.kind == ActionKind::Remove) else {
                     row[3] = 1.0;
                     continue;
@@ -344,7 +372,7 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
                     (true, false) => ActionResult::Moved,
                     (false, _) => ActionResult::NotMoved,
                 };
-                for (x, z) in row.iter_mut().zip(FLAT_OBSERVATIONS) {
+                for (x, z) in row.iter_mut().zip(flat_observations.iter().copied()) {
                     *x = z.likelihood(g, a.kind, result);
                 }
             }

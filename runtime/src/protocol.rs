@@ -91,7 +91,7 @@ pub fn request_message(s: &Session<'_>) -> Value {
                 "label": s.physical_label(action),
                 "kind": action.kind,
                 "part": action.part.map(|p| g.parts[s.progress.physical(p)].name.clone()),
-                "tool": action.tool.map(|t| g.tools[t].clone()),
+                "tool": action.tool.map(|_| action.tool_name(g)),
                 "time_s": a.map(|a| a.time_s),
                 "motion": a.and_then(|a| a.motion.clone()),
             })

@@ -364,6 +364,13 @@ fn observers(model: &Model, system: &System) -> Observers {
                     });
                 }
             }
+            ObserverMode::Inspection => out.inspections.push(Inspection {
+                observer: o.name.clone(),
+                detects: o.detects.name().into(),
+                p_tp: o.p_tp,
+                p_fp: o.p_fp,
+                time_s: o.time_s.unwrap_or(0.0),
+            }),
             ObserverMode::DirectState => {
                 for (v, c) in model.conditions.iter().enumerate() {
                     let part = c.effect.part().index;
@@ -769,6 +776,7 @@ impl Builder<'_> {
         for spec in specs {
             self.register(id, spec)?;
         }
+        self.inspections(id, key);
         let give_up = self.graph.actions.len();
         self.graph.actions.push(Action::give_up(
             give_up,
@@ -778,6 +786,88 @@ impl Builder<'_> {
         ));
         self.graph.states[id].actions.push(give_up);
         Ok(())
+    }
+
+    /// The inspections of state `id`: each inspecting observer on each part in the plan
+    /// (present, not clamped) that has a condition of the kind it detects and that it
+    /// watches. The reading says "detected" with p_tp when one of those conditions holds,
+    /// p_fp otherwise; it takes its time and leaves the product as it is.
+    fn inspections(&mut self, id: usize, key: &Key) {
+        let observers: Vec<_> = self
+            .system
+            .observers
+            .iter()
+            .map(|r| &self.model.observers[r.index])
+            .filter(|o| o.mode == ObserverMode::Inspection)
+            .collect();
+        for (k, o) in observers.into_iter().enumerate() {
+            for i in 0..key.removed.len() {
+                if key.removed[i] || !self.relevant[i] || self.fixed[i] {
+                    continue;
+                }
+                let part = &self.model.parts[i];
+                if !o.parts.iter().any(|s| s.matches(i, part)) {
+                    continue;
+                }
+                let vars: Vec<usize> = (0..self.model.conditions.len())
+                    .filter(|&v| {
+                        let c = &self.model.conditions[v];
+                        c.effect.kind() == o.detects && c.effect.part().index == i
+                    })
+                    .collect();
+                if vars.is_empty() || vars.len() > 16 {
+                    continue;
+                }
+                // Entry j of the table: bit b is vars[b]; "some condition holds" is j > 0.
+                let some: String = (0..1usize << vars.len())
+                    .map(|j| if j > 0 { '1' } else { '0' })
+                    .collect();
+                let none: String = some
+                    .chars()
+                    .map(|c| if c == '1' { '0' } else { '1' })
+                    .collect();
+                let case = |table: &str, p: f64| {
+                    (p > 0.0).then(|| Case {
+                        vars: vars.clone(),
+                        table: table.into(),
+                        p,
+                    })
+                };
+                let reward = -o.time_s.unwrap_or(0.0);
+                let outcome = |result, cases: Vec<Option<Case>>| Outcome {
+                    result,
+                    next: id,
+                    reward,
+                    cases: cases.into_iter().flatten().collect(),
+                    relabel: Relabel::default(),
+                };
+                let aid = self.graph.actions.len();
+                self.graph.actions.push(Action {
+                    id: aid,
+                    state: id,
+                    kind: ActionKind::Inspect,
+                    part: Some(i),
+                    tool: Some(k),
+                    time_s: o.time_s.unwrap_or(0.0),
+                    motion: None,
+                    // A report that cannot happen (a perfect observer's miss) is no outcome.
+                    outcomes: [
+                        outcome(
+                            ActionResult::Detected,
+                            vec![case(&some, o.p_tp), case(&none, o.p_fp)],
+                        ),
+                        outcome(
+                            ActionResult::Clear,
+                            vec![case(&some, 1.0 - o.p_tp), case(&none, 1.0 - o.p_fp)],
+                        ),
+                    ]
+                    .into_iter()
+                    .filter(|o| !o.cases.is_empty())
+                    .collect(),
+                });
+                self.graph.states[id].actions.push(aid);
+            }
+        }
     }
 
     fn remove(

@@ -21,13 +21,14 @@ use std::collections::BTreeMap;
 
 const PRODUCTS: [&str; 3] = ["motor_one_lid", "motor_two_lids", "angle_grinder"];
 
-/// The flat model's observations, in its order.
-const FLAT: [Observation; 4] = [
-    Observation::Moved,
-    Observation::NotMoved,
-    Observation::Absent,
-    Observation::None,
-];
+/// The flat model's observations, in its order (`moved`, `not-moved`, `absent`, `none`,
+/// and with inspections `detected`, `clear`).
+fn flat_observations(m: &Pomdp) -> Vec<Observation> {
+    m.observations
+        .iter()
+        .map(|z| Observation::parse(&z.replace('-', "_")).expect("a dsm observation"))
+        .collect()
+}
 
 /// The discounted value of the runtime executing `file` in the flat model `m`, from the
 /// (unnormalised) flat belief `b`: the sum over every branch of observations.
@@ -51,7 +52,7 @@ fn value_in(m: &Pomdp, exec: &Executor<'_>, b: &BTreeMap<usize, f64>, progress: 
         .position(|l| *l == flat_label(g, a))
         .expect("a flat action");
     let mut v: f64 = b.iter().map(|(&s, &w)| w * m.reward(ai, s)).sum();
-    for (zi, &z) in FLAT.iter().enumerate() {
+    for (zi, z) in flat_observations(m).into_iter().enumerate() {
         let mut next: BTreeMap<usize, f64> = BTreeMap::new();
         for (&s, &w) in b {
             for (&s2, &t) in &m.t[ai][s] {
@@ -68,7 +69,7 @@ fn value_in(m: &Pomdp, exec: &Executor<'_>, b: &BTreeMap<usize, f64>, progress: 
         let z = match key.kind {
             ActionKind::Destroy => Observation::Destroyed,
             ActionKind::GiveUp => Observation::None,
-            ActionKind::Remove => z,
+            ActionKind::Remove | ActionKind::Inspect => z,
         };
         let mut p = progress.clone();
         exec.advance(&mut p, key, z).expect("a possible report");
@@ -309,7 +310,18 @@ fn the_exact_policy_on_a_slipping_screwdriver_is_worth_its_value_in_the_flat_mod
     // runtime matches them by their marginals, and executed inside the flat model the
     // policy is worth what the planner says (discounted). SARSOP's bounds on the same model
     // hold it: its upper bound is above, its policy as good to 0.1 %.
-    let g = compile("noisy_cell", "slipping");
+    exact_and_sarsop_agree_in_the_flat_model(compile("noisy_cell", "slipping"));
+}
+
+#[test]
+fn the_exact_policy_with_inspections_is_worth_its_value_in_the_flat_model() {
+    // The two-lid motor with a torque probe: the flat model reports `detected` / `clear`
+    // by the hidden assignment of the end state; executed there, the exact policy (which
+    // probes screw2 in scenario III) is worth what the planner says, and SARSOP agrees.
+    exact_and_sarsop_agree_in_the_flat_model(compile("inspecting_cell", "probing"));
+}
+
+fn exact_and_sarsop_agree_in_the_flat_model(g: Graph) {
     let mut m = flatten(&g, None, DISCOUNT).expect("flattens");
     for sc in g.scenarios.iter().map(|s| s.name.clone()) {
         m.start = flatten_start(&g, &m, &sc);

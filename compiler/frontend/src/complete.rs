@@ -372,7 +372,8 @@ pub fn key_detail(decl: DeclKind, key: &str) -> &'static str {
         (DeclKind::Tool, "pull_distance") => "how far a pull goes, length (mm)",
         (DeclKind::Tool, "feed") => "milling feed along the toolpath, length/time (mm/s)",
         (DeclKind::Tool, "depth") => "milling depth per pass, length (mm)",
-        (DeclKind::Observer, "mode") => "action_feedback | direct_state",
+        (DeclKind::Observer, "mode") => "action_feedback | direct_state | inspection",
+        (DeclKind::Observer, "time") => "an inspection's duration, time (s)",
         (DeclKind::Observer, "detects") => "the condition kind it reads (stuck, missing, ...)",
         (DeclKind::Observer, "parts") => "the parts it watches",
         (DeclKind::Observer, "p_tp") => "probability it reports the condition when present",
@@ -458,9 +459,10 @@ fn values(decl: Option<DeclKind>, key: &str, call: Option<&str>, names: &Names) 
         (None, Some(DeclKind::System), "observers") => {
             named(&names.observers, DeclKind::Observer, "observer")
         }
-        (None, Some(DeclKind::Observer), "mode") => {
-            words(&["action_feedback", "direct_state"], "observer mode")
-        }
+        (None, Some(DeclKind::Observer), "mode") => words(
+            &["action_feedback", "direct_state", "inspection"],
+            "observer mode",
+        ),
         (None, Some(DeclKind::Observer), "detects") => {
             let k: Vec<&str> = ConditionKind::ALL.iter().map(|k| k.name()).collect();
             words(&k, "condition kind")

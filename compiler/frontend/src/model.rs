@@ -312,6 +312,8 @@ pub struct Observer {
     pub p_tp: f64,
     /// P(reports the condition | condition does not hold).
     pub p_fp: f64,
+    /// An inspection's duration (`time:`, seconds); only `mode: inspection` has one.
+    pub time_s: Option<f64>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -321,6 +323,9 @@ pub enum ObserverMode {
     ActionFeedback,
     /// Once, at the start, irrespective of actions (O_s).
     DirectState,
+    /// On request, as an action the planner may take in any state, at a price: reads the
+    /// condition of one part.
+    Inspection,
 }
 
 /// The EOL operators of the paper's Table I, plus a missing part.

@@ -135,7 +135,9 @@ pub fn properties(kind: DeclKind) -> &'static [&'static str] {
             "feed",
             "depth",
         ],
-        DeclKind::Observer => &["mode", "detects", "parts", "p_tp", "p_fp", "p_tn", "p_fn"],
+        DeclKind::Observer => &[
+            "mode", "detects", "parts", "p_tp", "p_fp", "p_tn", "p_fn", "time",
+        ],
         DeclKind::System => &["tools", "observers", "t_change", "t_place"],
         DeclKind::Condition => &["effect", "prior"],
         DeclKind::Product => &["title", "targets", "keep", "fixed", "system", "give_up"],
@@ -775,7 +777,11 @@ fn tool_time(cx: &mut Cx, p: &Props<'_>, motion: Motion) -> Option<ActionTime> {
 fn observer(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Observer> {
     let p = Props::new(cx, file, d, properties(DeclKind::Observer));
     let mode = p.required(cx, "mode", "direct_state").and_then(|m| {
-        At::of(&p, m).word(cx, "observer mode", &["action_feedback", "direct_state"])
+        At::of(&p, m).word(
+            cx,
+            "observer mode",
+            &["action_feedback", "direct_state", "inspection"],
+        )
     });
     let kinds: Vec<&'static str> = ConditionKind::ALL.iter().map(|k| k.name()).collect();
     let detects = p
@@ -790,6 +796,7 @@ fn observer(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Observer> {
     };
     let p_tp = rate_pair(cx, &p, "p_tp", "p_fn");
     let p_fp = rate_pair(cx, &p, "p_fp", "p_tn");
+    let time_s = observer_time(cx, &p, mode);
     let (mode, detects) = (mode?, detects?);
     if mode == "action_feedback" && detects != ConditionKind::Stuck {
         cx.err(CheckError::ObserverCannotDetect {
@@ -801,16 +808,41 @@ fn observer(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Observer> {
     }
     Some(Observer {
         name: d.name.name.clone(),
-        mode: if mode == "action_feedback" {
-            ObserverMode::ActionFeedback
-        } else {
-            ObserverMode::DirectState
+        mode: match mode {
+            "action_feedback" => ObserverMode::ActionFeedback,
+            "inspection" => ObserverMode::Inspection,
+            _ => ObserverMode::DirectState,
         },
         detects,
         parts: parts?,
         p_tp: p_tp?,
         p_fp: p_fp?,
+        time_s: time_s?,
     })
+}
+
+/// An inspection's `time:` (required, positive); the other modes take none, as their
+/// readings come with the start or with an attempt.
+fn observer_time(cx: &mut Cx, p: &Props<'_>, mode: Option<&str>) -> Option<Option<f64>> {
+    match (mode, p.get("time")) {
+        (Some("inspection"), Some(t)) => {
+            At::of(p, t).positive(cx, Dimension::Time, false).map(Some)
+        }
+        (Some("inspection"), None) => {
+            p.required(cx, "time", "5 s");
+            None
+        }
+        (Some(_), Some(t)) => {
+            At::of(p, t).wrong(
+                cx,
+                "a `time` for this observer mode",
+                Some("only `mode: inspection` is an action of its own, with a time".into()),
+            );
+            None
+        }
+        (_, None) => Some(None),
+        (None, Some(_)) => Some(None),
+    }
 }
 
 /// A rate given directly (`key`) or as its complement (`complement`), consistent if both.

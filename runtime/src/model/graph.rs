@@ -140,6 +140,22 @@ pub struct Observers {
     pub feedback: Option<Feedback>,
     /// At the start: one noisy reading of a hidden variable each.
     pub direct: Vec<Direct>,
+    /// Inspections the planner may take as actions in any state, each at a price: the
+    /// `tool` of an `inspect` action indexes this list.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub inspections: Vec<Inspection>,
+}
+
+/// An observer with `mode: inspection`: on request, a reading of the condition it detects
+/// on one part, P(detected | holds) = p_tp, P(detected | does not) = p_fp, taking `time_s`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Inspection {
+    pub observer: String,
+    /// The condition kind it reads (`stuck`, ...).
+    pub detects: String,
+    pub p_tp: f64,
+    pub p_fp: f64,
+    pub time_s: f64,
 }
 
 /// P(report "not moved" | not moved) = p_tp; P(report "not moved" | moved) = p_fp.
@@ -229,6 +245,9 @@ pub enum ActionKind {
     Destroy,
     /// Stop: the failure terminal, at the price of the targets.
     GiveUp,
+    /// Read a hidden condition of the part with an inspecting observer (`tool` indexes
+    /// `observers.inspections`); the product stays as it is.
+    Inspect,
 }
 
 /// What the motion layer needs: pull along `pull` for `distance_mm`, approaching along
@@ -303,6 +322,9 @@ pub enum ActionResult {
     Absent,
     Destroyed,
     GaveUp,
+    /// An inspection reported the condition, or did not.
+    Detected,
+    Clear,
 }
 
 impl ActionResult {
@@ -313,6 +335,8 @@ impl ActionResult {
             ActionResult::Absent => "absent",
             ActionResult::Destroyed => "destroyed",
             ActionResult::GaveUp => "gave_up",
+            ActionResult::Detected => "detected",
+            ActionResult::Clear => "clear",
         }
     }
 }
@@ -488,6 +512,15 @@ impl Graph {
                 ),
             ));
         }
+        for (i, x) in self.observers.inspections.iter().enumerate() {
+            let field = |f: &str| format!("observers.inspections[{i}].{f}");
+            check::probability(|| field("p_tp"), x.p_tp)?;
+            check::probability(|| field("p_fp"), x.p_fp)?;
+            check::finite(|| field("time_s"), x.time_s, MAX_MAGNITUDE)?;
+            if x.time_s <= 0.0 {
+                return Err(Invalid::new(field("time_s"), "an inspection takes time"));
+            }
+        }
         for (i, d) in self.observers.direct.iter().enumerate() {
             check::index(
                 || format!("observers.direct[{i}].variable"),
@@ -614,11 +647,16 @@ impl Graph {
                 format!("state {} does not list this action", a.state),
             ));
         }
+        // An inspection's `tool` is its inspecting observer.
+        let (tools, what) = match a.kind {
+            ActionKind::Inspect => (self.observers.inspections.len(), "inspection"),
+            _ => (nt, "tool"),
+        };
         match (a.kind, a.part, a.tool) {
             (ActionKind::GiveUp, _, _) => {}
             (_, Some(p), Some(t)) => {
                 check::index(|| field("part"), p, np, "part")?;
-                check::index(|| field("tool"), t, nt, "tool")?;
+                check::index(|| field("tool"), t, tools, what)?;
             }
             (_, None, _) => return Err(Invalid::new(field("part"), "a part is needed")),
             (_, _, None) => return Err(Invalid::new(field("tool"), "a tool is needed")),
@@ -627,7 +665,7 @@ impl Graph {
             check::index(|| field("part"), p, np, "part")?;
         }
         if let Some(t) = a.tool {
-            check::index(|| field("tool"), t, nt, "tool")?;
+            check::index(|| field("tool"), t, tools, what)?;
         }
         check::finite(|| field("time_s"), a.time_s, MAX_MAGNITUDE)?;
         if a.time_s < 0.0 {
@@ -652,6 +690,9 @@ impl Graph {
                 ),
                 ActionKind::Destroy => o.result == ActionResult::Destroyed,
                 ActionKind::GiveUp => o.result == ActionResult::GaveUp,
+                ActionKind::Inspect => {
+                    matches!(o.result, ActionResult::Detected | ActionResult::Clear)
+                }
             };
             if !fits {
                 return Err(Invalid::new(
@@ -668,6 +709,15 @@ impl Graph {
                     format!(
                         "giving up leads to the failure state {}, not {}",
                         self.failure, o.next
+                    ),
+                ));
+            }
+            if a.kind == ActionKind::Inspect && o.next != a.state {
+                return Err(Invalid::new(
+                    field("next"),
+                    format!(
+                        "an inspection leaves the product as it is: state {}, not {}",
+                        a.state, o.next
                     ),
                 ));
             }

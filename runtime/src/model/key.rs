@@ -24,12 +24,25 @@ impl ActionKey {
     /// `remove screw1 (screwdriver)`: how actions are named to people.
     pub fn label(self, g: &Graph) -> String {
         let part = self.part.map_or("", |p| g.parts[p].name.as_str());
-        let tool = self.tool.map_or("", |t| g.tools[t].as_str());
+        let tool = self.tool_name(g);
         match self.kind {
             ActionKind::Remove => format!("remove {part} ({tool})"),
             ActionKind::Destroy => format!("destroy {part} ({tool})"),
             ActionKind::GiveUp => "give up".into(),
+            ActionKind::Inspect => format!("inspect {part} ({tool})"),
         }
+    }
+
+    /// The tool's name, or for an inspection its observer's.
+    pub fn tool_name(self, g: &Graph) -> &str {
+        let name = match self.kind {
+            ActionKind::Inspect => self
+                .tool
+                .and_then(|t| g.observers.inspections.get(t))
+                .map(|i| i.observer.as_str()),
+            _ => self.tool.and_then(|t| g.tools.get(t)).map(String::as_str),
+        };
+        name.unwrap_or("")
     }
 
     /// What an attempt finds in a state that lacks the action (the belief was wrong about

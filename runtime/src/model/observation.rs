@@ -18,15 +18,20 @@ pub enum Observation {
     Destroyed,
     /// The cell cannot tell (a system without an action-feedback observer).
     None,
+    /// An inspection reported the condition it reads, or did not.
+    Detected,
+    Clear,
 }
 
 impl Observation {
-    pub const ALL: [Observation; 5] = [
+    pub const ALL: [Observation; 7] = [
         Observation::Moved,
         Observation::NotMoved,
         Observation::Absent,
         Observation::Destroyed,
         Observation::None,
+        Observation::Detected,
+        Observation::Clear,
     ];
 
     pub fn name(self) -> &'static str {
@@ -36,6 +41,8 @@ impl Observation {
             Observation::Absent => "absent",
             Observation::Destroyed => "destroyed",
             Observation::None => "none",
+            Observation::Detected => "detected",
+            Observation::Clear => "clear",
         }
     }
 
@@ -48,6 +55,11 @@ impl Observation {
         use Observation as Z;
         match (kind, result) {
             (ActionKind::GiveUp, _) => f64::from(self == Z::None),
+            // An inspection's noise is in its outcomes' chances: the report is the outcome
+            // (or the part is seen gone).
+            (ActionKind::Inspect, ActionResult::Detected) => f64::from(self == Z::Detected),
+            (ActionKind::Inspect, ActionResult::Clear) => f64::from(self == Z::Clear),
+            (ActionKind::Inspect, _) => f64::from(self == Z::Absent),
             (_, ActionResult::Destroyed) => f64::from(self == Z::Destroyed),
             _ => match (&g.observers.feedback, result) {
                 (None, _) => f64::from(self == Z::None),

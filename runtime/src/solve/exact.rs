@@ -227,6 +227,11 @@ fn by_chance(a: &crate::model::graph::Action) -> bool {
 /// Checks that an action's chances can be tracked: not on a graph compiled with symmetry,
 /// whose renamings the chance-learnt priors would have to follow.
 fn check_action(g: &Graph, a: &crate::model::graph::Action) -> Result<(), SolveError> {
+    if a.kind == ActionKind::Inspect && by_chance(a) {
+        return Err(SolveError::NotDeterministic(
+            Nondeterminism::NoisyInspection(g.action_label(a)),
+        ));
+    }
     if !g.symmetry.is_empty() && by_chance(a) {
         return Err(SolveError::NotDeterministic(Nondeterminism::Chance(
             g.action_label(a),
@@ -612,6 +617,7 @@ impl<S: Space> Solver<'_, S> {
         let g = self.g();
         let a = &g.actions[ai];
         let mut out = vec![];
+        let mut looping = 0.0;
         for o in &a.outcomes {
             let next = self.step(kk, a, o, pc)?;
             if next.p <= 0.0 {
@@ -623,7 +629,11 @@ impl<S: Space> Solver<'_, S> {
             let looped = key.as_ref() == Some(here);
             let certain = next.p >= 1.0 - 1e-12;
             let cycle = !looped && key.is_some_and(|k| self.open.contains(&k));
-            if (same_parts && next.knowledge == *kk && certain) || (looped && certain) || cycle {
+            if looped {
+                looping += next.p;
+            }
+            // Every outcome back where it started: the action can only repeat.
+            if (same_parts && next.knowledge == *kk && certain) || looping >= 1.0 - 1e-12 || cycle {
                 return Ok(None);
             }
             out.push(Step {
@@ -726,7 +736,10 @@ impl<S: Space> Solver<'_, S> {
         // could not have been chosen: its bound is below the best found by more than
         // 1e-9, or at most 1e-9 above it while it comes later in the list.
         candidates.sort_by(|x, y| y.3.total_cmp(&x.3).then(x.0.cmp(&y.0)));
-        let alternative = !candidates.is_empty();
+        // An inspection is no progress: it never keeps giving up from being allowed.
+        let alternative = candidates
+            .iter()
+            .any(|c| self.g().actions[c.1].kind != ActionKind::Inspect);
         for (pos, ai) in give_ups {
             if !give_up::allowed(self.g(), state, &kc, pc, alternative) {
                 continue;
@@ -745,18 +758,18 @@ impl<S: Space> Solver<'_, S> {
                 continue;
             }
             let mut stats = Stats::default();
-            let mut stay = None;
+            let mut stay = vec![];
             for s in steps {
                 if s.looped {
-                    stay = Some((s.p, s.reward, s.time));
+                    stay.push((s.p, s.reward, s.time));
                     continue;
                 }
                 let (next, _) = self.value(s.next, s.after, s.priors)?;
                 stats.add(s.p, s.reward, s.time, &next);
                 stats.collapse(s.p, s.lost);
             }
-            if let Some((p, r, t)) = stay {
-                stats = stats.closed_loop(p, r, t);
+            if !stay.is_empty() {
+                stats = stats.closed_loop(&stay);
             }
             if best.is_none_or(|(v, at)| {
                 stats.value > v + 1e-9 || (stats.value >= v - 1e-9 && pos < at)

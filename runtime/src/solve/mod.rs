@@ -73,18 +73,23 @@ impl Stats {
         self.collapsed += p * next.collapsed;
     }
 
-    /// The sums of an action whose other outcomes are in `self` and which returns to the
-    /// same belief with probability `p` (reward r, time t): the fixed point of taking it
-    /// until something else happens, which is what a stationary policy does (a tool that
-    /// slips regardless of the hidden state teaches nothing when it fails). `p < 1`.
-    pub fn closed_loop(self, p: f64, r: f64, t: f64) -> Stats {
+    /// The sums of an action whose other outcomes are in `self` and whose outcomes in
+    /// `looped` (probability, reward, time) return to the same belief: the fixed point of
+    /// taking it until something else happens, which is what a stationary policy does (a
+    /// tool that slips regardless of the hidden state teaches nothing when it fails). The
+    /// looped probabilities sum below 1.
+    pub fn closed_loop(self, looped: &[(f64, f64, f64)]) -> Stats {
+        let p: f64 = looped.iter().map(|l| l.0).sum();
+        let pr: f64 = looped.iter().map(|l| l.0 * l.1).sum();
+        let pt: f64 = looped.iter().map(|l| l.0 * l.2).sum();
+        let ptt: f64 = looped.iter().map(|l| l.0 * l.2 * l.2).sum();
         let stay = 1.0 - p;
-        let time = (self.time + p * t) / stay;
+        let time = (self.time + pt) / stay;
         Stats {
-            value: (self.value + p * r) / stay,
-            discounted: (self.discounted + p * r) / (1.0 - DISCOUNT * p),
+            value: (self.value + pr) / stay,
+            discounted: (self.discounted + pr) / (1.0 - DISCOUNT * p),
             time,
-            time_sq: (self.time_sq + p * (t * t + 2.0 * t * time)) / stay,
+            time_sq: (self.time_sq + ptt + 2.0 * pt * time) / stay,
             success: self.success / stay,
             collapsed: self.collapsed / stay,
         }
@@ -174,6 +179,10 @@ pub enum Nondeterminism {
     /// holds.
     #[error("the chance that `{0}` fails depends on several hidden variables at once")]
     Entangled(String),
+    /// An inspection (by label) that errs: its readings can undo each other, so beliefs
+    /// cycle, which the planner's recursion does not solve.
+    #[error("the inspection `{0}` errs (p_tp < 1 or p_fp > 0)")]
+    NoisyInspection(String),
 }
 
 /// Every full assignment of the hidden variables with positive prior probability, with that
