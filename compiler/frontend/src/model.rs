@@ -313,6 +313,7 @@ pub struct Observer {
     /// P(reports the condition | condition does not hold).
     pub p_fp: f64,
     /// An inspection's duration (`time:`, seconds); only `mode: inspection` has one.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub time_s: Option<f64>,
 }
 
