@@ -835,8 +835,11 @@ fn observer_time(cx: &mut Cx, p: &Props<'_>, mode: Option<&str>) -> Option<Optio
         (Some(_), Some(t)) => {
             At::of(p, t).wrong(
                 cx,
-                "a `time` for this observer mode",
-                Some("only `mode: inspection` is an action of its own, with a time".into()),
+                "no `time` here: only `mode: inspection` takes one",
+                Some(
+                    "an inspection is an action of its own, with a time; the other modes read at the start or with each attempt"
+                        .into(),
+                ),
             );
             None
         }
