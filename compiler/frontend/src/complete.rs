@@ -628,5 +628,14 @@ mod tests {
         assert!(items(&Context::Nothing, &names).is_empty());
         // A number's value offers no names.
         assert!(items(&value(DeclKind::Tool, "time", None), &names).is_empty());
+        // Observers: the three modes, and an inspection's time with its unit.
+        let modes = items(&value(DeclKind::Observer, "mode", None), &names);
+        assert_eq!(
+            labels(&modes),
+            ["action_feedback", "direct_state", "inspection"]
+        );
+        let keys = items(&key(DeclKind::Observer, &["mode", "detects"]), &names);
+        let time = keys.iter().find(|k| k.label == "time").expect("time");
+        assert!(time.detail.contains("inspection") && time.detail.contains("(s)"));
     }
 }
