@@ -81,6 +81,7 @@ pub fn cap_graph() -> dsm_runtime::model::graph::Graph {
                 p_fp: 0.0,
             }),
             direct: vec![],
+            inspections: vec![],
         },
         failure_penalty: 100.0,
         give_up: Default::default(),

@@ -129,7 +129,9 @@ fn flat_row(file: &Path, model: &Pomdp) {
 /// The N-screw family (one lid, N screws each stuck with prior `q`, unscrew or mill) with
 /// ideal sensors and tools, with a screwdriver that succeeds 95 % of the time on a free
 /// screw, and with that screwdriver and a pose check that misses 5 % of the parts that came
-/// off: SARSOP on each flat model, PBVI while it stays within a few minutes (N <= 2).
+/// off: SARSOP on each flat model, PBVI while it stays within a few minutes (N <= 2), and
+/// the exact planner where feedback is ideal (its retries and chains of beliefs solved to a
+/// stated error bound; its value discounted at 0.99 for comparison).
 pub fn noisy_lids(meshes: &Path, ns: &[usize], q: f64) -> ExitCode {
     use dsm_geometry::synthetic::lid_family_cell_spec;
     let (dir, meshes) = match super::planners::lid_family_dir(meshes, "noisy-lids") {
@@ -140,7 +142,7 @@ pub fn noisy_lids(meshes: &Path, ns: &[usize], q: f64) -> ExitCode {
         "\n## N-screw family in a noisy cell: screws stuck with prior {q}; the flat model at the discount `solve` uses (0.99, or higher where stalling would pay), SARSOP to a gap of 1e-4 of the value\n"
     );
     println!(
-        "| N | cell | flat states | discount | sarsop lower - upper | gap (%) | backups | sarsop solve (ms) | pbvi lower - upper | pbvi solve (ms) | simulated success |\n|---|---|---|---|---|---|---|---|---|---|---|"
+        "| N | cell | flat states | discount | sarsop lower - upper | gap (%) | backups | sarsop solve (ms) | pbvi lower - upper | pbvi solve (ms) | simulated success | exact value at 0.99 (error bound) | exact solve (ms) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for &n in ns {
         for (cell, p_success, p_fp) in [
@@ -202,9 +204,22 @@ pub fn noisy_lids(meshes: &Path, ns: &[usize], q: f64) -> ExitCode {
             } else {
                 ("-".into(), "-".into())
             };
+            let exact = match planner::solve(&planner::Exact, &g, None) {
+                Ok(f) => {
+                    let bound = match &f.rule {
+                        dsm_runtime::policy::Rule::Exact { error_bound, .. } => *error_bound,
+                        _ => 0.0,
+                    };
+                    (
+                        format!("{:.3} ({bound:.0e})", f.evaluation.value),
+                        format!("{:.1}", f.solve_ms),
+                    )
+                }
+                Err(_) => ("refused (noisy pose check)".into(), "-".into()),
+            };
             println!(
-                "| {n} | {cell} | {flat} | {gamma} | {bounds} | {gap} | {backups} | {ms:.0} | {} | {} | {success} |",
-                pbvi.0, pbvi.1
+                "| {n} | {cell} | {flat} | {gamma} | {bounds} | {gap} | {backups} | {ms:.0} | {} | {} | {success} | {} | {} |",
+                pbvi.0, pbvi.1, exact.0, exact.1
             );
         }
     }
