@@ -1,6 +1,7 @@
 //! Building the graph: every state reachable from the intact product, breadth first, with
 //! its actions, outcomes, rewards and motion parameters (docs/model.md).
 
+use crate::clearance::Clearance;
 use crate::eol::{Eol, MAX_VARS_PER_PART};
 use crate::symmetry::Symmetry;
 use dsm_frontend::model::{ActionTime, Effect, GiveUpMode, Model, ObserverMode, System};
@@ -101,6 +102,8 @@ pub(crate) struct Builder<'a> {
     /// expanded state checks that their presence changes none of its actions.
     relevant: Vec<bool>,
     fixed: Vec<bool>,
+    /// Tool envelopes (`reach:`): the parts in the way, cached per tool, part, direction.
+    clearance: Clearance<'a>,
 }
 
 /// Where an outcome leads, before states are numbered.
@@ -327,6 +330,7 @@ impl<'a> Builder<'a> {
             sym,
             relevant: relevant.to_vec(),
             fixed,
+            clearance: Clearance::new(solids),
         }
     }
 
@@ -472,25 +476,6 @@ fn same_cases(a: &[Case], b: &[Case], vars: &[usize], n_vars: usize) -> bool {
 }
 
 impl Builder<'_> {
-    /// The free direction closest to one of part i's cylinder axes (either sense), if any
-    /// lies within 1 degree of it; for a nut, the axes of the part it is threaded on.
-    fn axis_pull(&self, i: usize, present: &[bool]) -> Option<usize> {
-        let a = self.eol.analysis;
-        let free = a.removable(i, present);
-        let axes = &self.solids.get(self.eol.threaded_on(i).unwrap_or(i))?.axes;
-        free.ones()
-            .filter_map(|k| {
-                let d = a.directions.get(k);
-                let best = axes
-                    .iter()
-                    .map(|x| x.normalize().dot(&d).abs())
-                    .fold(f64::NEG_INFINITY, f64::max);
-                (best > 1.0f64.to_radians().cos()).then_some((k, best))
-            })
-            .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)))
-            .map(|(k, _)| k)
-    }
-
     /// Numbers an action's outcome states and adds it to state `id`.
     fn register(&mut self, id: usize, spec: Spec) -> Result<(), BuildError> {
         let mut outcomes = vec![];
@@ -675,6 +660,17 @@ impl Builder<'_> {
                 out.extend(nuts);
                 continue;
             }
+            // A tool's envelope that parts outside the plan stand in.
+            let in_reach: Vec<usize> = self
+                .reach_obstacles(j, bare)
+                .into_iter()
+                .chain(self.reach_obstacles(j, present))
+                .filter(|k| outside.contains(k))
+                .collect();
+            if !in_reach.is_empty() {
+                out.extend(in_reach);
+                continue;
+            }
             if let Some(blockers) = fewest_blockers(a, j, bare, &outside) {
                 out.extend(blockers);
                 continue;
@@ -705,6 +701,27 @@ impl Builder<'_> {
             out.extend(outside);
         }
         out.into_iter().collect()
+    }
+
+    /// Every part (present or not) in the envelope of a tool of the system with `reach:`
+    /// for part j, along the direction the builder takes j out along with `present`.
+    fn reach_obstacles(&self, j: usize, present: &[bool]) -> Vec<usize> {
+        let Some((_, Some(pull))) = self.free_memo.get(&(j, present.to_vec())) else {
+            return vec![];
+        };
+        self.system
+            .tools
+            .iter()
+            .filter_map(|t| {
+                let tool = &self.model.tools[t.index];
+                let envelope = tool.reach?;
+                tool.separates_part(j, &self.model.parts[j]).then(|| {
+                    let k = self.clearance.direction(&self.eol, tool, j, present, *pull);
+                    self.clearance.obstacles(&self.eol, t.index, envelope, j, k)
+                })
+            })
+            .flatten()
+            .collect()
     }
 
     /// Checks that swapping twins maps this state's actions onto those of the swapped
@@ -823,11 +840,15 @@ impl Builder<'_> {
         };
         // A screw comes out along its own axis when that way is free: the motion the
         // screwdriver makes, and the same for every twin screw.
-        let pull = if tool.motion == dsm_frontend::model::Motion::Unscrew {
-            self.axis_pull(i, present).unwrap_or(pull)
-        } else {
-            pull
-        };
+        let pull = self.clearance.direction(&self.eol, tool, i, present, pull);
+        // Tool reach: an envelope that meets a part present leaves the action out.
+        if !self
+            .clearance
+            .in_the_way(&self.eol, self.model, tool_index, i, pull, present)
+            .is_empty()
+        {
+            return Ok(None);
+        }
         let d = self.eol.analysis.directions.get(pull);
         let distance = tool.pull_distance_mm.unwrap_or(0.0);
         let time = match tool.time {

@@ -4,11 +4,13 @@
 //! [`eol`] turns the model's EOL operators (Table I of the paper) into conditions on
 //! hidden variables, [`build`] explores the reachable states breadth-first ([`lazy`]: only
 //! those a planner's search expands), [`symmetry`] keeps one state per order of
-//! interchangeable twin parts, and [`reach`] says why a target stays out of reach on a
-//! system. Errors are
+//! interchangeable twin parts, `clearance` checks a tool's envelope (`reach:`) against
+//! the parts present, and [`reach`] says why a target stays out of reach on a system (and
+//! which tool cannot reach which part). Errors are
 //! [`build::BuildError`].
 
 pub mod build;
+pub(crate) mod clearance;
 pub mod eol;
 pub mod lazy;
 pub mod reach;

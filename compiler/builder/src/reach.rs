@@ -10,9 +10,11 @@
 //! this system can get past; the graph itself (`dsm_runtime::explain`) decides whether a
 //! target is reachable, this only says why not.
 
+use crate::clearance::Clearance;
 use crate::eol::Eol;
 use dsm_frontend::model::{Model, Motion, System};
-use dsm_geometry::psi::Analysis;
+use dsm_geometry::psi::{Analysis, Solid};
+use std::cell::RefCell;
 
 /// What keeps one part in place.
 #[derive(Clone, Debug, PartialEq)]
@@ -32,6 +34,9 @@ pub enum Obstacle {
     NeedsUnscrew { on: usize },
     /// Nuts threaded on it hold it in every direction.
     HeldByNuts { nuts: Vec<usize> },
+    /// Free to leave, but every tool that would take it declares an envelope (`reach:`)
+    /// that parts present stand in: per tool, the direction and the parts in the way.
+    OutOfReach { tools: Vec<OutOfReach> },
     /// Blocked in every direction by the parts that remain; along `direction` (the
     /// direction with the fewest clamped parts in the way, then the fewest parts) by `by`. `unreachable_cut`: the
     /// system's destructive tool would take it, but parts not touching it are in the way
@@ -41,6 +46,16 @@ pub enum Obstacle {
         by: Vec<usize>,
         unreachable_cut: bool,
     },
+}
+
+/// A tool that cannot reach a part: along `direction` (the part's way out, the tool's
+/// approach axis) its envelope meets the parts `by`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutOfReach {
+    pub tool: usize,
+    pub part: usize,
+    pub direction: [f64; 3],
+    pub by: Vec<usize>,
 }
 
 /// One link of the chain: a part and what keeps it.
@@ -65,6 +80,9 @@ struct Reach<'a> {
     eol: Eol<'a>,
     fixed: Vec<bool>,
     protected: Vec<bool>,
+    clearance: Clearance<'a>,
+    /// Every tool found out of reach of a part while taking parts out, first time each.
+    blocked: RefCell<Vec<OutOfReach>>,
 }
 
 impl Reach<'_> {
@@ -77,11 +95,53 @@ impl Reach<'_> {
             .filter(move |t| t.separates_part(i, part))
     }
 
-    /// A non-destructive tool of the system may take part i (a nut: only by unscrewing).
-    fn has_remover(&self, i: usize) -> bool {
+    /// The non-destructive tools of the system that may take part i (a nut: only by
+    /// unscrewing), by index.
+    fn removers(&self, i: usize) -> Vec<usize> {
         let threaded = self.eol.threaded_on(i).is_some();
-        self.tools(i)
-            .any(|t| !t.motion.is_destructive() && (!threaded || t.motion == Motion::Unscrew))
+        let part = &self.model.parts[i];
+        self.system
+            .tools
+            .iter()
+            .map(|t| t.index)
+            .filter(|&t| {
+                let tool = &self.model.tools[t];
+                tool.separates_part(i, part)
+                    && !tool.motion.is_destructive()
+                    && (!threaded || tool.motion == Motion::Unscrew)
+            })
+            .collect()
+    }
+
+    fn has_remover(&self, i: usize) -> bool {
+        !self.removers(i).is_empty()
+    }
+
+    /// For a part free to leave nominally: `Ok` when some remover reaches it, else each
+    /// remover with the parts in its way (the builder's direction and envelope test).
+    fn reach(&self, i: usize, present: &[bool]) -> Result<(), Vec<OutOfReach>> {
+        let Some(pull) = self.analysis.best_pull(i, present) else {
+            return Ok(());
+        };
+        let mut out = vec![];
+        for t in self.removers(i) {
+            let tool = &self.model.tools[t];
+            let k = self.clearance.direction(&self.eol, tool, i, present, pull);
+            let by = self
+                .clearance
+                .in_the_way(&self.eol, self.model, t, i, k, present);
+            if by.is_empty() {
+                return Ok(());
+            }
+            let d = self.analysis.directions.get(k);
+            out.push(OutOfReach {
+                tool: t,
+                part: i,
+                direction: [d.x, d.y, d.z],
+                by,
+            });
+        }
+        if out.is_empty() { Ok(()) } else { Err(out) }
     }
 
     fn has_cutter(&self, i: usize) -> bool {
@@ -105,8 +165,21 @@ impl Reach<'_> {
         if self.fixed[i] {
             return false;
         }
-        (self.has_remover(i) && self.eol.nominally_free(i, present))
-            || (self.has_cutter(i) && !self.protected[i] && self.cut_reaches(i, present))
+        let removed = self.has_remover(i)
+            && self.eol.nominally_free(i, present)
+            && match self.reach(i, present) {
+                Ok(()) => true,
+                Err(found) => {
+                    let mut seen = self.blocked.borrow_mut();
+                    for f in found {
+                        if !seen.iter().any(|s| s.tool == f.tool && s.part == f.part) {
+                            seen.push(f);
+                        }
+                    }
+                    false
+                }
+            };
+        removed || (self.has_cutter(i) && !self.protected[i] && self.cut_reaches(i, present))
     }
 
     /// Every part some tool can take, taken until none more comes out: what remains.
@@ -143,6 +216,11 @@ impl Reach<'_> {
             .collect();
         if !nuts.is_empty() {
             return Obstacle::HeldByNuts { nuts };
+        }
+        if self.eol.nominally_free(i, present) {
+            if let Err(tools) = self.reach(i, present) {
+                return Obstacle::OutOfReach { tools };
+            }
         }
         let a = self.analysis;
         let (k, by) = (0..a.directions.len())
@@ -203,6 +281,12 @@ impl Reach<'_> {
             let next: Vec<usize> = match &obstacle {
                 Obstacle::HeldByNuts { nuts } => nuts.clone(),
                 Obstacle::Blocked { by, .. } => by.clone(),
+                Obstacle::OutOfReach { tools } => {
+                    let mut by: Vec<usize> = tools.iter().flat_map(|t| t.by.clone()).collect();
+                    by.sort_unstable();
+                    by.dedup();
+                    by
+                }
                 _ => vec![],
             };
             out.push(Link { part: i, obstacle });
@@ -212,25 +296,42 @@ impl Reach<'_> {
     }
 }
 
-/// The targets that stay in place on `system` however the plan goes (nominally), each
-/// with the chain of parts that holds it.
-pub fn unreachable(model: &Model, system: &System, analysis: &Analysis) -> Vec<Unreachable> {
-    let Some(product) = &model.product else {
-        return vec![];
-    };
+fn reach_of<'a>(
+    model: &'a Model,
+    system: &'a System,
+    analysis: &'a Analysis,
+    solids: &'a [Solid],
+) -> Option<Reach<'a>> {
+    let product = model.product.as_ref()?;
     let n = model.parts.len();
     let mark = |refs: &mut dyn Iterator<Item = usize>| {
         let mut v = vec![false; n];
         refs.for_each(|i| v[i] = true);
         v
     };
-    let reach = Reach {
+    Some(Reach {
         model,
         system,
         analysis,
         eol: Eol::new(model, analysis),
         fixed: mark(&mut product.fixed.iter().map(|r| r.index)),
         protected: mark(&mut product.targets.iter().chain(&product.keep).map(|r| r.index)),
+        clearance: Clearance::new(solids),
+        blocked: RefCell::new(vec![]),
+    })
+}
+
+/// The targets that stay in place on `system` however the plan goes (nominally), each
+/// with the chain of parts that holds it.
+pub fn unreachable(
+    model: &Model,
+    system: &System,
+    analysis: &Analysis,
+    solids: &[Solid],
+) -> Vec<Unreachable> {
+    let (Some(product), Some(reach)) = (&model.product, reach_of(model, system, analysis, solids))
+    else {
+        return vec![];
     };
     let present = reach.remaining();
     product
@@ -243,6 +344,57 @@ pub fn unreachable(model: &Model, system: &System, analysis: &Analysis) -> Vec<U
             chain: reach.chain(t, &present),
         })
         .collect()
+}
+
+/// Every tool of the system with an envelope (`reach:`) that cannot reach a part it would
+/// take, while the parts come out as far as they can (nominally, as [`unreachable`]
+/// argues): the first time each tool meets each part out of reach, in that order.
+pub fn out_of_reach(
+    model: &Model,
+    system: &System,
+    analysis: &Analysis,
+    solids: &[Solid],
+) -> Vec<OutOfReach> {
+    if !system
+        .tools
+        .iter()
+        .any(|t| model.tools[t.index].reach.is_some())
+    {
+        return vec![];
+    }
+    let Some(reach) = reach_of(model, system, analysis, solids) else {
+        return vec![];
+    };
+    let n = model.parts.len();
+    let mut present = vec![true; n];
+    loop {
+        // Every part is tried each round, so a tool out of reach of a part that stays is
+        // found too, not only of the parts that come out.
+        let out: Vec<usize> = (0..n)
+            .filter(|&i| present[i] && reach.comes_out(i, &present))
+            .collect();
+        match out.first() {
+            Some(&i) => present[i] = false,
+            None => break,
+        }
+    }
+    reach.blocked.into_inner()
+}
+
+/// `` `driver` cannot reach `screw3` along +z: `housing` is in the way ``.
+pub fn describe_out_of_reach(model: &Model, o: &OutOfReach) -> String {
+    let names: Vec<String> =
+        o.by.iter()
+            .map(|&j| format!("`{}`", model.parts[j].name))
+            .collect();
+    let verb = if names.len() == 1 { "is" } else { "are" };
+    format!(
+        "`{}` cannot reach `{}` along {}: {} {verb} in the way",
+        model.tools[o.tool].name,
+        model.parts[o.part].name,
+        dsm_runtime::explain::direction_name(o.direction),
+        names.join(", ")
+    )
 }
 
 /// One line per link: `battery: blocked in every direction; along +z by lid`.
@@ -287,6 +439,20 @@ pub fn describe(model: &Model, system: &System, u: &Unreachable) -> Vec<String> 
                     system.name
                 ),
                 Obstacle::HeldByNuts { nuts } => format!("held by the nuts on it: {}", names(nuts)),
+                Obstacle::OutOfReach { tools } => {
+                    let each: Vec<String> = tools
+                        .iter()
+                        .map(|o| {
+                            format!(
+                                "`{}` cannot reach it along {} ({} in the way)",
+                                model.tools[o.tool].name,
+                                dsm_runtime::explain::direction_name(o.direction),
+                                names(&o.by)
+                            )
+                        })
+                        .collect();
+                    format!("free to leave, but out of reach: {}", each.join("; "))
+                }
                 Obstacle::Blocked {
                     direction,
                     by,

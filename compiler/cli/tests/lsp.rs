@@ -875,3 +875,90 @@ fn the_importer_search_skips_hidden_build_and_linked_folders() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Tool reach (`reach:`): hover on the key and on the envelope's name says what it is and
+/// where it stands; completion after `reach:` offers the two envelopes as snippets; a bad
+/// envelope is a diagnostic on its argument.
+#[test]
+fn reach_hovers_completes_and_is_diagnosed() {
+    let mut c = Client::initialized();
+    let rel = "tests/good/every_feature.dsm";
+    let clean = repo_file(rel);
+    let uri = c.uri(rel);
+    c.open(&uri, &clean);
+    let ok = c.diagnostics();
+    assert_eq!(ok["diagnostics"], json!([]), "{ok}");
+    let hover = |c: &mut Client, text: &str, needle: &str, shift: usize| -> String {
+        let r = c.request(
+            "textDocument/hover",
+            json!({"textDocument": {"uri": uri}, "position": pos(text, needle, 0, shift)}),
+        );
+        r["result"]["contents"]["value"]
+            .as_str()
+            .unwrap_or("")
+            .to_string()
+    };
+    let key = hover(&mut c, &clean, "reach: box(", 2);
+    assert!(
+        key.contains("**`reach`** (property of a tool)")
+            && key.contains("cylinder(diameter, length)"),
+        "{key}"
+    );
+    let shape = hover(&mut c, &clean, "reach: box(", 8);
+    assert!(
+        shape.starts_with("**`box(...)`** (`reach` of a tool)")
+            && shape.contains("narrowest extent"),
+        "{shape}"
+    );
+    let tool = hover(&mut c, &clean, "tool pliers", 6);
+    assert!(
+        tool.contains("reach: a box 12 x 6 mm across, 40 mm long"),
+        "{tool}"
+    );
+
+    // A new envelope being typed: completion offers both, as snippets.
+    let text = clean.replacen(
+        "  reach: box(width: 12 mm, depth: 6 mm, length: 40 mm) // the jaws' room\n",
+        "  reach: \n",
+        1,
+    );
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": uri, "version": 2}, "contentChanges": [{"text": text}]}),
+    );
+    let _ = c.diagnostics();
+    let r = c.request(
+        "textDocument/completion",
+        json!({"textDocument": {"uri": uri}, "position": pos(&text, "  reach: \n", 0, 9)}),
+    );
+    let items = r["result"].as_array().expect("items");
+    let labels: Vec<&str> = items.iter().filter_map(|i| i["label"].as_str()).collect();
+    assert_eq!(labels, ["cylinder", "box"], "{r}");
+    assert_eq!(
+        items[0]["insertText"], "cylinder(diameter: $1 mm, length: $2 mm)",
+        "{r}"
+    );
+
+    // A diameter of zero: an error on the argument, naming it.
+    let bad = clean.replacen("width: 12 mm", "width: 0 mm", 1);
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": uri, "version": 3}, "contentChanges": [{"text": bad}]}),
+    );
+    let d = c.diagnostics();
+    let list = d["diagnostics"].as_array().expect("diagnostics");
+    assert_eq!(list.len(), 1, "{d}");
+    assert_eq!(list[0]["code"], "not-positive", "{d}");
+    assert!(
+        list[0]["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("`width`"),
+        "{d}"
+    );
+    assert_eq!(
+        list[0]["range"]["start"],
+        pos(&bad, "width: 0 mm", 0, 7),
+        "{d}"
+    );
+}

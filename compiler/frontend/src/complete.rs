@@ -372,6 +372,9 @@ pub fn key_detail(decl: DeclKind, key: &str) -> &'static str {
         (DeclKind::Tool, "pull_distance") => "how far a pull goes, length (mm)",
         (DeclKind::Tool, "feed") => "milling feed along the toolpath, length/time (mm/s)",
         (DeclKind::Tool, "depth") => "milling depth per pass, length (mm)",
+        (DeclKind::Tool, "reach") => {
+            "the volume the tool needs along its approach: cylinder(diameter, length) | box(width, depth, length), lengths (mm); an action is kept only where no part present is in it"
+        }
         (DeclKind::Observer, "mode") => "action_feedback | direct_state",
         (DeclKind::Observer, "detects") => "the condition kind it reads (stuck, missing, ...)",
         (DeclKind::Observer, "parts") => "the parts it watches",
@@ -397,6 +400,28 @@ pub fn key_detail(decl: DeclKind, key: &str) -> &'static str {
         (DeclKind::Product, "fixed") => "parts the cell clamps: never removed",
         (DeclKind::Product, "system") => "the robot system that takes it apart",
         (DeclKind::Product, "give_up") => "never | unreachable | economic",
+        _ => "",
+    }
+}
+
+/// What a call means where it stands (hover on `cylinder` in `reach: cylinder(...)`).
+pub fn call_detail(decl: DeclKind, key: &str, callee: &str) -> &'static str {
+    match (decl, key, callee) {
+        (DeclKind::Part, "shape", "box") => {
+            "a box of `size: [x, y, z]` (mm), centred on the origin"
+        }
+        (DeclKind::Part, "shape", "cylinder") => {
+            "a cylinder of `radius` and `length` (mm) along z, centred on the origin"
+        }
+        (DeclKind::Part, "shape", "tube") => {
+            "a tube of `outer_radius`, `inner_radius` and `length` (mm) along z, centred on the origin"
+        }
+        (DeclKind::Tool, "reach", "cylinder") => {
+            "a driver's bit and shank: a cylinder of `diameter` (mm) coaxial with the approach axis, from the part's face `length` (mm) back along the approach; every part present but the one acted on must stay out of it"
+        }
+        (DeclKind::Tool, "reach", "box") => {
+            "gripper fingers: a box `width` (mm) across the part's narrowest extent, `depth` (mm) across the other way, from the part's face `length` (mm) back along the approach; every part present but the one acted on must stay out of it"
+        }
         _ => "",
     }
 }
@@ -480,6 +505,18 @@ fn values(decl: Option<DeclKind>, key: &str, call: Option<&str>, names: &Names) 
             .iter()
             .map(|k| Item::plain(k, ItemKind::Word, "a kind in use"))
             .collect(),
+        (None, Some(DeclKind::Tool), "reach") => vec![
+            Item::snippet(
+                "cylinder",
+                "a driver's envelope, coaxial with the approach",
+                "cylinder(diameter: $1 mm, length: $2 mm)",
+            ),
+            Item::snippet(
+                "box",
+                "gripper fingers' envelope",
+                "box(width: $1 mm, depth: $2 mm, length: $3 mm)",
+            ),
+        ],
         (None, Some(DeclKind::Part), "shape") => vec![
             Item::snippet("box", "a box, centred", "box(size: [$1, $2, $3] mm)"),
             Item::snippet(
@@ -624,6 +661,9 @@ mod tests {
         let top = items(&Context::Top, &names);
         assert!(labels(&top).contains(&"assembly") && labels(&top).contains(&"part"));
         assert!(items(&Context::Nothing, &names).is_empty());
+        let reach = items(&value(DeclKind::Tool, "reach", None), &names);
+        assert_eq!(labels(&reach), ["cylinder", "box"]);
+        assert!(reach[0].detail.contains("approach"), "{:?}", reach[0]);
         // A number's value offers no names.
         assert!(items(&value(DeclKind::Tool, "time", None), &names).is_empty());
     }

@@ -193,6 +193,7 @@ impl Analysis {
         let Some(s) = self.definition(file, offset) else {
             return self
                 .hover_key(file, offset)
+                .or_else(|| self.hover_call(file, offset))
                 .or_else(|| self.hover_path(file, offset))
                 .or_else(|| self.hover_instance(file, offset));
         };
@@ -230,6 +231,31 @@ impl Analysis {
             (!detail.is_empty()).then(|| {
                 format!(
                     "**`{}`** (property of a {})\n\n{detail}",
+                    p.key.name,
+                    d.kind.keyword()
+                )
+            })
+        })
+    }
+
+    /// On the name of a call that is a property's value (`cylinder` in `reach:
+    /// cylinder(...)`, `box` in `shape: box(...)`): what it means there.
+    fn hover_call(&self, file: FileId, offset: u32) -> Option<String> {
+        let within = |span: Span| span.start <= offset && offset <= span.end;
+        self.items(file).find_map(|item| {
+            let Item::Decl(d) = item else { return None };
+            let p = d.props.iter().find(|p| within(p.value.span))?;
+            let ValueKind::Call { callee, .. } = &p.value.kind else {
+                return None;
+            };
+            if !within(callee.span) {
+                return None;
+            }
+            let detail = crate::complete::call_detail(d.kind, &p.key.name, &callee.name);
+            (!detail.is_empty()).then(|| {
+                format!(
+                    "**`{}(...)`** (`{}` of a {})\n\n{detail}",
+                    callee.name,
                     p.key.name,
                     d.kind.keyword()
                 )
@@ -498,8 +524,22 @@ fn model_facts(m: &Model, s: &Symbol) -> Option<String> {
         }
         DeclKind::Tool => {
             let t = m.tools.iter().find(|t| t.name == s.name)?;
+            let reach = match t.reach {
+                Some(crate::model::Envelope::Cylinder {
+                    diameter_mm,
+                    length_mm,
+                }) => format!("; reach: a cylinder {diameter_mm} mm across, {length_mm} mm long"),
+                Some(crate::model::Envelope::Box {
+                    width_mm,
+                    depth_mm,
+                    length_mm,
+                }) => {
+                    format!("; reach: a box {width_mm} x {depth_mm} mm across, {length_mm} mm long")
+                }
+                None => String::new(),
+            };
             Some(format!(
-                "motion: {}; p_success: {}",
+                "motion: {}; p_success: {}{reach}",
                 t.motion.name(),
                 t.p_success
             ))

@@ -220,6 +220,37 @@ pub struct Tool {
     /// ceil(t / depth) passes. `None`: one pass, whatever the thickness.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub depth_mm: Option<f64>,
+    /// Non-destructive tools: the volume the tool needs along its approach (a driver's bit
+    /// and shank, gripper fingers); an action is kept only where it is free of the parts
+    /// present (docs/model.md). `None`: reach is not checked.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reach: Option<Envelope>,
+}
+
+/// A tool's envelope in its own frame: its axis is the approach axis, its tip at the
+/// acted-on part's face, and it extends `length_mm` away from the part (docs/model.md).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Envelope {
+    /// Coaxial with the approach: a driver's bit and shank.
+    Cylinder { diameter_mm: f64, length_mm: f64 },
+    /// `width_mm` across the part's narrowest extent (where parallel fingers close),
+    /// `depth_mm` across the other way: gripper fingers.
+    Box {
+        width_mm: f64,
+        depth_mm: f64,
+        length_mm: f64,
+    },
+}
+
+impl Envelope {
+    pub const SHAPES: [&'static str; 2] = ["cylinder", "box"];
+
+    pub fn length_mm(&self) -> f64 {
+        match *self {
+            Envelope::Cylinder { length_mm, .. } | Envelope::Box { length_mm, .. } => length_mm,
+        }
+    }
 }
 
 impl Tool {

@@ -134,6 +134,7 @@ pub fn properties(kind: DeclKind) -> &'static [&'static str] {
             "pull_distance",
             "feed",
             "depth",
+            "reach",
         ],
         DeclKind::Observer => &["mode", "detects", "parts", "p_tp", "p_fp", "p_tn", "p_fn"],
         DeclKind::System => &["tools", "observers", "t_change", "t_place"],
@@ -695,6 +696,20 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
         }
         None => Some(None),
     };
+    let reach = match p.get("reach") {
+        Some(v) if motion.is_destructive() => {
+            At::of(&p, v).wrong(
+                cx,
+                "no `reach` on a destructive tool",
+                Some(
+                    "a cut goes through the parts touching the one it mills; `reach` belongs to `pull` and `unscrew` tools".into(),
+                ),
+            );
+            None
+        }
+        Some(v) => envelope(cx, At::of(&p, v)).map(Some),
+        None => Some(None),
+    };
     Some(Tool {
         name: d.name.name.clone(),
         motion,
@@ -704,7 +719,77 @@ fn tool(cx: &mut Cx, file: FileId, d: &Decl) -> Option<Tool> {
         time: time?,
         pull_distance_mm: pull_distance_mm?,
         depth_mm: depth_mm?,
+        reach: reach?,
     })
+}
+
+/// `reach: cylinder(diameter: D, length: L)` or `box(width: W, depth: D, length: L)`.
+fn envelope(cx: &mut Cx, at: At<'_>) -> Option<Envelope> {
+    let hint = "write `cylinder(diameter: 8 mm, length: 150 mm)` (a driver's bit and shank) or `box(width: 40 mm, depth: 20 mm, length: 60 mm)` (gripper fingers)";
+    // The arguments each envelope takes (and `radius`, to say that a cylinder takes a
+    // diameter); an unknown envelope is named before its arguments are looked at.
+    let accepts: &[&'static str] = match &at.value.kind {
+        ValueKind::Call { callee, .. } if callee.name == "cylinder" => {
+            &["diameter", "length", "radius"]
+        }
+        ValueKind::Call { callee, .. } if callee.name == "box" => &["width", "depth", "length"],
+        ValueKind::Call { callee, .. } => {
+            cx.err(CheckError::UnknownWord {
+                at: at.loc(),
+                what: "envelope",
+                word: callee.name.clone(),
+                allowed: Envelope::SHAPES.to_vec(),
+            });
+            return None;
+        }
+        _ => {
+            at.wrong(cx, "a tool envelope", Some(hint.into()));
+            return None;
+        }
+    };
+    let call = at.call(cx, accepts)?;
+    if let Some(r) = call.named.get("radius") {
+        cx.err(CheckError::WrongValue {
+            at: r.loc(),
+            expected: "an argument of `cylinder`: diameter, length".into(),
+            found: "`radius`".into(),
+            hint: Some(
+                "an envelope's cylinder is given by its `diameter` (twice the radius)".into(),
+            ),
+        });
+        return None;
+    }
+    if let Some(extra) = call.positional.first() {
+        cx.err(CheckError::WrongValue {
+            at: extra.loc(),
+            expected: format!("named arguments of `{}`", call.callee),
+            found: "an unnamed argument".into(),
+            hint: Some(hint.into()),
+        });
+        return None;
+    }
+    let len = |cx: &mut Cx, name: &'static str, example: &str| {
+        call.required(cx, name, example)
+            .and_then(|a| a.positive(cx, Dimension::Length, false))
+    };
+    if call.callee == "cylinder" {
+        let (d, l) = (len(cx, "diameter", "8 mm"), len(cx, "length", "150 mm"));
+        Some(Envelope::Cylinder {
+            diameter_mm: d?,
+            length_mm: l?,
+        })
+    } else {
+        let (w, d, l) = (
+            len(cx, "width", "40 mm"),
+            len(cx, "depth", "20 mm"),
+            len(cx, "length", "60 mm"),
+        );
+        Some(Envelope::Box {
+            width_mm: w?,
+            depth_mm: d?,
+            length_mm: l?,
+        })
+    }
 }
 
 fn tool_time(cx: &mut Cx, p: &Props<'_>, motion: Motion) -> Option<ActionTime> {

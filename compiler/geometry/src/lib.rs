@@ -4,6 +4,7 @@
 pub mod assemble;
 pub mod cache;
 pub mod directions;
+pub mod envelope;
 pub mod erode;
 pub mod facts;
 pub mod features;

@@ -242,6 +242,64 @@ pub fn bracket_row(k: usize) -> Vec<SynthPart> {
     out
 }
 
+/// A block with a deep narrow pocket, screwed to a base at the pocket's bottom (the test
+/// of tool reach): the base (60 x 60 x 8 mm) under the block (40 x 40 x 40 mm), whose
+/// square pocket is 10 mm wide and 34 mm deep; the screw's 8 mm head sits on the pocket's
+/// floor, its shank through the floor into the base (square holes, 0.1 mm clearance).
+/// The screw comes out only along +z, up the pocket; the block only once it is out.
+pub fn pocket() -> Vec<SynthPart> {
+    let square = |half: f64| ([-half, -half], [half, half]);
+    let part = |name: &str, kind: &'static str, mesh: Mesh| SynthPart {
+        name: name.into(),
+        kind,
+        on: None,
+        mesh,
+    };
+    let floor = holed_slab([-20.0, -20.0, 0.0], [20.0, 20.0, 6.0], 2, &[square(3.0)]);
+    let walls = holed_slab([-20.0, -20.0, 6.0], [20.0, 20.0, 40.0], 2, &[square(5.0)]);
+    let head = Mesh::cuboid([-4.0, -4.0, 6.0], [4.0, 4.0, 10.0]);
+    let shank = Mesh::cuboid([-2.9, -2.9, -6.0], [2.9, 2.9, 6.0]);
+    vec![
+        part(
+            "base",
+            "base",
+            holed_slab([-30.0, -30.0, -8.0], [30.0, 30.0, 0.0], 2, &[square(3.0)]),
+        ),
+        part("block", "bracket", Mesh::concat([floor, walls])),
+        part("screw", "screw", Mesh::concat([head, shank])),
+    ]
+}
+
+/// The pocket as a `.dsm` spec whose meshes are `{meshes}/{part}.stl`, every part placed by
+/// `placement` (e.g. `"  rotate: [10, 20, 30] deg\n  at: [1000, 0, 0] mm\n"`, or empty):
+/// the base clamped, the block wanted; a gripper, a slim driver (6 mm across) that fits
+/// the pocket, a wide one (14 mm) that does not, and a mill. Systems: `slim` and `wide`
+/// (gripper, that driver, mill) and `wide_only` (gripper and the wide driver).
+pub fn pocket_spec(meshes: &str, placement: &str) -> String {
+    let mut s = String::from(
+        "// A screw at the bottom of a deep narrow pocket (dsm_geometry::synthetic::pocket).\n\
+         product pocket {\n  targets: [block]\n  fixed: [base]\n  system: slim\n}\n\n",
+    );
+    for (name, kind, value) in [
+        ("base", "base", 0),
+        ("block", "bracket", 300),
+        ("screw", "screw", 1),
+    ] {
+        s += &format!(
+            "part {name} {{\n  mesh: \"{meshes}/{name}.stl\"\n{placement}  kind: {kind}\n  value: {value} s\n}}\n\n"
+        );
+    }
+    s + "tool gripper {\n  motion: pull\n  separates: kind(bracket)\n  speed: 50 mm/s\n}\n\n\
+         tool slim_driver {\n  motion: unscrew\n  separates: kind(screw)\n  time: 10 s\n  reach: cylinder(diameter: 6 mm, length: 150 mm)\n}\n\n\
+         tool wide_driver {\n  motion: unscrew\n  separates: kind(screw)\n  time: 10 s\n  reach: cylinder(diameter: 14 mm, length: 150 mm)\n}\n\n\
+         tool mill {\n  motion: mill\n  separates: kind(screw)\n  time: 60 s\n}\n\n\
+         observer feel {\n  mode: action_feedback\n  detects: stuck\n}\n\n\
+         system slim {\n  tools: [gripper, slim_driver, mill]\n  observers: [feel]\n  t_change: 5 s\n  t_place: 2 s\n}\n\n\
+         system wide {\n  tools: [gripper, wide_driver, mill]\n  observers: [feel]\n  t_change: 5 s\n  t_place: 2 s\n}\n\n\
+         system wide_only {\n  tools: [gripper, wide_driver]\n  observers: [feel]\n  t_change: 5 s\n  t_place: 2 s\n}\n\n\
+         scenario nominal {}\n"
+}
+
 /// ASCII STL of a mesh, for specs written to memory or disk.
 pub fn ascii_stl(name: &str, m: &Mesh) -> String {
     use std::fmt::Write;

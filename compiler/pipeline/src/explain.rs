@@ -32,6 +32,10 @@ pub struct Explanation {
     pub evaluation: Evaluation,
     pub targets: Vec<TargetPlan>,
     pub held: Vec<Held>,
+    /// Tools with an envelope (`reach:`) that cannot reach a part they would take, and
+    /// the parts in the way (when the spec was compiled here; `Compiled::out_of_reach`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub out_of_reach: Vec<String>,
     /// The policy's decisions and why; `Err` says why they could not be compared.
     pub decisions: Result<Decisions, String>,
 }
@@ -62,6 +66,7 @@ pub fn explain(policy: &PolicyFile, held: Vec<Held>) -> Explanation {
         evaluation: policy.evaluation,
         targets: explain::targets(g, &policy.priors),
         held,
+        out_of_reach: vec![],
         decisions: explain::decisions(policy).map_err(|e| e.to_string()),
     }
 }
@@ -220,6 +225,12 @@ impl Explanation {
         for t in &self.targets {
             let held = self.held.iter().find(|h| h.target == t.part);
             target_text(&mut out, t, held, &self.system);
+        }
+        if !self.out_of_reach.is_empty() {
+            let _ = writeln!(out, "\nout of reach (tool envelopes):");
+            for r in &self.out_of_reach {
+                let _ = writeln!(out, "  - {r}");
+            }
         }
         let e = &self.evaluation;
         let _ = writeln!(

@@ -52,6 +52,9 @@ pub struct Compiled {
     /// then the later stages'.
     pub warnings: Vec<CheckError>,
     pub timings: Timings,
+    /// Tools with an envelope (`reach:`) that cannot reach a part they would take, with
+    /// the parts in the way, in words (`dsmc explain`; empty when no tool declares one).
+    pub out_of_reach: Vec<String>,
 }
 
 /// Why a spec did not compile: every finding, warnings included (the check's in source
@@ -83,8 +86,8 @@ pub fn compile_spec(
             .as_ref()
             .map(|l| (l.loc.file, l.loc.span.start))
     });
-    match compile(&model, &db, world, system, options) {
-        Ok((graph, warnings, mut timings)) => {
+    match compile_noting_reach(&model, &db, world, system, options) {
+        Ok((graph, warnings, mut timings, out_of_reach)) => {
             timings.check = check_time;
             Ok(Compiled {
                 db,
@@ -92,6 +95,7 @@ pub fn compile_spec(
                 graph,
                 warnings: merge_warnings(findings, warnings),
                 timings,
+                out_of_reach,
             })
         }
         Err(errors) => {
@@ -214,6 +218,21 @@ pub fn compile(
     system: Option<&str>,
     options: &CompileOptions,
 ) -> Result<(Graph, Vec<CheckError>, Timings), Vec<CheckError>> {
+    compile_noting_reach(model, db, world, system, options).map(|(g, w, t, _)| (g, w, t))
+}
+
+/// A graph, its warnings and timings, and the tools out of reach in words.
+type CompiledParts = (Graph, Vec<CheckError>, Timings, Vec<String>);
+
+/// [`compile`], and in words every tool with an envelope that cannot reach a part it
+/// would take (`dsm_builder::reach::out_of_reach`).
+fn compile_noting_reach(
+    model: &Model,
+    db: &SourceDb,
+    world: &dyn Provider,
+    system: Option<&str>,
+    options: &CompileOptions,
+) -> Result<CompiledParts, Vec<CheckError>> {
     let Prepared {
         system,
         analysis,
@@ -230,8 +249,12 @@ pub fn compile(
         })?;
     timings.graph = t.elapsed();
     graph.sources = source_hashes(model, db, world);
-    warnings.extend(never_removed(model, system, &analysis, &graph));
-    Ok((graph, warnings, timings))
+    warnings.extend(never_removed(model, system, &analysis, &solids, &graph));
+    let out_of_reach = dsm_builder::reach::out_of_reach(model, system, &analysis, &solids)
+        .iter()
+        .map(|o| dsm_builder::reach::describe_out_of_reach(model, o))
+        .collect();
+    Ok((graph, warnings, timings, out_of_reach))
 }
 
 /// A spec solved by the exact planner with the graph made as its search needs it.
@@ -338,12 +361,13 @@ fn never_removed(
     model: &Model,
     system: &dsm_frontend::model::System,
     analysis: &psi::Analysis,
+    solids: &[psi::Solid],
     graph: &Graph,
 ) -> Vec<CheckError> {
     let Some(product) = &model.product else {
         return vec![];
     };
-    let held = dsm_builder::reach::unreachable(model, system, analysis);
+    let held = dsm_builder::reach::unreachable(model, system, analysis, solids);
     product
         .targets
         .iter()

@@ -35,7 +35,7 @@ pub struct Args {
 
 impl Args {
     pub fn run(self) -> ExitCode {
-        let (g, held) = match self.graph() {
+        let (g, held, out_of_reach) = match self.graph() {
             Ok(x) => x,
             Err(code) => return code,
         };
@@ -59,7 +59,8 @@ impl Args {
             Ok(p) => p,
             Err(e) => return fail(e),
         };
-        let e = explain::explain(&policy, held);
+        let mut e = explain::explain(&policy, held);
+        e.out_of_reach = out_of_reach;
         if self.json {
             print_json(&e.json());
         } else {
@@ -68,10 +69,13 @@ impl Args {
         ExitCode::SUCCESS
     }
 
-    /// The graph, and for a spec the chains that hold unreachable targets.
-    fn graph(&self) -> Result<(Graph, Vec<Held>), ExitCode> {
+    /// The graph, and for a spec the chains that hold unreachable targets and the tools
+    /// out of reach.
+    fn graph(&self) -> Result<(Graph, Vec<Held>, Vec<String>), ExitCode> {
         if self.input.extension().is_some_and(|e| e == "json") {
-            return load_graph(&self.input).map(|g| (g, vec![])).map_err(fail);
+            return load_graph(&self.input)
+                .map(|g| (g, vec![], vec![]))
+                .map_err(fail);
         }
         let options = dsm_pipeline::CompileOptions {
             geometry: self.geometry.options(),
@@ -86,7 +90,7 @@ impl Args {
         ) {
             Ok(c) => {
                 let held = explain::held_from(&c.warnings);
-                Ok((c.graph, held))
+                Ok((c.graph, held, c.out_of_reach))
             }
             Err(f) => {
                 render_failure(&f);
