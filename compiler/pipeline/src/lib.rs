@@ -52,8 +52,8 @@ pub struct Compiled {
     /// then the later stages'.
     pub warnings: Vec<CheckError>,
     pub timings: Timings,
-    /// Tools with an envelope (`reach:`) that cannot reach a part they would take, with
-    /// the parts in the way, in words (`dsmc explain`; empty when no tool declares one).
+    /// Tools with an envelope (`reach:`) that cannot reach a part of the plan they would
+    /// take, with the parts in the way, in words (`dsmc explain`; empty when no tool declares one).
     pub out_of_reach: Vec<String>,
 }
 
@@ -224,8 +224,8 @@ pub fn compile(
 /// A graph, its warnings and timings, and the tools out of reach in words.
 type CompiledParts = (Graph, Vec<CheckError>, Timings, Vec<String>);
 
-/// [`compile`], and in words every tool with an envelope that cannot reach a part it
-/// would take (`dsm_builder::reach::out_of_reach`).
+/// [`compile`], and in words every tool with an envelope that cannot reach a part of the
+/// plan it would take (`dsm_builder::reach::out_of_reach`).
 fn compile_noting_reach(
     model: &Model,
     db: &SourceDb,
@@ -250,8 +250,11 @@ fn compile_noting_reach(
     timings.graph = t.elapsed();
     graph.sources = source_hashes(model, db, world);
     warnings.extend(never_removed(model, system, &analysis, &solids, &graph));
+    // Only the parts the plan may act on: a tool that cannot reach a part the plan leaves
+    // in place explains nothing about the plan.
     let out_of_reach = dsm_builder::reach::out_of_reach(model, system, &analysis, &solids)
         .iter()
+        .filter(|o| graph.parts.get(o.part).is_some_and(|p| p.in_plan))
         .map(|o| dsm_builder::reach::describe_out_of_reach(model, o))
         .collect();
     Ok((graph, warnings, timings, out_of_reach))
