@@ -309,6 +309,53 @@ mod tests {
     }
 
     #[test]
+    fn the_verdicts_hold_in_any_placement() {
+        let (block, head) = pocket();
+        let envelopes = [
+            (6.0, 9.0, false),
+            (14.0, 9.0, true),
+            (9.0, 9.0, false),
+            (12.0, 9.0, true),
+        ];
+        for (k, angles) in [
+            [31.0, -47.0, 112.0],
+            [-170.0, 64.5, -3.0],
+            [90.0, 0.0, 45.0],
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let p = dsm_frontend::model::Placement {
+                translation_mm: [1000.0, -730.0, 640.0 + k as f64],
+                rotation_deg: angles,
+            };
+            let d = crate::mesh::rotation(&p) * V3::z();
+            let (block, head) = (block.clone().placed(&p), head.clone().placed(&p));
+            for (size, depth, blocked) in envelopes {
+                for e in [
+                    Envelope::Cylinder {
+                        diameter_mm: size,
+                        length_mm: 150.0,
+                    },
+                    Envelope::Box {
+                        width_mm: size,
+                        depth_mm: depth,
+                        length_mm: 150.0,
+                    },
+                ] {
+                    // A box as wide as the cylinder: 14 x 9 does not fit the 10 mm pocket.
+                    let placed = place(&head, &d, e);
+                    assert_eq!(
+                        in_the_way(&placed, &block, 0.1),
+                        blocked,
+                        "{e:?} at {angles:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn a_box_lies_across_the_narrowest_extent() {
         let bar = Mesh::cuboid([-30.0, -5.0, 0.0], [30.0, 5.0, 4.0]);
         let p = place(
