@@ -262,3 +262,56 @@ fn the_graph_on_demand_agrees_with_the_full_build() {
         }
     }
 }
+
+/// A part the plan would leave in place that stands in an envelope joins the plan: a shelf
+/// over the pocket's edge (4.2 mm from the axis, clear of the 8 mm head's way out, so psi
+/// never asks for it) is in the way of a 10 mm driver, not of the 6 mm one.
+#[test]
+fn a_part_in_the_envelope_joins_the_plan_and_comes_off_first() {
+    let shelf = dsm_geometry::mesh::Mesh::cuboid([4.2, -20.0, 45.0], [20.0, 20.0, 50.0]);
+    let spec = pocket_spec("m", "")
+        + "\npart shelf {\n  mesh: \"m/shelf.stl\"\n  kind: bracket\n  value: 1 s\n}\n\n\
+           tool mid_driver {\n  motion: unscrew\n  separates: kind(screw)\n  time: 10 s\n  reach: cylinder(diameter: 10 mm, length: 150 mm)\n}\n\n\
+           system mid {\n  tools: [gripper, mid_driver]\n  observers: [feel]\n  t_change: 5 s\n  t_place: 2 s\n}\n";
+    let provider = provider("")
+        .with("m/shelf.stl", ascii_stl("shelf", &shelf))
+        .with("pocket.dsm", spec);
+    let options = dsm_pipeline::CompileOptions {
+        geometry: GEOMETRY,
+        graph: GraphOptions::default(),
+        cache_dir: None,
+    };
+    let compiled = |system: &str| match dsm_pipeline::compile_spec(
+        &provider,
+        Path::new("pocket.dsm"),
+        Some(system),
+        &options,
+    ) {
+        Ok(c) => c.graph,
+        Err(f) => panic!(
+            "{system}: {:?}",
+            f.errors
+                .iter()
+                .map(|e| e.diagnostic().message)
+                .collect::<Vec<_>>()
+        ),
+    };
+    let slim = compiled("slim");
+    assert_eq!(common::in_plan(&slim), ["block", "screw"]);
+    assert_eq!(
+        plan(&slim).0,
+        ["remove screw (slim_driver)", "remove block (gripper)"]
+    );
+    let mid = compiled("mid");
+    assert_eq!(common::in_plan(&mid), ["block", "screw", "shelf"]);
+    let (steps, success) = plan(&mid);
+    assert!(success, "{steps:?}");
+    assert_eq!(
+        steps,
+        [
+            "remove shelf (gripper)",
+            "remove screw (mid_driver)",
+            "remove block (gripper)"
+        ]
+    );
+}
