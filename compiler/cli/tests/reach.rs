@@ -315,3 +315,30 @@ fn a_part_in_the_envelope_joins_the_plan_and_comes_off_first() {
         ]
     );
 }
+
+/// `tests/fixtures/reach/` (the docs' example) is this product on disk: the spec and meshes
+/// `synthetic::pocket` makes. Rewrite it with `DSM_UPDATE_FIXTURES=1`.
+#[test]
+fn the_fixture_on_disk_is_the_synthetic_pocket() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/reach");
+    let mut files = vec![("pocket.dsm".to_string(), pocket_spec("meshes", ""))];
+    for part in pocket() {
+        files.push((
+            format!("meshes/{}.stl", part.name),
+            ascii_stl(&part.name, &part.mesh),
+        ));
+    }
+    for (name, text) in files {
+        let path = dir.join(&name);
+        if std::env::var_os("DSM_UPDATE_FIXTURES").is_some() {
+            std::fs::create_dir_all(path.parent().expect("a folder")).expect("folder");
+            std::fs::write(&path, &text).expect("write");
+        }
+        let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            on_disk == text,
+            "{} differs from synthetic::pocket; rewrite it with DSM_UPDATE_FIXTURES=1",
+            path.display()
+        );
+    }
+}
