@@ -364,7 +364,30 @@ fn tessellate(
     let compressed = table
         .to_compressed_shell(holder)
         .map_err(|e| err(format!("{e:?}")))?;
-    let mut poly = compressed.robust_triangulation(chord_mm).to_polygon();
+    let poly = compressed.robust_triangulation(chord_mm).to_polygon();
+    // Only positions are kept: the faces are rebuilt without their normals and texture
+    // coordinates before welding, which merges the positions exactly as before but skips
+    // merging the others (identical normals, a plane's, fall in one cell of truck's weld
+    // grid and are compared pairwise: at 0.025 mm, three quarters of the tessellation).
+    let faces: truck_meshalgo::prelude::Faces = poly
+        .face_iter()
+        .map(|face| {
+            face.iter()
+                .map(|v| StandardVertex {
+                    pos: v.pos,
+                    uv: None,
+                    nor: None,
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let mut poly = PolygonMesh::new(
+        StandardAttributes {
+            positions: poly.positions().clone(),
+            ..Default::default()
+        },
+        faces,
+    );
     poly.put_together_same_attrs(chord_mm * 1e-3)
         .remove_degenerate_faces()
         .remove_unused_attrs();
