@@ -204,17 +204,21 @@ fn primitive_solid(name: &str, g: &Geometry, placement: &Placement) -> Option<So
 }
 
 /// Parts that erosion by `tolerance` nearly swallows (closed meshes only: the eroded volume
-/// falls below a fifth of the original).
+/// falls below a fifth of the original). Repeated parts are eroded once.
 pub fn thin_parts(solids: &[Solid], locs: &[Option<Loc>], tolerance: f64) -> Vec<CheckError> {
-    solids
+    use rayon::prelude::*;
+    let closed: Vec<(&Solid, &Option<Loc>)> = solids
         .iter()
         .zip(locs)
         .filter(|(s, _)| s.mesh.topology().is_closed())
-        .filter(|(s, _)| {
-            let mesh = s.mesh.oriented();
-            mesh.eroded(tolerance).volume() < 0.2 * mesh.volume()
-        })
-        .map(|(s, at)| CheckError::ThinPart {
+        .collect();
+    let oriented: Vec<Mesh> = closed.par_iter().map(|(s, _)| s.mesh.oriented()).collect();
+    let eroded = crate::erode::eroded_all(&oriented, tolerance);
+    closed
+        .into_iter()
+        .zip(oriented.iter().zip(&eroded))
+        .filter(|(_, (mesh, eroded))| eroded.volume() < 0.2 * mesh.volume())
+        .map(|((s, at), _)| CheckError::ThinPart {
             at: *at,
             part: s.name.clone(),
             tolerance_mm: tolerance,

@@ -92,6 +92,48 @@ impl Mesh {
     }
 }
 
+/// Each mesh eroded by `d`, the distinct ones in parallel: a mesh that an earlier one moves
+/// onto rigidly ([`Mesh::motion_onto`], a part repeated in an assembly) gets that one's
+/// erosion moved the same way instead of its own. Erosion commutes with rigid motions, so
+/// the two differ by round-off. The meshes must be wound outwards.
+pub fn eroded_all(meshes: &[Mesh], d: f64) -> Vec<Mesh> {
+    use rayon::prelude::*;
+    // Each mesh's original (an earlier mesh it is a moved copy of) and the motion.
+    let mut originals: Vec<usize> = vec![];
+    let mut source: Vec<Option<(usize, nalgebra::Matrix3<f64>, V3)>> = vec![];
+    for m in meshes {
+        let (lo, hi) = m.aabb();
+        let eps = 1e-9 * (hi - lo).norm().max(1.0);
+        let found = originals
+            .iter()
+            .find_map(|&o| meshes[o].motion_onto(m, eps).map(|(r, t)| (o, r, t)));
+        if found.is_none() {
+            originals.push(source.len());
+        }
+        source.push(found);
+    }
+    let own: Vec<Option<Mesh>> = meshes
+        .par_iter()
+        .zip(&source)
+        .map(|(m, s)| s.is_none().then(|| m.eroded(d)))
+        .collect();
+    let copies: Vec<Option<Mesh>> = source
+        .iter()
+        .map(|s| {
+            let (o, r, t) = s.as_ref()?;
+            let e = own[*o].as_ref()?;
+            Some(Mesh {
+                vertices: e.vertices.iter().map(|v| r * v + t).collect(),
+                triangles: e.triangles.clone(),
+            })
+        })
+        .collect();
+    own.into_iter()
+        .zip(copies)
+        .map(|(own, copy)| own.or(copy).unwrap_or_default())
+        .collect()
+}
+
 /// The triangles near a point, for keeping copies clear of faces that do not touch their
 /// vertex: a vertex closer than `d` to a face it is not on (a sliver strip along an edge, a
 /// T-junction) must move further than its own faces ask.

@@ -2,7 +2,7 @@
 //! welding, placing, and checking that a mesh is fit for psi.
 
 use dsm_frontend::model::{Geometry, Placement};
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use std::collections::BTreeMap;
 use std::fmt;
 
@@ -282,6 +282,40 @@ impl Mesh {
         let t = V3::from(p.translation_mm);
         self.vertices.iter_mut().for_each(|v| *v = r * *v + t);
         self
+    }
+
+    /// The rigid motion `x -> r x + t` that takes this mesh onto `other` vertex for vertex,
+    /// if both have the same triangles and every vertex lands within `eps` of its
+    /// counterpart: one shell placed several times in an assembly. The motion is read off
+    /// three well-spread vertices and checked on all of them; mirror images do not count.
+    pub fn motion_onto(&self, other: &Mesh, eps: f64) -> Option<(Matrix3<f64>, V3)> {
+        if self.vertices.len() != other.vertices.len() || self.triangles != other.triangles {
+            return None;
+        }
+        let a = &self.vertices;
+        let a0 = *a.first()?;
+        let far = |score: &dyn Fn(&V3) -> f64| {
+            (0..a.len()).fold((0, 0.0), |(best, s), k| {
+                let x = score(&a[k]);
+                if x > s { (k, x) } else { (best, s) }
+            })
+        };
+        let (i1, _) = far(&|v| (v - a0).norm());
+        let e = (a[i1] - a0).try_normalize(1e-12)?;
+        let (i2, _) = far(&|v| (v - a0).cross(&e).norm());
+        let frame = |m: &Mesh| -> Option<Matrix3<f64>> {
+            let o = m.vertices[0];
+            let x = (m.vertices[i1] - o).try_normalize(1e-12)?;
+            let w = m.vertices[i2] - o;
+            let y = (w - x * w.dot(&x)).try_normalize(1e-12)?;
+            Some(Matrix3::from_columns(&[x, y, x.cross(&y)]))
+        };
+        let r = frame(other)? * frame(self)?.transpose();
+        let t = other.vertices[0] - r * a0;
+        a.iter()
+            .zip(&other.vertices)
+            .all(|(p, q)| (r * p + t - q).norm() <= eps)
+            .then_some((r, t))
     }
 
     pub fn normal(&self, t: [u32; 3]) -> V3 {

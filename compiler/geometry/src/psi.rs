@@ -151,6 +151,8 @@ struct Prepared {
     /// The eroded triangles on a grid, for the f64 overlap tests against this part.
     index: sweep::Indexed,
     closed: bool,
+    /// The axes of the part's cylindrical features (unit vectors).
+    axes: Vec<V3>,
     lo: V3,
     hi: V3,
 }
@@ -180,13 +182,10 @@ fn to_parry(m: &Mesh, oriented: bool) -> Option<TriMesh> {
         .ok()
 }
 
-fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
-    // Erosion moves faces along their normals: every face must face out, whatever the
-    // file's winding (double-sided faces once, patches turned by ray parity).
-    let mesh = s.mesh.oriented();
+/// `mesh` is the solid's mesh oriented, `eroded` its erosion by half the tolerance.
+fn prepare(s: &Solid, mesh: Mesh, eroded: Mesh) -> Option<Prepared> {
     let closed = mesh.topology().is_closed();
     let (lo, hi) = mesh.aabb();
-    let eroded = mesh.eroded(tolerance / 2.0);
     let (moving_lo, moving_hi) = eroded.aabb();
     Some(Prepared {
         moving: to_parry(&eroded, false)?,
@@ -199,6 +198,7 @@ fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
         eroded,
         mesh,
         closed,
+        axes: s.axes.clone(),
         lo,
         hi,
     })
@@ -250,11 +250,18 @@ fn analyze_with(
 ) -> Result<Analysis, PsiError> {
     let tol = opts.tolerance_mm;
     let solids = &recentred(solids);
+    // Erosion moves faces along their normals: every face must face out, whatever the
+    // file's winding (double-sided faces once, patches turned by ray parity). Repeated
+    // parts are eroded once (`eroded_all`).
+    let oriented: Vec<Mesh> = solids.par_iter().map(|s| s.mesh.oriented()).collect();
+    let eroded = crate::erode::eroded_all(&oriented, tol / 2.0);
     let prepared: Vec<Prepared> = solids
         .par_iter()
+        .zip(oriented)
+        .zip(eroded)
         .enumerate()
-        .map(|(index, s)| {
-            prepare(s, tol).ok_or_else(|| PsiError::Unindexable {
+        .map(|(index, ((s, mesh), eroded))| {
+            prepare(s, mesh, eroded).ok_or_else(|| PsiError::Unindexable {
                 index,
                 part: s.name.clone(),
             })
@@ -382,6 +389,19 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
             None
         };
         let free = verdict.unwrap_or_else(|| {
+            // Along a cylinder axis of a closed pair, the exact test goes first: a pin
+            // sliding out of its hole keeps its mantle at the tolerance gap over the whole
+            // way, and parry's cast then tests every facet of the pin against every facet
+            // of the hole (a tenth of a second a direction at 0.025 mm chord), where the
+            // exact test skips the facets parallel to the motion (milliseconds). "Free" is
+            // its verdict either way (below, a cast's unconfirmed impact goes to it); a
+            // collision it finds is left to the cast, as everywhere else.
+            if pair.shortcuts
+                && along_axis(a, b, &d)
+                && !sweep::collides(&a.eroded, &b.eroded, &d, EXACT_EPS_MM, None)
+            {
+                return true;
+            }
             let hit = parry3d::query::cast_shapes(
                 &id,
                 &vel,
@@ -410,6 +430,15 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
         bits.set(k, free);
     }
     bits
+}
+
+/// Directions within this angle of a cylinder axis count as along it (cos of 1 degree).
+const AXIS_COS: f64 = 0.99985;
+
+/// Whether `d` runs along a cylinder axis of either part of a pair of closed meshes (the
+/// exact test's argument for skipping facets parallel to `d` needs closed surfaces).
+fn along_axis(a: &Prepared, b: &Prepared, d: &V3) -> bool {
+    a.closed && b.closed && a.axes.iter().chain(&b.axes).any(|x| x.dot(d).abs() > AXIS_COS)
 }
 
 /// Whether the moving shape, translated by `t` along `vel`, overlaps the other one.
