@@ -518,7 +518,41 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     {
         return Some(false);
     }
+    // Shadows apart, or b wholly behind: a never meets b. On AS1 this replaces three
+    // quarters of the (empty) casts between neighbouring bolts, if the cheaper ones.
+    if apart_along(a, b, d) {
+        return Some(true);
+    }
     None
+}
+
+/// Whether `a`, moving along `d`, can never meet `b` because their shadows on the plane
+/// normal to `d` lie on either side of a line (tried across the line between the bounding
+/// spheres' centres, and along each cylinder axis's shadow: two bolts side by side) or
+/// because all of `b` lies behind all of `a` along `d`. Exact on the eroded vertices (each
+/// shape lies in its vertices' convex hull), in f64, with a margin.
+fn apart_along(a: &Prepared, b: &Prepared, d: &V3) -> bool {
+    let range = |m: &Mesh, u: &V3| {
+        m.vertices
+            .iter()
+            .map(|v| v.dot(u))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x), hi.max(x))
+            })
+    };
+    let (a_lo, _) = range(&a.eroded, d);
+    let (_, b_hi) = range(&b.eroded, d);
+    if b_hi < a_lo - EXACT_EPS_MM {
+        return true;
+    }
+    let w = b.moving_sphere.0 - a.moving_sphere.0;
+    let across = std::iter::once(w - d * w.dot(d))
+        .chain(a.axes.iter().chain(&b.axes).take(4).map(|x| d.cross(x)));
+    across.filter_map(|u| u.try_normalize(1e-9)).any(|u| {
+        let (a_lo, a_hi) = range(&a.eroded, &u);
+        let (b_lo, b_hi) = range(&b.eroded, &u);
+        a_hi < b_lo - EXACT_EPS_MM || b_hi < a_lo - EXACT_EPS_MM
+    })
 }
 
 /// Vertices per part whose rays the shortcut casts for one direction: blocked directions are
