@@ -438,7 +438,12 @@ const AXIS_COS: f64 = 0.99985;
 /// Whether `d` runs along a cylinder axis of either part of a pair of closed meshes (the
 /// exact test's argument for skipping facets parallel to `d` needs closed surfaces).
 fn along_axis(a: &Prepared, b: &Prepared, d: &V3) -> bool {
-    a.closed && b.closed && a.axes.iter().chain(&b.axes).any(|x| x.dot(d).abs() > AXIS_COS)
+    a.closed
+        && b.closed
+        && a.axes
+            .iter()
+            .chain(&b.axes)
+            .any(|x| x.dot(d).abs() > AXIS_COS)
 }
 
 /// Whether the moving shape, translated by `t` along `vel`, overlaps the other one.

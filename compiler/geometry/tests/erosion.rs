@@ -423,3 +423,39 @@ fn a_plate_tiled_from_boxes_erodes_inwards_whatever_the_winding_of_each_box() {
     }
     assert!(eroded.volume() < want, "{}", eroded.volume());
 }
+
+/// A part repeated in an assembly is eroded once: a copy under a rigid motion is
+/// recognised (a mirror image is not), and the erosion moved onto it is the copy's own
+/// erosion up to round-off.
+#[test]
+fn a_moved_copy_gets_the_erosion_of_its_original() {
+    let original = voxel_mesh(&staircase()).oriented();
+    let motion = |m: &Mesh, p: &Placement| -> Mesh {
+        let r = rotation(p);
+        let t = V3::from(p.translation_mm);
+        Mesh {
+            vertices: m.vertices.iter().map(|v| r * v + t).collect(),
+            triangles: m.triangles.clone(),
+        }
+    };
+    let placement = Placement {
+        translation_mm: [120.0, -35.0, 7.5],
+        rotation_deg: [23.0, -71.0, 140.0],
+    };
+    let copy = motion(&original, &placement);
+    let mut mirror = original.clone();
+    mirror.vertices.iter_mut().for_each(|v| v.x = -v.x);
+    assert!(original.motion_onto(&copy, 1e-9).is_some());
+    assert!(original.motion_onto(&mirror, 1e-9).is_none());
+    let eroded = dsm_geometry::erode::eroded_all(&[original.clone(), copy.clone()], D);
+    assert_eq!(eroded[0], original.eroded(D));
+    let own = copy.eroded(D);
+    assert_eq!(eroded[1].triangles, own.triangles);
+    let worst = eroded[1]
+        .vertices
+        .iter()
+        .zip(&own.vertices)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-9, "moved erosion {worst} mm from the copy's own");
+}
