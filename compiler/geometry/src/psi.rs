@@ -151,6 +151,8 @@ struct Prepared {
     /// The eroded triangles on a grid, for the f64 overlap tests against this part.
     index: sweep::Indexed,
     closed: bool,
+    /// The axes of the part's cylindrical features (unit vectors).
+    axes: Vec<V3>,
     lo: V3,
     hi: V3,
 }
@@ -180,13 +182,10 @@ fn to_parry(m: &Mesh, oriented: bool) -> Option<TriMesh> {
         .ok()
 }
 
-fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
-    // Erosion moves faces along their normals: every face must face out, whatever the
-    // file's winding (double-sided faces once, patches turned by ray parity).
-    let mesh = s.mesh.oriented();
+/// `mesh` is the solid's mesh oriented, `eroded` its erosion by half the tolerance.
+fn prepare(s: &Solid, mesh: Mesh, eroded: Mesh) -> Option<Prepared> {
     let closed = mesh.topology().is_closed();
     let (lo, hi) = mesh.aabb();
-    let eroded = mesh.eroded(tolerance / 2.0);
     let (moving_lo, moving_hi) = eroded.aabb();
     Some(Prepared {
         moving: to_parry(&eroded, false)?,
@@ -199,6 +198,7 @@ fn prepare(s: &Solid, tolerance: f64) -> Option<Prepared> {
         eroded,
         mesh,
         closed,
+        axes: s.axes.clone(),
         lo,
         hi,
     })
@@ -250,11 +250,18 @@ fn analyze_with(
 ) -> Result<Analysis, PsiError> {
     let tol = opts.tolerance_mm;
     let solids = &recentred(solids);
+    // Erosion moves faces along their normals: every face must face out, whatever the
+    // file's winding (double-sided faces once, patches turned by ray parity). Repeated
+    // parts are eroded once (`eroded_all`).
+    let oriented: Vec<Mesh> = solids.par_iter().map(|s| s.mesh.oriented()).collect();
+    let eroded = crate::erode::eroded_all(&oriented, tol / 2.0);
     let prepared: Vec<Prepared> = solids
         .par_iter()
+        .zip(oriented)
+        .zip(eroded)
         .enumerate()
-        .map(|(index, s)| {
-            prepare(s, tol).ok_or_else(|| PsiError::Unindexable {
+        .map(|(index, ((s, mesh), eroded))| {
+            prepare(s, mesh, eroded).ok_or_else(|| PsiError::Unindexable {
                 index,
                 part: s.name.clone(),
             })
@@ -382,6 +389,19 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
             None
         };
         let free = verdict.unwrap_or_else(|| {
+            // Along a cylinder axis of a closed pair, the exact test goes first: a pin
+            // sliding out of its hole keeps its mantle at the tolerance gap over the whole
+            // way, and parry's cast then tests every facet of the pin against every facet
+            // of the hole (a tenth of a second a direction at 0.025 mm chord), where the
+            // exact test skips the facets parallel to the motion (milliseconds). "Free" is
+            // its verdict either way (below, a cast's unconfirmed impact goes to it); a
+            // collision it finds is left to the cast, as everywhere else.
+            if pair.shortcuts
+                && along_axis(a, b, &d)
+                && !sweep::collides(&a.eroded, &b.eroded, &d, EXACT_EPS_MM, None)
+            {
+                return true;
+            }
             let hit = parry3d::query::cast_shapes(
                 &id,
                 &vel,
@@ -410,6 +430,20 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
         bits.set(k, free);
     }
     bits
+}
+
+/// Directions within this angle of a cylinder axis count as along it (cos of 1 degree).
+const AXIS_COS: f64 = 0.99985;
+
+/// Whether `d` runs along a cylinder axis of either part of a pair of closed meshes (the
+/// exact test's argument for skipping facets parallel to `d` needs closed surfaces).
+fn along_axis(a: &Prepared, b: &Prepared, d: &V3) -> bool {
+    a.closed
+        && b.closed
+        && a.axes
+            .iter()
+            .chain(&b.axes)
+            .any(|x| x.dot(d).abs() > AXIS_COS)
 }
 
 /// Whether the moving shape, translated by `t` along `vel`, overlaps the other one.
@@ -489,7 +523,41 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     {
         return Some(false);
     }
+    // Shadows apart, or b wholly behind: a never meets b. On AS1 this replaces three
+    // quarters of the (empty) casts between neighbouring bolts, if the cheaper ones.
+    if apart_along(a, b, d) {
+        return Some(true);
+    }
     None
+}
+
+/// Whether `a`, moving along `d`, can never meet `b` because their shadows on the plane
+/// normal to `d` lie on either side of a line (tried across the line between the bounding
+/// spheres' centres, and along each cylinder axis's shadow: two bolts side by side) or
+/// because all of `b` lies behind all of `a` along `d`. Exact on the eroded vertices (each
+/// shape lies in its vertices' convex hull), in f64, with a margin.
+fn apart_along(a: &Prepared, b: &Prepared, d: &V3) -> bool {
+    let range = |m: &Mesh, u: &V3| {
+        m.vertices
+            .iter()
+            .map(|v| v.dot(u))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x), hi.max(x))
+            })
+    };
+    let (a_lo, _) = range(&a.eroded, d);
+    let (_, b_hi) = range(&b.eroded, d);
+    if b_hi < a_lo - EXACT_EPS_MM {
+        return true;
+    }
+    let w = b.moving_sphere.0 - a.moving_sphere.0;
+    let across = std::iter::once(w - d * w.dot(d))
+        .chain(a.axes.iter().chain(&b.axes).take(4).map(|x| d.cross(x)));
+    across.filter_map(|u| u.try_normalize(1e-9)).any(|u| {
+        let (a_lo, a_hi) = range(&a.eroded, &u);
+        let (b_lo, b_hi) = range(&b.eroded, &u);
+        a_hi < b_lo - EXACT_EPS_MM || b_hi < a_lo - EXACT_EPS_MM
+    })
 }
 
 /// Vertices per part whose rays the shortcut casts for one direction: blocked directions are
