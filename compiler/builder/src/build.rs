@@ -5,6 +5,7 @@ use crate::clearance::Clearance;
 use crate::eol::{Eol, MAX_VARS_PER_PART};
 use crate::symmetry::Symmetry;
 use dsm_frontend::model::{ActionTime, Effect, GiveUpMode, Model, ObserverMode, System};
+use dsm_geometry::hull::convex_hull as hull;
 use dsm_geometry::mesh::V3;
 use dsm_geometry::psi::{Analysis, Solid};
 use dsm_runtime::model::graph::*;
@@ -1303,37 +1304,6 @@ fn perimeter(poly: &[(f64, f64)]) -> f64 {
             ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
         })
         .sum()
-}
-
-/// The convex hull of 2-D points, counter-clockwise (Andrew's monotone chain).
-fn hull(mut p: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
-    p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    p.dedup();
-    if p.len() < 3 {
-        return p;
-    }
-    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
-        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
-    };
-    let mut hull: Vec<(f64, f64)> = vec![];
-    for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
-            Box::new(p.iter())
-        } else {
-            Box::new(p.iter().rev())
-        };
-        for &q in iter {
-            while hull.len() >= start + 2
-                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
-            {
-                hull.pop();
-            }
-            hull.push(q);
-        }
-        hull.pop();
-    }
-    hull
 }
 
 #[cfg(test)]

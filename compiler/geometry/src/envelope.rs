@@ -57,7 +57,7 @@ pub fn place(part: &Mesh, d: &V3, envelope: Envelope) -> Placed {
         .cross(&if axis.x.abs() < 0.9 { V3::x() } else { V3::y() })
         .normalize();
     let w = axis.cross(&u);
-    let outline = hull(
+    let outline = crate::hull::convex_hull(
         part.vertices
             .iter()
             .map(|p| (p.dot(&u), p.dot(&w)))
@@ -169,36 +169,6 @@ pub fn in_the_way(placed: &Placed, mesh: &Mesh, tolerance: f64) -> bool {
 /// A half extent less the tolerance, never below half of itself.
 fn shrink(half: f64, tolerance: f64) -> f64 {
     (half - tolerance).max(half / 2.0)
-}
-
-/// The convex hull of 2-D points, counter-clockwise (Andrew's monotone chain).
-fn hull(mut p: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
-    p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    p.dedup();
-    if p.len() < 3 {
-        return p;
-    }
-    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
-        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
-    };
-    let mut out: Vec<(f64, f64)> = vec![];
-    for pass in 0..2 {
-        let start = out.len();
-        let points: Vec<(f64, f64)> = if pass == 0 {
-            p.clone()
-        } else {
-            p.iter().rev().copied().collect()
-        };
-        for q in points {
-            while out.len() >= start + 2 && cross(out[out.len() - 2], out[out.len() - 1], q) <= 0.0
-            {
-                out.pop();
-            }
-            out.push(q);
-        }
-        out.pop();
-    }
-    out
 }
 
 /// The area centroid of a convex polygon; the mean of its points when it has no area.

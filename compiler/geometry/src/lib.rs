@@ -8,6 +8,7 @@ pub mod envelope;
 pub mod erode;
 pub mod facts;
 pub mod features;
+pub mod hull;
 pub mod mesh;
 pub mod orient;
 pub mod plot;
