@@ -204,21 +204,28 @@ fn primitive_solid(name: &str, g: &Geometry, placement: &Placement) -> Option<So
 }
 
 /// Parts that erosion by `tolerance` nearly swallows (closed meshes only: the eroded volume
-/// falls below a fifth of the original). Repeated parts are eroded once.
+/// falls below a fifth of the original). Only parts that `erode::removal_bound` cannot
+/// clear - with a factor of two to spare - are eroded, repeated ones once.
 pub fn thin_parts(solids: &[Solid], locs: &[Option<Loc>], tolerance: f64) -> Vec<CheckError> {
     use rayon::prelude::*;
-    let closed: Vec<(&Solid, &Option<Loc>)> = solids
-        .iter()
+    let doubtful: Vec<(&Solid, &Option<Loc>, Mesh)> = solids
+        .par_iter()
         .zip(locs)
         .filter(|(s, _)| s.mesh.topology().is_closed())
+        .filter_map(|(s, at)| {
+            let mesh = s.mesh.oriented();
+            let volume = mesh.volume();
+            let clear = 2.0 * crate::erode::removal_bound(&mesh, tolerance) <= 0.8 * volume;
+            (!clear).then_some((s, at, mesh))
+        })
         .collect();
-    let oriented: Vec<Mesh> = closed.par_iter().map(|(s, _)| s.mesh.oriented()).collect();
+    let oriented: Vec<Mesh> = doubtful.iter().map(|(_, _, m)| m.clone()).collect();
     let eroded = crate::erode::eroded_all(&oriented, tolerance);
-    closed
+    doubtful
         .into_iter()
-        .zip(oriented.iter().zip(&eroded))
-        .filter(|(_, (mesh, eroded))| eroded.volume() < 0.2 * mesh.volume())
-        .map(|((s, at), _)| CheckError::ThinPart {
+        .zip(&eroded)
+        .filter(|((_, _, mesh), eroded)| eroded.volume() < 0.2 * mesh.volume())
+        .map(|((s, at, _), _)| CheckError::ThinPart {
             at: *at,
             part: s.name.clone(),
             tolerance_mm: tolerance,

@@ -92,6 +92,54 @@ impl Mesh {
     }
 }
 
+/// An estimate from above of the volume eroding a closed, outward-wound mesh by `d`
+/// removes, without eroding it: the first- and second-order terms of the erosion's own
+/// volume, the faces' slab (area times `d`) and the mitre each concave edge adds
+/// (`L d^2 tan(theta / 2)` for normals `theta` apart, capped as the erosion caps its
+/// mitres). The vertex terms are of third order in `d`; callers keep a factor of two in
+/// hand for them, and a test checks over every fixture mesh that the erosion never removes
+/// more than twice this. The thin-part warning erodes only the parts this does not clear.
+/// Meshes that are not closed and manifold get infinity.
+pub fn removal_bound(m: &Mesh, d: f64) -> f64 {
+    let mut edges: BTreeMap<(u32, u32), Vec<usize>> = BTreeMap::new();
+    for (t, tri) in m.triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (tri[k], tri[(k + 1) % 3]);
+            edges.entry((a.min(b), a.max(b))).or_default().push(t);
+        }
+    }
+    let normals: Vec<V3> = m.triangles.iter().map(|t| m.normal(*t)).collect();
+    let area: f64 = m
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+            (b - a).cross(&(c - a)).norm() / 2.0
+        })
+        .sum();
+    let mut bound = area * d;
+    for (&(a, b), uses) in &edges {
+        let &[t1, t2] = uses.as_slice() else {
+            return f64::INFINITY;
+        };
+        let third = |t: usize| {
+            let tri = m.triangles[t];
+            tri.into_iter().find(|&v| v != a && v != b)
+        };
+        let Some(c2) = third(t2) else {
+            return f64::INFINITY;
+        };
+        let (pa, pb) = (m.vertices[a as usize], m.vertices[b as usize]);
+        // Concave: the neighbour's far corner lies in front of this face's plane.
+        if normals[t1].dot(&(m.vertices[c2 as usize] - pa)) <= 0.0 {
+            continue;
+        }
+        let half = normals[t1].dot(&normals[t2]).clamp(-1.0, 1.0).acos() / 2.0;
+        bound += (pb - pa).norm() * d * d * half.tan().min(MAX_MITRE);
+    }
+    bound
+}
+
 /// Each mesh eroded by `d`, the distinct ones in parallel: a mesh that an earlier one moves
 /// onto rigidly ([`Mesh::motion_onto`], a part repeated in an assembly) gets that one's
 /// erosion moved the same way instead of its own. Erosion commutes with rigid motions, so

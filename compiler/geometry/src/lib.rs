@@ -17,6 +17,7 @@ pub mod report;
 pub mod step;
 pub mod sweep;
 pub mod synthetic;
+pub mod weld;
 
 use dsm_frontend::error::CheckError;
 use dsm_frontend::model::Model;

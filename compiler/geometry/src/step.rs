@@ -365,11 +365,59 @@ fn tessellate(
         .to_compressed_shell(holder)
         .map_err(|e| err(format!("{e:?}")))?;
     let poly = compressed.robust_triangulation(chord_mm).to_polygon();
+    let (vertices, triangles) =
+        if poly.faces().quad_faces().is_empty() && poly.faces().other_faces().is_empty() {
+            welded_triangles(&poly, chord_mm * 1e-3)
+        } else {
+            truck_welded(poly, chord_mm * 1e-3)
+        };
+    if triangles.is_empty() {
+        return Err(err("no triangles".into()));
+    }
+    Ok(Mesh {
+        vertices,
+        triangles,
+    })
+}
+
+/// The tessellation's triangles with their positions welded (`weld`, truck's merge in
+/// linear time), triangles that collapse dropped and positions numbered by first use: what
+/// truck's `put_together_same_attrs`, `remove_degenerate_faces` and `remove_unused_attrs`
+/// give on a mesh of triangles.
+fn welded_triangles(
+    poly: &truck_meshalgo::prelude::PolygonMesh,
+    tol: f64,
+) -> (Vec<V3>, Vec<[u32; 3]>) {
+    let positions: Vec<[f64; 3]> = poly.positions().iter().map(|p| [p.x, p.y, p.z]).collect();
+    let map = crate::weld::representatives(&positions, tol);
+    let mut number = vec![u32::MAX; positions.len()];
+    let mut vertices = vec![];
+    let mut triangles = vec![];
+    for tri in poly.faces().tri_faces() {
+        let [a, b, c] = tri.map(|v| map[v.pos]);
+        if a == b || b == c || c == a {
+            continue;
+        }
+        triangles.push([a, b, c].map(|i| {
+            if number[i] == u32::MAX {
+                number[i] = vertices.len() as u32;
+                let p = positions[i];
+                vertices.push(V3::new(p[0], p[1], p[2]));
+            }
+            number[i]
+        }));
+    }
+    (vertices, triangles)
+}
+
+/// truck's own weld, for tessellations with faces other than triangles (its triangulation
+/// writes none today) and as the oracle of `welded_triangles` in tests.
+fn truck_welded(poly: truck_meshalgo::prelude::PolygonMesh, tol: f64) -> (Vec<V3>, Vec<[u32; 3]>) {
+    use truck_meshalgo::prelude::*;
     // Only positions are kept: the faces are rebuilt without their normals and texture
-    // coordinates before welding, which merges the positions exactly as before but skips
-    // merging the others (identical normals, a plane's, fall in one cell of truck's weld
-    // grid and are compared pairwise: at 0.025 mm, three quarters of the tessellation).
-    let faces: truck_meshalgo::prelude::Faces = poly
+    // coordinates before welding (identical normals, a plane's, fall in one cell of truck's
+    // weld grid and are compared pairwise).
+    let faces: Faces = poly
         .face_iter()
         .map(|face| {
             face.iter()
@@ -388,7 +436,7 @@ fn tessellate(
         },
         faces,
     );
-    poly.put_together_same_attrs(chord_mm * 1e-3)
+    poly.put_together_same_attrs(tol)
         .remove_degenerate_faces()
         .remove_unused_attrs();
     let vertices: Vec<V3> = poly
@@ -403,13 +451,7 @@ fn tessellate(
             triangles.push([idx[0], idx[k], idx[k + 1]]);
         }
     }
-    if triangles.is_empty() {
-        return Err(err("no triangles".into()));
-    }
-    Ok(Mesh {
-        vertices,
-        triangles,
-    })
+    (vertices, triangles)
 }
 
 fn transformed(mesh: &Mesh, m: &Matrix4<f64>) -> Mesh {
@@ -659,6 +701,48 @@ ENDSEC;\nEND-ISO-10303-21;\n";
         };
         let n = names(&[inst("bolt"), inst("plate"), inst("bolt")]);
         assert_eq!(n, ["bolt_1", "plate", "bolt_2"]);
+    }
+
+    /// The linear-time weld gives truck's merge, vertex for vertex and triangle for
+    /// triangle, on every shell of the STEP fixtures at the chords specs use.
+    #[test]
+    fn our_weld_is_truck_s_on_the_fixtures() {
+        use truck_meshalgo::prelude::*;
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/step");
+        for (file, chords) in [
+            ("lidbox.step", &[0.025, 0.075][..]),
+            ("as1/as1-oc-214.stp", &[0.025][..]),
+        ] {
+            let text = std::fs::read_to_string(root.join(file)).expect("fixture");
+            let exchange = parse(&text).expect("parses");
+            let data = &exchange.data[0];
+            let r = reader(data, &text);
+            let table = truck_stepio::r#in::Table::from_data_section(data);
+            let shells: std::collections::BTreeSet<u64> =
+                walk(&r).expect("walks").iter().map(|i| i.2).collect();
+            for &chord in chords {
+                for &shell in &shells {
+                    let compressed = table
+                        .to_compressed_shell(&table.shell[&shell])
+                        .expect("shell");
+                    let poly = compressed.robust_triangulation(chord).to_polygon();
+                    assert!(poly.faces().quad_faces().is_empty());
+                    let (ours, ours_t) = welded_triangles(&poly, chord * 1e-3);
+                    let (theirs, theirs_t) = truck_welded(poly, chord * 1e-3);
+                    let at = format!("{file} #{shell} at {chord} mm");
+                    assert_eq!(ours_t, theirs_t, "{at}");
+                    assert_eq!(ours.len(), theirs.len(), "{at}");
+                    // Where a group's points differ in their last bits, the two may choose
+                    // different ones: positions agree to far below the weld's tolerance.
+                    let apart = ours
+                        .iter()
+                        .zip(&theirs)
+                        .map(|(a, b)| (a - b).abs().max())
+                        .fold(0.0, f64::max);
+                    assert!(apart < 1e-12, "{at}: {apart} mm apart");
+                }
+            }
+        }
     }
 }
 

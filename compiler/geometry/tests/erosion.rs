@@ -459,3 +459,87 @@ fn a_moved_copy_gets_the_erosion_of_its_original() {
         .fold(0.0, f64::max);
     assert!(worst < 1e-9, "moved erosion {worst} mm from the copy's own");
 }
+
+// ---------------------------------------------------------------------------------------
+// The bound the thin-part check uses to skip erosion.
+
+/// Every closed mesh among the fixtures and examples, as a spec would load it.
+fn closed_fixture_meshes() -> Vec<(String, Mesh)> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut cache = MeshCache::new(&FsProvider);
+    let mut out = vec![];
+    for dir in [
+        "examples/meshes/angle_grinder",
+        "examples/meshes/motor_one_lid",
+        "examples/meshes/motor_two_lids",
+        "examples/meshes/lid_family",
+        "tests/fixtures/step/as1/stl",
+        "tests/fixtures/cad/burr6_puzzle0",
+        "tests/fixtures/cad/asap_beam_assembly",
+    ] {
+        let mut files: Vec<_> = std::fs::read_dir(root.join(dir))
+            .expect("fixture folder")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        files.sort();
+        for path in files {
+            let format = match path.extension().and_then(|e| e.to_str()) {
+                Some("stl") => MeshFormat::Stl,
+                Some("obj") => MeshFormat::Obj,
+                _ => continue,
+            };
+            let placement = Placement::default();
+            let spec = MeshSpec {
+                name: path.display().to_string(),
+                path: &path,
+                format,
+                object: None,
+                scale_to_mm: 1.0,
+                placement: &placement,
+                at: None,
+            };
+            let s = cache.solid(&spec, &mut vec![]).expect("fixture mesh");
+            // ASAP's beam 6 (24,606 triangles) takes seconds to erode: left out for time.
+            if s.mesh.topology().is_closed() && s.mesh.triangles.len() < 10_000 {
+                out.push((spec.name, s.mesh));
+            }
+        }
+    }
+    assert!(out.len() > 40, "{} closed meshes", out.len());
+    out
+}
+
+/// The erosion never removes more than twice `removal_bound` (the factor the thin-part
+/// check keeps in hand for the vertex terms), on every closed fixture mesh at 0.05 and
+/// 0.3 mm, and on random voxel pieces. (Measured: at most 1.004 times the bound, on AS1's
+/// bolts.)
+#[test]
+fn erosion_removes_at_most_twice_the_bound() {
+    use dsm_geometry::erode::removal_bound;
+    let mut meshes = closed_fixture_meshes();
+    let mut state = 0xB0_0D5u64;
+    for piece in 0..40 {
+        let mut cells = BTreeSet::from([[1, 1, 1]]);
+        while cells.len() < 2 + piece % 9 {
+            let list: Vec<Cell> = cells.iter().copied().collect();
+            let mut n = list[(splitmix64(&mut state) % list.len() as u64) as usize];
+            n[(splitmix64(&mut state) % 3) as usize] += 1;
+            cells.insert(n);
+        }
+        meshes.push((format!("voxel piece {piece}"), voxel_mesh(&cells)));
+    }
+    let mut worst = 0.0f64;
+    for (name, mesh) in &meshes {
+        let m = mesh.oriented();
+        for d in [0.05, 0.3] {
+            let removed = m.volume() - m.eroded(d).volume();
+            let bound = removal_bound(&m, d);
+            assert!(
+                removed <= 2.0 * bound,
+                "{name} at {d} mm: erosion removes {removed} mm^3, the bound is {bound}"
+            );
+            worst = worst.max(removed / bound);
+        }
+    }
+    assert!(worst > 0.5, "the bound is not vacuous: worst ratio {worst}");
+}
