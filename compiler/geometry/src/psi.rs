@@ -380,6 +380,7 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
     let mut bits = Bits::new(dirs.len(), true);
     let id = Isometry::identity();
     let opts = cast_options(reach);
+    let mut hot = Hot::default();
     for k in 0..dirs.len() {
         let d = dirs.get(k);
         let vel = Vector::new(d.x as f32, d.y as f32, d.z as f32);
@@ -402,6 +403,9 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
             {
                 return true;
             }
+            if pair.shortcuts && hot.blocks(a, b, &d, reach, tol) {
+                return false;
+            }
             let hit = parry3d::query::cast_shapes(
                 &id,
                 &vel,
@@ -417,7 +421,11 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
                 // confirms it (static overlap tests are robust); a grazing report, where
                 // the part only slides along a face at the tolerance gap, goes to the
                 // exact test.
-                Ok(Some(h)) if overlaps_after(a, b, &vel, h.time_of_impact + tol as f32) => false,
+                Ok(Some(h)) if overlaps_after(a, b, &vel, h.time_of_impact + tol as f32) => {
+                    let w = |q: Point<f32>| V3::new(q.x as f64, q.y as f64, q.z as f64);
+                    hot.learn(a, b, &w(h.witness1), &w(h.witness2));
+                    false
+                }
                 Ok(Some(h)) => {
                     let w = h.witness1;
                     let hint = V3::new(w.x as f64, w.y as f64, w.z as f64);
@@ -482,31 +490,10 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
         return Some(true);
     }
     // A vertex of one part running into the other's surface; rays are cheap and usually
-    // find it within the first few (spread) vertices. Surface hits only (`solid: false`),
-    // and not at the origin: a ray starting on or "inside" an open mesh proves nothing;
-    // the exact cast decides those. parry's f32 ray may graze a face it runs along at the
-    // tolerance gap, so each hit is confirmed in f64 on the triangle it reports.
-    let ray_hits = |from: &[V3], dir: &V3, target: &Prepared| {
-        let v = Vector::new(dir.x as f32, dir.y as f32, dir.z as f32);
-        // Rays that miss the target's box (grown past f32 round-off) cannot hit it; and a
-        // direction no early ray decides goes to the cast, which decides it anyway.
-        let (lo, hi) = (
-            target.moving_lo - V3::repeat(tol),
-            target.moving_hi + V3::repeat(tol),
-        );
-        from.iter().take(MAX_RAYS).any(|o| {
-            if !ray_meets_box(o, dir, &lo, &hi) {
-                return false;
-            }
-            let ray = parry3d::query::Ray::new(p(o), v);
-            target
-                .moving
-                .cast_ray_and_get_normal(&id, &ray, reach as f32, false)
-                .filter(|h| h.time_of_impact > 1e-4)
-                .is_some_and(|h| crosses_face(&target.eroded, h.feature, o, dir))
-        })
-    };
-    if ray_hits(&a.moving_points, d, b) || ray_hits(&b.moving_points, &-d, a) {
+    // find it within the first few (spread) vertices.
+    let spread_a = a.moving_points.iter().take(MAX_RAYS);
+    let spread_b = b.moving_points.iter().take(MAX_RAYS);
+    if rays_hit(spread_a, d, b, reach, tol) || rays_hit(spread_b, &-d, a, reach, tol) {
         return Some(false);
     }
     // Into a contact after a short step: a static overlap test is far cheaper than a cast.
@@ -529,6 +516,72 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
         return Some(true);
     }
     None
+}
+
+/// Whether a ray from one of the points `from` (vertices of the moving part's eroded
+/// shape) along `dir` crosses `target`'s surface: then the part runs into it. Surface hits
+/// only (`solid: false`), and not at the origin: a ray starting on or "inside" an open mesh
+/// proves nothing; the exact cast decides those. parry's f32 ray may graze a face it runs
+/// along at the tolerance gap, so each hit is confirmed in f64 on the triangle it reports.
+fn rays_hit<'v>(
+    from: impl IntoIterator<Item = &'v V3>,
+    dir: &V3,
+    target: &Prepared,
+    reach: f64,
+    tol: f64,
+) -> bool {
+    let v = Vector::new(dir.x as f32, dir.y as f32, dir.z as f32);
+    // Rays that miss the target's box (grown past f32 round-off) cannot hit it.
+    let (lo, hi) = (
+        target.moving_lo - V3::repeat(tol),
+        target.moving_hi + V3::repeat(tol),
+    );
+    from.into_iter().any(|o| {
+        if !ray_meets_box(o, dir, &lo, &hi) {
+            return false;
+        }
+        let ray = parry3d::query::Ray::new(p(o), v);
+        target
+            .moving
+            .cast_ray_and_get_normal(&Isometry::identity(), &ray, reach as f32, false)
+            .filter(|h| h.time_of_impact > 1e-4)
+            .is_some_and(|h| crosses_face(&target.eroded, h.feature, o, dir))
+    })
+}
+
+/// The vertices where casts found the two parts of a pair meeting, most recent first: a
+/// direction near a blocked one is usually blocked at the same place (a pin tilting in its
+/// hole meets the rim), and rays from there settle it without a cast.
+#[derive(Default)]
+struct Hot {
+    a: Vec<V3>,
+    b: Vec<V3>,
+}
+
+/// How many meeting places `Hot` remembers per side.
+const HOT_POINTS: usize = 16;
+
+impl Hot {
+    fn blocks(&self, a: &Prepared, b: &Prepared, d: &V3, reach: f64, tol: f64) -> bool {
+        rays_hit(&self.a, d, b, reach, tol) || rays_hit(&self.b, &-d, a, reach, tol)
+    }
+
+    /// Remembers the eroded vertices nearest a cast's two witness points.
+    fn learn(&mut self, a: &Prepared, b: &Prepared, w1: &V3, w2: &V3) {
+        for (list, mesh, w) in [(&mut self.a, &a.eroded, w1), (&mut self.b, &b.eroded, w2)] {
+            let Some(v) = mesh
+                .vertices
+                .iter()
+                .min_by(|x, y| (*x - w).norm_squared().total_cmp(&(*y - w).norm_squared()))
+            else {
+                continue;
+            };
+            if !list.contains(v) {
+                list.insert(0, *v);
+                list.truncate(HOT_POINTS);
+            }
+        }
+    }
 }
 
 /// Whether `a`, moving along `d`, can never meet `b` because their shadows on the plane
@@ -727,9 +780,12 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
             {
                 continue;
             }
+            // The search stops at 2 tol: most samples are farther, and prune the tree early.
             let near = samples4.iter().any(|q| {
-                let proj = prep[b].fixed.project_point(&id, &p(q), false);
-                ((proj.point - p(q)).norm() as f64) < 2.0 * tol
+                prep[b]
+                    .fixed
+                    .project_point_with_max_dist(&id, &p(q), false, (2.0 * tol) as f32)
+                    .is_some_and(|proj| ((proj.point - p(q)).norm() as f64) < 2.0 * tol)
             });
             if !near {
                 continue;
