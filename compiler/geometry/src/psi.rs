@@ -385,7 +385,7 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
         let d = dirs.get(k);
         let vel = Vector::new(d.x as f32, d.y as f32, d.z as f32);
         let verdict = if pair.shortcuts {
-            quick_verdict(pair, &d, &vel, reach, tol)
+            quick_verdict(pair, &hot, &d, &vel, reach, tol)
         } else {
             None
         };
@@ -402,9 +402,6 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
                 && !sweep::collides(&a.eroded, &b.eroded, &d, EXACT_EPS_MM, None)
             {
                 return true;
-            }
-            if pair.shortcuts && hot.blocks(a, b, &d, reach, tol) {
-                return false;
             }
             let hit = parry3d::query::cast_shapes(
                 &id,
@@ -474,7 +471,14 @@ fn cast_options(reach: f64) -> ShapeCastOptions {
 
 /// The cheap tests, each sound on its own, most decisive first: `Some(free)` when one of
 /// them decides the direction, `None` when only the exact cast can.
-fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f64) -> Option<bool> {
+fn quick_verdict(
+    pair: &Pair<'_>,
+    hot: &Hot,
+    d: &V3,
+    vel: &Vector<f32>,
+    reach: f64,
+    tol: f64,
+) -> Option<bool> {
     let (a, b) = (pair.a, pair.b);
     let id = Isometry::identity();
     if !swept_boxes_meet(a, b, d) {
@@ -496,6 +500,15 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
     if rays_hit(spread_a, d, b, reach, tol) || rays_hit(spread_b, &-d, a, reach, tol) {
         return Some(false);
     }
+    // Where casts of nearby directions met (a pin tilting in its hole meets the rim).
+    if hot.blocks(a, b, d, reach, tol) {
+        return Some(false);
+    }
+    // Shadows apart, or b wholly behind: a never meets b. On AS1 this replaces three
+    // quarters of the (empty) casts between neighbouring bolts, if the cheaper ones.
+    if apart_along(a, b, d) {
+        return Some(true);
+    }
     // Into a contact after a short step: a static overlap test is far cheaper than a cast.
     let step = (3.0 * tol) as f32;
     let moved = Isometry::translation(vel.x * step, vel.y * step, vel.z * step);
@@ -509,11 +522,6 @@ fn quick_verdict(pair: &Pair<'_>, d: &V3, vel: &Vector<f32>, reach: f64, tol: f6
         )
     {
         return Some(false);
-    }
-    // Shadows apart, or b wholly behind: a never meets b. On AS1 this replaces three
-    // quarters of the (empty) casts between neighbouring bolts, if the cheaper ones.
-    if apart_along(a, b, d) {
-        return Some(true);
     }
     None
 }
@@ -767,26 +775,25 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
     let mut samples: [Vec<Sample>; 2] = [vec![], vec![]];
     for (side, (a, b)) in [(i, j), (j, i)].into_iter().enumerate() {
         let m = &prep[a].mesh;
+        // Whether a point lies within 2 tol of b. A point farther than 2 tol from b's box is
+        // farther from b: most of a large part's points are skipped without a query (4 tol
+        // covers f32 round-off); the search stops at 2 tol, which prunes the tree early.
+        let near_b = |q: &V3| {
+            box_gap(q, &prep[b].lo, &prep[b].hi) <= 4.0 * tol
+                && prep[b]
+                    .fixed
+                    .project_point_with_max_dist(&id, &p(q), false, (2.0 * tol) as f32)
+                    .is_some_and(|proj| ((proj.point - p(q)).norm() as f64) < 2.0 * tol)
+        };
+        // Each vertex is asked once, not once per triangle round it.
+        let mut vertex_near: Vec<Option<bool>> = vec![None; m.vertices.len()];
         // Contact faces grouped by normal, with their area.
         let mut groups: Vec<(V3, V3, f64)> = vec![];
         for t in &m.triangles {
             let [x, y, z] = t.map(|k| m.vertices[k as usize]);
-            let samples4 = [x, y, z, (x + y + z) / 3.0];
-            // A point farther than 2 tol from b's box is farther from b: most of a large
-            // part's triangles are skipped without a query (4 tol covers f32 round-off).
-            if samples4
-                .iter()
-                .all(|q| box_gap(q, &prep[b].lo, &prep[b].hi) > 4.0 * tol)
-            {
-                continue;
-            }
-            // The search stops at 2 tol: most samples are farther, and prune the tree early.
-            let near = samples4.iter().any(|q| {
-                prep[b]
-                    .fixed
-                    .project_point_with_max_dist(&id, &p(q), false, (2.0 * tol) as f32)
-                    .is_some_and(|proj| ((proj.point - p(q)).norm() as f64) < 2.0 * tol)
-            });
+            let near = t.iter().any(|&k| {
+                *vertex_near[k as usize].get_or_insert_with(|| near_b(&m.vertices[k as usize]))
+            }) || near_b(&((x + y + z) / 3.0));
             if !near {
                 continue;
             }

@@ -633,27 +633,33 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
     };
     let tessellated: Vec<Shell> = tessellated.into_iter().collect::<Result<_, _>>()?;
     let meshes: BTreeMap<u64, Shell> = shells.into_iter().zip(tessellated).collect();
-    let mut out = vec![];
-    for ((product, path, shell, m, _), name) in instances.into_iter().zip(names) {
-        let (mesh, axes) = &meshes[&shell];
-        let rot = m.fixed_view::<3, 3>(0, 0).into_owned();
-        let mesh = transformed(mesh, &m);
-        // Exact axes where the B-rep has cylinders; exporters that write round faces as
-        // B-spline surfaces leave only the mesh to detect them on.
-        let axes = if axes.is_empty() {
-            crate::features::cylinder_axes(&mesh)
-        } else {
-            axes.iter().map(|a| (rot * a).normalize()).collect()
-        };
-        out.push(StepPart {
-            name,
-            product,
-            path,
-            mesh,
-            axes,
-        });
-    }
-    Ok(out)
+    // Placing an instance (and detecting its axes where the B-rep has none) is per
+    // instance: in parallel, in tree order.
+    use rayon::prelude::*;
+    let placed = instances
+        .into_par_iter()
+        .zip(names)
+        .map(|((product, path, shell, m, _), name)| {
+            let (mesh, axes) = &meshes[&shell];
+            let rot = m.fixed_view::<3, 3>(0, 0).into_owned();
+            let mesh = transformed(mesh, &m);
+            // Exact axes where the B-rep has cylinders; exporters that write round faces as
+            // B-spline surfaces leave only the mesh to detect them on.
+            let axes = if axes.is_empty() {
+                crate::features::cylinder_axes(&mesh)
+            } else {
+                axes.iter().map(|a| (rot * a).normalize()).collect()
+            };
+            StepPart {
+                name,
+                product,
+                path,
+                mesh,
+                axes,
+            }
+        })
+        .collect();
+    Ok(placed)
 }
 
 #[cfg(test)]
