@@ -204,33 +204,51 @@ fn primitive_solid(name: &str, g: &Geometry, placement: &Placement) -> Option<So
 }
 
 /// Parts that erosion by `tolerance` nearly swallows (closed meshes only: the eroded volume
-/// falls below a fifth of the original). Only parts that `erode::removal_bound` cannot
-/// clear - with a factor of two to spare - are eroded, repeated ones once.
+/// falls below a fifth of the original). A part repeated in the assembly (a moved copy of
+/// an earlier one, `Mesh::motion_onto`) is judged once; only parts that
+/// `erode::removal_bound` cannot clear - with a factor of two to spare - are eroded.
 pub fn thin_parts(solids: &[Solid], locs: &[Option<Loc>], tolerance: f64) -> Vec<CheckError> {
     use rayon::prelude::*;
-    let doubtful: Vec<(&Solid, &Option<Loc>, Mesh)> = solids
-        .par_iter()
-        .zip(locs)
-        .filter(|(s, _)| s.mesh.topology().is_closed())
-        .filter_map(|(s, at)| {
-            let mesh = s.mesh.oriented();
-            let volume = mesh.volume();
-            let clear = 2.0 * crate::erode::removal_bound(&mesh, tolerance) <= 0.8 * volume;
-            (!clear).then_some((s, at, mesh))
-        })
+    // Each solid's original: the first solid it is a moved copy of.
+    let mut original: Vec<usize> = Vec::with_capacity(solids.len());
+    for (k, s) in solids.iter().enumerate() {
+        let (lo, hi) = s.mesh.aabb();
+        let eps = 1e-9 * (hi - lo).norm().max(1.0);
+        let found = (0..k)
+            .filter(|&o| original[o] == o)
+            .find(|&o| solids[o].mesh.motion_onto(&s.mesh, eps).is_some());
+        original.push(found.unwrap_or(k));
+    }
+    let thin: Vec<(usize, bool)> = (0..solids.len())
+        .into_par_iter()
+        .filter(|&k| original[k] == k)
+        .map(|k| (k, is_thin(&solids[k].mesh, tolerance)))
         .collect();
-    let oriented: Vec<Mesh> = doubtful.iter().map(|(_, _, m)| m.clone()).collect();
-    let eroded = crate::erode::eroded_all(&oriented, tolerance);
-    doubtful
-        .into_iter()
-        .zip(&eroded)
-        .filter(|((_, _, mesh), eroded)| eroded.volume() < 0.2 * mesh.volume())
-        .map(|((s, at, _), _)| CheckError::ThinPart {
+    let thin: BTreeMap<usize, bool> = thin.into_iter().collect();
+    solids
+        .iter()
+        .zip(locs)
+        .enumerate()
+        .filter(|(k, _)| thin[&original[*k]])
+        .map(|(_, (s, at))| CheckError::ThinPart {
             at: *at,
             part: s.name.clone(),
             tolerance_mm: tolerance,
         })
         .collect()
+}
+
+/// Whether eroding a closed mesh by `tolerance` leaves less than a fifth of its volume.
+fn is_thin(mesh: &Mesh, tolerance: f64) -> bool {
+    if !mesh.topology().is_closed() {
+        return false;
+    }
+    let mesh = mesh.oriented();
+    let volume = mesh.volume();
+    if 2.0 * crate::erode::removal_bound(&mesh, tolerance) <= 0.8 * volume {
+        return false;
+    }
+    mesh.eroded(tolerance).volume() < 0.2 * volume
 }
 
 /// Parts about 1000 times larger or smaller than the median part: a file in m among mm.

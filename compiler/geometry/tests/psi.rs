@@ -879,3 +879,29 @@ fn overlapping_boxes_are_an_interference_only_beyond_the_tolerance() {
         }
     }
 }
+
+/// A part repeated in the assembly is judged once, and every copy is warned about; a thick
+/// part next to it is cleared without eroding it.
+#[test]
+fn every_copy_of_a_thin_part_is_warned_about() {
+    let foil = Mesh::cuboid([0.0, 0.0, 0.0], [10.0, 10.0, 0.05]);
+    let r = nalgebra::Rotation3::from_euler_angles(0.3, -1.1, 2.0);
+    let moved = Mesh {
+        vertices: foil
+            .vertices
+            .iter()
+            .map(|v| r * v + V3::new(400.0, -250.0, 90.0))
+            .collect(),
+        triangles: foil.triangles.clone(),
+    };
+    let block = Mesh::cuboid([20.0, 0.0, 0.0], [30.0, 10.0, 10.0]);
+    let solids = vec![
+        solid("foil_1", foil),
+        solid("block", block),
+        solid("foil_2", moved),
+    ];
+    let warned = dsm_geometry::assemble::thin_parts(&solids, &[None, None, None], 0.1);
+    let messages: Vec<String> = warned.iter().map(|w| w.diagnostic().message).collect();
+    assert_eq!(messages.len(), 2, "{messages:?}");
+    assert!(messages[0].contains("`foil_1`") && messages[1].contains("`foil_2`"));
+}
