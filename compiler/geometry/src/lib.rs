@@ -6,6 +6,7 @@ pub mod cache;
 pub mod directions;
 pub mod envelope;
 pub mod erode;
+pub mod extent;
 pub mod facts;
 pub mod features;
 pub mod hull;

@@ -150,6 +150,8 @@ struct Prepared {
     moving_points: Vec<V3>,
     /// The eroded triangles on a grid, for the f64 overlap tests against this part.
     index: sweep::Indexed,
+    /// The eroded vertices' extents along any direction (whether shadows lie apart).
+    extent: crate::extent::Extent,
     closed: bool,
     /// The axes of the part's cylindrical features (unit vectors).
     axes: Vec<V3>,
@@ -195,6 +197,7 @@ fn prepare(s: &Solid, mesh: Mesh, eroded: Mesh) -> Option<Prepared> {
         moving_hi,
         moving_points: spread(&eroded),
         index: sweep::Indexed::new(&eroded),
+        extent: crate::extent::Extent::new(&eroded.vertices),
         eroded,
         mesh,
         closed,
@@ -595,30 +598,62 @@ impl Hot {
 /// Whether `a`, moving along `d`, can never meet `b` because their shadows on the plane
 /// normal to `d` lie on either side of a line (tried across the line between the bounding
 /// spheres' centres, and along each cylinder axis's shadow: two bolts side by side) or
-/// because all of `b` lies behind all of `a` along `d`. Exact on the eroded vertices (each
+/// because all of `b` lies behind all of `a` along `d`. Exact on the eroded vertices (`extent`; each
 /// shape lies in its vertices' convex hull), in f64, with a margin.
 fn apart_along(a: &Prepared, b: &Prepared, d: &V3) -> bool {
-    let range = |m: &Mesh, u: &V3| {
-        m.vertices
-            .iter()
-            .map(|v| v.dot(u))
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
-                (lo.min(x), hi.max(x))
-            })
-    };
-    let (a_lo, _) = range(&a.eroded, d);
-    let (_, b_hi) = range(&b.eroded, d);
+    let (a_lo, _, _, _) = a.extent.along(d);
+    let (_, _, b_hi, _) = b.extent.along(d);
     if b_hi < a_lo - EXACT_EPS_MM {
         return true;
     }
     let w = b.moving_sphere.0 - a.moving_sphere.0;
     let across = std::iter::once(w - d * w.dot(d))
         .chain(a.axes.iter().chain(&b.axes).take(4).map(|x| d.cross(x)));
-    across.filter_map(|u| u.try_normalize(1e-9)).any(|u| {
-        let (a_lo, a_hi) = range(&a.eroded, &u);
-        let (b_lo, b_hi) = range(&b.eroded, &u);
-        a_hi < b_lo - EXACT_EPS_MM || b_hi < a_lo - EXACT_EPS_MM
-    })
+    let mut lines = across.filter_map(|u| u.try_normalize(1e-9));
+    lines.any(|u| separated(a, b, &u).is_ok()) || shadows_apart(a, b, d, -w)
+}
+
+/// Whether the parts' extents along `u` are apart by the margin; if not, the points of a
+/// and of b that come nearest each other along `u` (a's least, b's greatest).
+fn separated(a: &Prepared, b: &Prepared, u: &V3) -> Result<(), (V3, V3)> {
+    let (a_lo, a_at, a_hi, _) = a.extent.along(u);
+    let (b_lo, _, b_hi, b_at) = b.extent.along(u);
+    if a_hi < b_lo - EXACT_EPS_MM || b_hi < a_lo - EXACT_EPS_MM {
+        Ok(())
+    } else {
+        Err((a_at, b_at))
+    }
+}
+
+/// Rounds of the search for a line between the shadows.
+const SHADOW_ROUNDS: usize = 12;
+
+/// Whether the shadows of `a` and `b` on the plane normal to `d` lie apart: Gilbert's
+/// closest-point iteration on the shadow of `a - b` (its support points are the extreme
+/// vertices the extents give), from `start`, checking each candidate line exactly. Bolts
+/// side by side whose shadows interleave with the simple lines above are settled here.
+fn shadows_apart(a: &Prepared, b: &Prepared, d: &V3, start: V3) -> bool {
+    let flat = |z: V3| z - d * z.dot(d);
+    let mut v = flat(start);
+    for _ in 0..SHADOW_ROUNDS {
+        let Some(u) = v.try_normalize(1e-9) else {
+            return false;
+        };
+        // v is a point of the shadow of a - b; the one nearest the origin along u is the
+        // support point w. Apart along u, or not yet: step to the segment's nearest point.
+        let (a_at, b_at) = match separated(a, b, &u) {
+            Ok(()) => return true,
+            Err(points) => points,
+        };
+        let w = flat(a_at - b_at);
+        let gap = v.dot(&(v - w));
+        if gap <= 1e-9 * v.norm_squared() {
+            return false;
+        }
+        let t = (gap / (v - w).norm_squared()).clamp(0.0, 1.0);
+        v += (w - v) * t;
+    }
+    false
 }
 
 /// Vertices per part whose rays the shortcut casts for one direction: blocked directions are
