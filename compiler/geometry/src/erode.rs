@@ -101,13 +101,15 @@ impl Mesh {
 /// more than twice this. The thin-part warning erodes only the parts this does not clear.
 /// Meshes that are not closed and manifold get infinity.
 pub fn removal_bound(m: &Mesh, d: f64) -> f64 {
-    let mut edges: BTreeMap<(u32, u32), Vec<usize>> = BTreeMap::new();
+    // Every edge use as ((a, b) with a < b, triangle), sorted: an edge's uses are one run.
+    let mut uses: Vec<((u32, u32), usize)> = Vec::with_capacity(3 * m.triangles.len());
     for (t, tri) in m.triangles.iter().enumerate() {
         for k in 0..3 {
             let (a, b) = (tri[k], tri[(k + 1) % 3]);
-            edges.entry((a.min(b), a.max(b))).or_default().push(t);
+            uses.push(((a.min(b), a.max(b)), t));
         }
     }
+    uses.sort_unstable();
     let normals: Vec<V3> = m.triangles.iter().map(|t| m.normal(*t)).collect();
     let area: f64 = m
         .triangles
@@ -118,8 +120,8 @@ pub fn removal_bound(m: &Mesh, d: f64) -> f64 {
         })
         .sum();
     let mut bound = area * d;
-    for (&(a, b), uses) in &edges {
-        let &[t1, t2] = uses.as_slice() else {
+    for run in uses.chunk_by(|x, y| x.0 == y.0) {
+        let &[((a, b), t1), (_, t2)] = run else {
             return f64::INFINITY;
         };
         let third = |t: usize| {

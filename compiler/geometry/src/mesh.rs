@@ -338,8 +338,8 @@ impl Mesh {
 
     /// Edge use counts: what makes a mesh closed and manifold.
     pub fn topology(&self) -> Topology {
-        // Per undirected edge: uses in the a<b direction and in the b<a direction.
-        let mut edges: BTreeMap<(u32, u32), (usize, usize)> = BTreeMap::new();
+        // Every edge use as (undirected edge, runs a < b), sorted: an edge's uses are one run.
+        let mut uses: Vec<(u64, bool)> = Vec::with_capacity(3 * self.triangles.len());
         let mut degenerate = 0;
         for t in &self.triangles {
             if self.normal(*t) == V3::zeros() {
@@ -347,19 +347,26 @@ impl Mesh {
             }
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
-                let e = edges.entry((a.min(b), a.max(b))).or_default();
-                if a < b { e.0 += 1 } else { e.1 += 1 }
+                uses.push((((a.min(b) as u64) << 32) | a.max(b) as u64, a < b));
             }
         }
-        Topology {
-            open_edges: edges.values().filter(|e| e.0 + e.1 == 1).count(),
-            non_manifold_edges: edges.values().filter(|e| e.0 + e.1 > 2).count(),
+        uses.sort_unstable();
+        let mut topology = Topology {
+            open_edges: 0,
+            non_manifold_edges: 0,
             degenerate_triangles: degenerate,
-            misoriented_edges: edges
-                .values()
-                .filter(|e| e.0 + e.1 == 2 && e.0 != 1)
-                .count(),
+            misoriented_edges: 0,
+        };
+        for run in uses.chunk_by(|x, y| x.0 == y.0) {
+            let forward = run.iter().filter(|u| u.1).count();
+            match run.len() {
+                1 => topology.open_edges += 1,
+                2 if forward != 1 => topology.misoriented_edges += 1,
+                2 => {}
+                _ => topology.non_manifold_edges += 1,
+            }
         }
+        topology
     }
 
     /// Signed volume; negative when the triangles face inwards.

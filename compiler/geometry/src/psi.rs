@@ -388,7 +388,7 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
         let d = dirs.get(k);
         let vel = Vector::new(d.x as f32, d.y as f32, d.z as f32);
         let verdict = if pair.shortcuts {
-            quick_verdict(pair, &hot, &d, &vel, reach, tol)
+            quick_verdict(pair, &mut hot, &d, &vel, reach, tol)
         } else {
             None
         };
@@ -476,7 +476,7 @@ fn cast_options(reach: f64) -> ShapeCastOptions {
 /// them decides the direction, `None` when only the exact cast can.
 fn quick_verdict(
     pair: &Pair<'_>,
-    hot: &Hot,
+    hot: &mut Hot,
     d: &V3,
     vel: &Vector<f32>,
     reach: f64,
@@ -496,15 +496,20 @@ fn quick_verdict(
     if !swept_spheres_meet(a.moving_sphere, b.moving_sphere, d) {
         return Some(true);
     }
-    // A vertex of one part running into the other's surface; rays are cheap and usually
-    // find it within the first few (spread) vertices.
-    let spread_a = a.moving_points.iter().take(MAX_RAYS);
-    let spread_b = b.moving_points.iter().take(MAX_RAYS);
-    if rays_hit(spread_a, d, b, reach, tol) || rays_hit(spread_b, &-d, a, reach, tol) {
+    // Where earlier directions met (a pin tilting in its hole meets the rim), then a vertex
+    // of one part running into the other's surface: rays are cheap and usually find it
+    // within the first few (spread) vertices. A vertex whose ray hits is remembered.
+    if hot.blocks(a, b, d, reach, tol) {
         return Some(false);
     }
-    // Where casts of nearby directions met (a pin tilting in its hole meets the rim).
-    if hot.blocks(a, b, d, reach, tol) {
+    let spread_a = a.moving_points.iter().take(MAX_RAYS);
+    if let Some(o) = ray_hit(spread_a, d, b, reach, tol) {
+        hot.remember(true, o);
+        return Some(false);
+    }
+    let spread_b = b.moving_points.iter().take(MAX_RAYS);
+    if let Some(o) = ray_hit(spread_b, &-d, a, reach, tol) {
+        hot.remember(false, o);
         return Some(false);
     }
     // Shadows apart, or b wholly behind: a never meets b. On AS1 this replaces three
@@ -529,25 +534,25 @@ fn quick_verdict(
     None
 }
 
-/// Whether a ray from one of the points `from` (vertices of the moving part's eroded
-/// shape) along `dir` crosses `target`'s surface: then the part runs into it. Surface hits
+/// The first of the points `from` (vertices of the moving part's eroded shape) whose ray
+/// along `dir` crosses `target`'s surface: then the part runs into it. Surface hits
 /// only (`solid: false`), and not at the origin: a ray starting on or "inside" an open mesh
 /// proves nothing; the exact cast decides those. parry's f32 ray may graze a face it runs
 /// along at the tolerance gap, so each hit is confirmed in f64 on the triangle it reports.
-fn rays_hit<'v>(
+fn ray_hit<'v>(
     from: impl IntoIterator<Item = &'v V3>,
     dir: &V3,
     target: &Prepared,
     reach: f64,
     tol: f64,
-) -> bool {
+) -> Option<V3> {
     let v = Vector::new(dir.x as f32, dir.y as f32, dir.z as f32);
     // Rays that miss the target's box (grown past f32 round-off) cannot hit it.
     let (lo, hi) = (
         target.moving_lo - V3::repeat(tol),
         target.moving_hi + V3::repeat(tol),
     );
-    from.into_iter().any(|o| {
+    from.into_iter().copied().find(|o| {
         if !ray_meets_box(o, dir, &lo, &hi) {
             return false;
         }
@@ -560,9 +565,10 @@ fn rays_hit<'v>(
     })
 }
 
-/// The vertices where casts found the two parts of a pair meeting, most recent first: a
-/// direction near a blocked one is usually blocked at the same place (a pin tilting in its
-/// hole meets the rim), and rays from there settle it without a cast.
+/// The vertices where the two parts of a pair were found meeting (by a ray, or by a cast's
+/// witness points), most recent first: a direction near a blocked one is usually blocked at
+/// the same place (a pin tilting in its hole meets the rim), and rays from there settle it
+/// first, before the spread vertices or a cast.
 #[derive(Default)]
 struct Hot {
     a: Vec<V3>,
@@ -574,22 +580,29 @@ const HOT_POINTS: usize = 16;
 
 impl Hot {
     fn blocks(&self, a: &Prepared, b: &Prepared, d: &V3, reach: f64, tol: f64) -> bool {
-        rays_hit(&self.a, d, b, reach, tol) || rays_hit(&self.b, &-d, a, reach, tol)
+        ray_hit(&self.a, d, b, reach, tol).is_some()
+            || ray_hit(&self.b, &-d, a, reach, tol).is_some()
+    }
+
+    /// Remembers a vertex of a (`of_a`) or of b where the parts met.
+    fn remember(&mut self, of_a: bool, v: V3) {
+        let list = if of_a { &mut self.a } else { &mut self.b };
+        if let Some(k) = list.iter().position(|x| *x == v) {
+            list.remove(k);
+        }
+        list.insert(0, v);
+        list.truncate(HOT_POINTS);
     }
 
     /// Remembers the eroded vertices nearest a cast's two witness points.
     fn learn(&mut self, a: &Prepared, b: &Prepared, w1: &V3, w2: &V3) {
-        for (list, mesh, w) in [(&mut self.a, &a.eroded, w1), (&mut self.b, &b.eroded, w2)] {
-            let Some(v) = mesh
+        for (of_a, mesh, w) in [(true, &a.eroded, w1), (false, &b.eroded, w2)] {
+            let nearest = mesh
                 .vertices
                 .iter()
-                .min_by(|x, y| (*x - w).norm_squared().total_cmp(&(*y - w).norm_squared()))
-            else {
-                continue;
-            };
-            if !list.contains(v) {
-                list.insert(0, *v);
-                list.truncate(HOT_POINTS);
+                .min_by(|x, y| (*x - w).norm_squared().total_cmp(&(*y - w).norm_squared()));
+            if let Some(v) = nearest {
+                self.remember(of_a, *v);
             }
         }
     }

@@ -601,7 +601,8 @@ pub fn part_instances(text: &str) -> Result<Vec<AssemblyInstance>, StepError> {
         .collect())
 }
 
-/// A shell tessellated in its own frame, with the exact axes of its cylindrical faces.
+/// A shell tessellated in its own frame, with the axes of its cylindrical faces (exact from
+/// the B-rep, else detected on the mesh), in that frame.
 type Shell = (Mesh, Vec<Vector3<f64>>);
 
 /// Every solid instance of a STEP assembly, placed, in product-tree order.
@@ -627,7 +628,14 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
             .par_iter()
             .map(|&shell| {
                 let mesh = tessellate(&table, shell, chord_mm, r.line(shell))?;
-                Ok((mesh, r.cylinder_axes(shell)))
+                // Exact axes where the B-rep has cylinders; exporters that write round
+                // faces as B-spline surfaces leave only the mesh to detect them on (once
+                // per shell, in its own frame).
+                let mut axes = r.cylinder_axes(shell);
+                if axes.is_empty() {
+                    axes = crate::features::cylinder_axes(&mesh);
+                }
+                Ok((mesh, axes))
             })
             .collect()
     };
@@ -643,13 +651,7 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
             let (mesh, axes) = &meshes[&shell];
             let rot = m.fixed_view::<3, 3>(0, 0).into_owned();
             let mesh = transformed(mesh, &m);
-            // Exact axes where the B-rep has cylinders; exporters that write round faces as
-            // B-spline surfaces leave only the mesh to detect them on.
-            let axes = if axes.is_empty() {
-                crate::features::cylinder_axes(&mesh)
-            } else {
-                axes.iter().map(|a| (rot * a).normalize()).collect()
-            };
+            let axes = axes.iter().map(|a| (rot * a).normalize()).collect();
             StepPart {
                 name,
                 product,
