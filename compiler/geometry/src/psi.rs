@@ -388,7 +388,7 @@ fn free_set(pair: &Pair<'_>, dirs: &Directions, reach: f64, tol: f64) -> Bits {
         let d = dirs.get(k);
         let vel = Vector::new(d.x as f32, d.y as f32, d.z as f32);
         let verdict = if pair.shortcuts {
-            quick_verdict(pair, &mut hot, &d, &vel, reach, tol)
+            quick_verdict(pair, &mut hot, &d, reach, tol)
         } else {
             None
         };
@@ -474,16 +474,8 @@ fn cast_options(reach: f64) -> ShapeCastOptions {
 
 /// The cheap tests, each sound on its own, most decisive first: `Some(free)` when one of
 /// them decides the direction, `None` when only the exact cast can.
-fn quick_verdict(
-    pair: &Pair<'_>,
-    hot: &mut Hot,
-    d: &V3,
-    vel: &Vector<f32>,
-    reach: f64,
-    tol: f64,
-) -> Option<bool> {
+fn quick_verdict(pair: &Pair<'_>, hot: &mut Hot, d: &V3, reach: f64, tol: f64) -> Option<bool> {
     let (a, b) = (pair.a, pair.b);
-    let id = Isometry::identity();
     if !swept_boxes_meet(a, b, d) {
         return Some(true);
     }
@@ -516,20 +508,6 @@ fn quick_verdict(
     // quarters of the (empty) casts between neighbouring bolts, if the cheaper ones.
     if apart_along(a, b, d) {
         return Some(true);
-    }
-    // Into a contact after a short step: a static overlap test is far cheaper than a cast.
-    let step = (3.0 * tol) as f32;
-    let moved = Isometry::translation(vel.x * step, vel.y * step, vel.z * step);
-    if parry3d::query::intersection_test(&moved, &a.moving, &id, &b.moving).unwrap_or(true)
-        && sweep::surfaces_cross_indexed(
-            &a.eroded,
-            &(d * 3.0 * tol),
-            &b.eroded,
-            &b.index,
-            EXACT_EPS_MM,
-        )
-    {
-        return Some(false);
     }
     None
 }
