@@ -588,9 +588,10 @@ impl Hot {
 
 /// Whether `a`, moving along `d`, can never meet `b` because their shadows on the plane
 /// normal to `d` lie on either side of a line (tried across the line between the bounding
-/// spheres' centres, and along each cylinder axis's shadow: two bolts side by side) or
-/// because all of `b` lies behind all of `a` along `d`. Exact on the eroded vertices (`extent`; each
-/// shape lies in its vertices' convex hull), in f64, with a margin.
+/// spheres' centres, along each cylinder axis's shadow - two bolts side by side - and then
+/// by `shadows_apart`) or because all of `b` lies behind all of `a` along `d`. Exact on the
+/// eroded vertices (`extent`; each shape lies in its vertices' convex hull), in f64, with a
+/// margin.
 fn apart_along(a: &Prepared, b: &Prepared, d: &V3) -> bool {
     let (a_lo, _, _, _) = a.extent.along(d);
     let (_, _, b_hi, _) = b.extent.along(d);
