@@ -96,9 +96,11 @@ impl Mesh {
 /// removes, without eroding it: the first- and second-order terms of the erosion's own
 /// volume, the faces' slab (area times `d`) and the mitre each concave edge adds
 /// (`L d^2 tan(theta / 2)` for normals `theta` apart, capped as the erosion caps its
-/// mitres). The vertex terms are of third order in `d`; callers keep a factor of two in
-/// hand for them, and a test checks over every fixture mesh that the erosion never removes
-/// more than twice this. The thin-part warning erodes only the parts this does not clear.
+/// mitres; an edge of a triangle without a normal counts at the cap). Left out: the vertex
+/// terms, of third order in `d`, and faces that a vertex's mitre moves further than `d`
+/// (faces not among the tightest there, a small share on real meshes). Callers keep a
+/// factor of two in hand for these, and a test checks over every fixture mesh that the
+/// erosion never removes more than twice this. The thin-part warning erodes only the parts this does not clear.
 /// Meshes that are not closed and manifold get infinity.
 pub fn removal_bound(m: &Mesh, d: f64) -> f64 {
     // Every edge use as ((a, b) with a < b, triangle), sorted: an edge's uses are one run.
@@ -132,6 +134,10 @@ pub fn removal_bound(m: &Mesh, d: f64) -> f64 {
             return f64::INFINITY;
         };
         let (pa, pb) = (m.vertices[a as usize], m.vertices[b as usize]);
+        if normals[t1] == V3::zeros() || normals[t2] == V3::zeros() {
+            bound += (pb - pa).norm() * d * d * MAX_MITRE;
+            continue;
+        }
         // Concave: the neighbour's far corner lies in front of this face's plane.
         if normals[t1].dot(&(m.vertices[c2 as usize] - pa)) <= 0.0 {
             continue;

@@ -805,11 +805,13 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
         // Whether a point lies within 2 tol of b. A point farther than 2 tol from b's box is
         // farther from b: most of a large part's points are skipped without a query (4 tol
         // covers f32 round-off); the search stops at 2 tol, which prunes the tree early.
+        // A hair over 2 tol in f32, so that rounding never cuts the search short of it.
+        let reach_2tol = (2.0 * tol * (1.0 + 1e-6)) as f32;
         let near_b = |q: &V3| {
             box_gap(q, &prep[b].lo, &prep[b].hi) <= 4.0 * tol
                 && prep[b]
                     .fixed
-                    .project_point_with_max_dist(&id, &p(q), false, (2.0 * tol) as f32)
+                    .project_point_with_max_dist(&id, &p(q), false, reach_2tol)
                     .is_some_and(|proj| ((proj.point - p(q)).norm() as f64) < 2.0 * tol)
         };
         // Each vertex is asked once, not once per triangle round it.

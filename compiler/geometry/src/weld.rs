@@ -6,8 +6,8 @@
 //! normalised to [-1, 1] per axis) into components and replaces each by the member nearest
 //! their centroid. It inserts every point into the 27 grid cells around it and compares
 //! every pair of a cell, which on AS1 at the default chord was half of the tessellation
-//! time. Here each point goes into its own cell once and looks into the 27 around it, which
-//! finds the same pairs; components come from a union-find. The components are truck's; the
+//! time. Here each point goes into its own cell (twice the tolerance wide) once and looks
+//! into the 27 around it, which finds the same pairs; components come from a union-find. The components are truck's; the
 //! member chosen may differ where a component's points differ in their last bits (truck sums
 //! the centroid in its search order, this in index order). A unit test keeps truck as the
 //! oracle on every shell of the STEP fixtures: the same triangles, positions within
@@ -20,7 +20,9 @@ use std::collections::HashMap;
 pub fn representatives(positions: &[[f64; 3]], tol: f64) -> Vec<usize> {
     let normalised = normalise(positions);
     let mut sets = UnionFind::new(positions.len());
-    let cell = |p: &[f64; 3]| p.map(|x| (x / tol).floor() as i64);
+    // Cells twice the tolerance wide: two points closer than it are in neighbouring cells
+    // however the divisions round.
+    let cell = |p: &[f64; 3]| p.map(|x| (x / (2.0 * tol)).floor() as i64);
     let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
     for (i, p) in normalised.iter().enumerate() {
         grid.entry(cell(p)).or_default().push(i);
