@@ -7,11 +7,12 @@
 //! their centroid. It inserts every point into the 27 grid cells around it and compares
 //! every pair of a cell, which on AS1 at the default chord was half of the tessellation
 //! time. Here each point goes into its own cell (twice the tolerance wide) once and looks
-//! into the 27 around it, which finds the same pairs; components come from a union-find. The components are truck's; the
-//! member chosen may differ where a component's points differ in their last bits (truck sums
-//! the centroid in its search order, this in index order). A unit test keeps truck as the
-//! oracle on every shell of the STEP fixtures: the same triangles, positions within
-//! 1e-12 mm.
+//! into the 27 around it, which finds the same pairs; components come from a union-find.
+//! The components are truck's; the member chosen may differ where members are about equally
+//! near the centroid (truck sums and breaks ties in its search order, this in index order):
+//! the two choices are then within the weld tolerance of each other. A unit test keeps
+//! truck as the oracle on every shell of the STEP fixtures: the same triangles, positions
+//! within 1e-12 mm.
 
 use std::collections::HashMap;
 
