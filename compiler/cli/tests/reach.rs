@@ -33,17 +33,18 @@ fn provider(placement: &str) -> MemProvider {
 }
 
 fn compile(placement: &str, system: &str) -> dsm_pipeline::Compiled {
+    compile_with(&provider(placement), system)
+}
+
+/// The pocket spec (and whatever `provider` adds) compiled for `system`, at the tests'
+/// geometry options, without a cache.
+fn compile_with(provider: &MemProvider, system: &str) -> dsm_pipeline::Compiled {
     let options = dsm_pipeline::CompileOptions {
         geometry: GEOMETRY,
         graph: GraphOptions::default(),
         cache_dir: None,
     };
-    match dsm_pipeline::compile_spec(
-        &provider(placement),
-        Path::new("pocket.dsm"),
-        Some(system),
-        &options,
-    ) {
+    match dsm_pipeline::compile_spec(provider, Path::new("pocket.dsm"), Some(system), &options) {
         Ok(c) => c,
         Err(f) => panic!(
             "{system}: {:?}",
@@ -276,26 +277,7 @@ fn a_part_in_the_envelope_joins_the_plan_and_comes_off_first() {
     let provider = provider("")
         .with("m/shelf.stl", ascii_stl("shelf", &shelf))
         .with("pocket.dsm", spec);
-    let options = dsm_pipeline::CompileOptions {
-        geometry: GEOMETRY,
-        graph: GraphOptions::default(),
-        cache_dir: None,
-    };
-    let compiled = |system: &str| match dsm_pipeline::compile_spec(
-        &provider,
-        Path::new("pocket.dsm"),
-        Some(system),
-        &options,
-    ) {
-        Ok(c) => c.graph,
-        Err(f) => panic!(
-            "{system}: {:?}",
-            f.errors
-                .iter()
-                .map(|e| e.diagnostic().message)
-                .collect::<Vec<_>>()
-        ),
-    };
+    let compiled = |system: &str| compile_with(&provider, system).graph;
     let slim = compiled("slim");
     assert_eq!(common::in_plan(&slim), ["block", "screw"]);
     assert_eq!(

@@ -219,17 +219,16 @@ pub fn thin_parts(solids: &[Solid], locs: &[Option<Loc>], tolerance: f64) -> Vec
             .find(|&o| solids[o].mesh.motion_onto(&s.mesh, eps).is_some());
         original.push(found.unwrap_or(k));
     }
-    let thin: Vec<(usize, bool)> = (0..solids.len())
+    // Judged on originals only; a copy reads its original's verdict.
+    let thin: Vec<bool> = (0..solids.len())
         .into_par_iter()
-        .filter(|&k| original[k] == k)
-        .map(|k| (k, is_thin(&solids[k].mesh, tolerance)))
+        .map(|k| original[k] == k && is_thin(&solids[k].mesh, tolerance))
         .collect();
-    let thin: BTreeMap<usize, bool> = thin.into_iter().collect();
     solids
         .iter()
         .zip(locs)
         .enumerate()
-        .filter(|(k, _)| thin[&original[*k]])
+        .filter(|(k, _)| thin[original[*k]])
         .map(|(_, (s, at))| CheckError::ThinPart {
             at: *at,
             part: s.name.clone(),

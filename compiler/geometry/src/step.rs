@@ -641,8 +641,8 @@ pub fn read(text: &str, chord_mm: f64) -> Result<Vec<StepPart>, StepError> {
     };
     let tessellated: Vec<Shell> = tessellated.into_iter().collect::<Result<_, _>>()?;
     let meshes: BTreeMap<u64, Shell> = shells.into_iter().zip(tessellated).collect();
-    // Placing an instance (and detecting its axes where the B-rep has none) is per
-    // instance: in parallel, in tree order.
+    // Each instance placed (its mesh moved, its shell's axes turned), in parallel, in tree
+    // order.
     use rayon::prelude::*;
     let placed = instances
         .into_par_iter()
