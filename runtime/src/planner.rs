@@ -4,7 +4,8 @@
 use crate::model::graph::Graph;
 use crate::model::subgraph::restrict;
 use crate::policy::{
-    Alpha, Branch, FORMAT, PolicyFile, QRow, Rule, StateAlpha, StateRow, VERSION, feasible_string,
+    Alpha, Branch, FORMAT, PolicyFile, QRow, Rule, Search, StateAlpha, StateRow, VERSION,
+    feasible_string,
 };
 use crate::pomdp::flatten;
 use crate::simulate;
@@ -87,7 +88,11 @@ pub fn wrap(
 pub const SIMULATED_EVALUATION: usize = 2000;
 
 pub struct Deterministic;
+/// The exact planner: the optimal policy.
 pub struct Exact;
+/// The exact planner within a budget (`dsmc solve --max-expansions`): the best policy found
+/// and an upper bound on the optimum.
+pub struct ExactWithin(pub exact::Options);
 /// The paper's method: Q-learning on the expectation-MDP, acting with the filter.
 pub struct QLearning(pub qlearning::Config);
 /// Q-learning over (graph state, filter knowledge): the belief problem, sampled.
@@ -156,6 +161,15 @@ impl Planner for Exact {
     }
 }
 
+impl Planner for ExactWithin {
+    fn name(&self) -> &'static str {
+        "exact"
+    }
+    fn rule(&self, g: &Graph, priors: &[f64], _: Option<&str>) -> Result<Solved, SolveError> {
+        Ok(Exact::solved(g, exact::solve_with(g, priors, self.0)?))
+    }
+}
+
 /// The exact planner with the whole graph kept in the policy file: what an explanation needs
 /// to weigh the actions the policy does not take.
 pub struct ExactWholeGraph;
@@ -198,6 +212,12 @@ impl Exact {
                 branches,
                 decisions: p.decisions,
                 error_bound: p.error_bound,
+                search: Some(Search {
+                    upper: p.upper,
+                    complete: p.complete,
+                    expansions: p.expansions,
+                    completions: p.completions,
+                }),
             },
             evaluation: Some(p.evaluation),
             lower: None,

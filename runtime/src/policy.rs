@@ -62,6 +62,10 @@ pub enum Rule {
         /// value, from the mass the planner took as settled (`solve::exact`); 0 otherwise.
         #[serde(default, skip_serializing_if = "is_zero")]
         error_bound: f64,
+        /// What the search did and the bound it certified (absent in files written before
+        /// the search had a budget).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        search: Option<Search>,
     },
     /// The paper's method: the Q-table of the expectation-MDP, one row per graph state,
     /// executed on the filter's most likely state with preq (`solve::expectation`).
@@ -94,6 +98,19 @@ pub enum Rule {
         converged: bool,
         alphas: Vec<StateAlpha>,
     },
+}
+
+/// The exact search's work and its bound: `upper` bounds the optimal expected total reward
+/// (undiscounted) at the start from above; the policy's own total reward bounds it from
+/// below, and the two are equal when `complete`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Search {
+    pub upper: f64,
+    pub complete: bool,
+    /// Beliefs whose actions were all weighed (what `--max-expansions` caps).
+    pub expansions: usize,
+    /// Beliefs past the budget, solved by their best-bound action alone.
+    pub completions: usize,
 }
 
 /// One combination of start readings and the probability of seeing it.
@@ -390,8 +407,21 @@ impl PolicyFile {
                 decisions,
                 branches,
                 error_bound,
+                search,
             } => {
                 check::finite(|| "rule.error_bound".into(), *error_bound, MAX_MAGNITUDE)?;
+                if let Some(s) = search {
+                    check::finite(|| "rule.search.upper".into(), s.upper, MAX_MAGNITUDE)?;
+                    if s.upper < self.evaluation.total_reward - 1e-6 * (1.0 + s.upper.abs()) {
+                        return Err(Invalid::new(
+                            "rule.search.upper",
+                            format!(
+                                "upper bound {} is below the policy's own total reward {}",
+                                s.upper, self.evaluation.total_reward
+                            ),
+                        ));
+                    }
+                }
                 for (i, b) in branches.iter().enumerate() {
                     if b.readings.len() != g.observers.direct.len() {
                         return Err(Invalid::new(

@@ -105,6 +105,18 @@ pub(crate) struct Builder<'a> {
     fixed: Vec<bool>,
     /// Tool envelopes (`reach:`): the parts in the way, cached per tool, part, direction.
     clearance: Clearance<'a>,
+    /// Per part, once asked: the mill's approach directions grouped by the parts in their
+    /// way (`approaches`).
+    approaches: Vec<Option<Vec<Approach>>>,
+}
+
+/// Directions a cut of one part may come from that the same parts block: the parts, and
+/// the group's first direction in the order a cut prefers (its own axis, then a principal
+/// axis, then by index), as that order's key.
+#[derive(Clone, Debug)]
+struct Approach {
+    blockers: Vec<usize>,
+    best: (bool, u8, usize),
 }
 
 /// Where an outcome leads, before states are numbered.
@@ -332,7 +344,38 @@ impl<'a> Builder<'a> {
             relevant: relevant.to_vec(),
             fixed,
             clearance: Clearance::new(solids),
+            approaches: vec![None; model.parts.len()],
         }
+    }
+
+    /// Part i's cut approaches grouped by what is in their way (computed once per part:
+    /// the directions do not change from state to state, only which blockers are present).
+    fn approaches(&mut self, i: usize) -> &[Approach] {
+        if self.approaches[i].is_none() {
+            let a = self.eol.analysis;
+            let own_axes = self.solids.get(i).map_or(&[][..], |s| s.axes.as_slice());
+            let on_axis = |k: usize| {
+                let d = a.directions.get(k);
+                !own_axes
+                    .iter()
+                    .any(|x| x.normalize().dot(&d).abs() > 1.0f64.to_radians().cos())
+            };
+            let mut groups: BTreeMap<Vec<usize>, (bool, u8, usize)> = BTreeMap::new();
+            for k in 0..a.directions.len() {
+                let key = (on_axis(k), a.directions.origins[k] as u8, k);
+                groups
+                    .entry(a.blockers(i, k))
+                    .and_modify(|b| *b = (*b).min(key))
+                    .or_insert(key);
+            }
+            self.approaches[i] = Some(
+                groups
+                    .into_iter()
+                    .map(|(blockers, best)| Approach { blockers, best })
+                    .collect(),
+            );
+        }
+        self.approaches[i].as_deref().unwrap_or(&[])
     }
 
     /// Makes the intact product's state, the graph's start.
@@ -1068,30 +1111,23 @@ impl Builder<'_> {
             return None;
         }
         // The mill must reach the part: along some axis, only parts touching it are in the way.
-        let touching = |j: usize| a.contacts.contains(&(i.min(j), i.max(j)));
         // Of those, along the part's own axis first (a lid is faced from above or below: the
         // same whichever twin screws remain), then a principal axis, then the fewest parts
         // in the way (milling through them too).
-        let own_axes = self.solids.get(i).map_or(&[][..], |s| s.axes.as_slice());
-        let on_axis = |k: usize| {
-            let d = a.directions.get(k);
-            !own_axes
-                .iter()
-                .any(|x| x.normalize().dot(&d).abs() > 1.0f64.to_radians().cos())
-        };
-        let approach = (0..a.directions.len())
-            .filter_map(|k| {
-                let blockers: Vec<usize> = a
-                    .blockers(i, k)
-                    .into_iter()
-                    .filter(|&j| present[j])
-                    .collect();
-                blockers.iter().all(|&j| touching(j)).then_some((
-                    on_axis(k),
-                    a.directions.origins[k] as u8,
-                    blockers.len(),
-                    k,
-                ))
+        let contacts = &a.contacts;
+        let touching = |j: usize| contacts.contains(&(i.min(j), i.max(j)));
+        let approach = self
+            .approaches(i)
+            .iter()
+            .filter_map(|g| {
+                let mut count = 0;
+                for &j in g.blockers.iter().filter(|&&j| present[j]) {
+                    if !touching(j) {
+                        return None;
+                    }
+                    count += 1;
+                }
+                Some((g.best.0, g.best.1, count, g.best.2))
             })
             .min()
             .map(|(_, _, _, k)| k);

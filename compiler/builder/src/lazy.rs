@@ -110,7 +110,8 @@ pub enum OnDemandError {
 /// with `all_parts`) and starts again with more when an expanded state shows they matter.
 /// `give_up` overrides the product's mode. Under `unreachable`, whether the goal can still
 /// be reached is a question about the whole graph (the baseline's plan), so the graph is
-/// built whole first.
+/// built whole first. `search` is the exact search's budget.
+#[allow(clippy::too_many_arguments)]
 pub fn solve(
     model: &Model,
     system: &System,
@@ -119,6 +120,7 @@ pub fn solve(
     opts: GraphOptions,
     give_up: Option<GiveUp>,
     priors: &[f64],
+    search: exact::Options,
 ) -> Result<Solved, OnDemandError> {
     let mode = give_up.unwrap_or(match model.product.as_ref().and_then(|p| p.give_up) {
         Some(GiveUpMode::Never) => GiveUp::Never,
@@ -129,7 +131,7 @@ pub fn solve(
         let mut graph = crate::build::build(model, system, analysis, solids, opts)
             .map_err(OnDemandError::Build)?;
         graph.give_up = mode;
-        let policy = exact::solve(&graph, priors).map_err(OnDemandError::Solve)?;
+        let policy = exact::solve_with(&graph, priors, search).map_err(OnDemandError::Solve)?;
         return Ok(Solved {
             policy,
             states_made: graph.states.len(),
@@ -145,7 +147,7 @@ pub fn solve(
         let mut space = OnDemand::new(model, system, analysis, solids, opts, &relevant)
             .map_err(OnDemandError::Build)?;
         space.b.graph.give_up = mode;
-        match exact::solve_in(&mut space, priors) {
+        match exact::solve_in_with(&mut space, priors, search) {
             Ok(policy) => {
                 let states_made = space.states();
                 return Ok(Solved {
@@ -177,11 +179,22 @@ pub fn solve(
 /// other than the mounted one takes a change: at least the smallest set of tools that
 /// covers the needed parts, less the mounted one. So the value is at most
 /// -min(F, missing, needed + changes).
+///
+/// A needed part that may be cut costs the cheaper of its cut and its removal whole, and
+/// the removal whole needs gone first what holds it (each such part counted once, in the
+/// first place that needs it, so no cost is counted twice). The conditions decide which of
+/// the two is cheaper (a stuck screw leaves only the cut), so every cost is a distribution
+/// over the untouched variables, each variable weighed once (a repeated one at its cheaper
+/// value); the bound is the expectation of the minimum with giving up, as if every
+/// condition were revealed for free: never below the value of the belief.
 struct Bound {
     failure_penalty: f64,
     /// Per part: the least a removal or a cut of it costs (infinite when no tool of the
     /// system separates it).
     least: Vec<f64>,
+    /// Per part: the least a removal whole costs (or an attempt, for a part that may be
+    /// missing; infinite when no non-destructive tool separates it).
+    whole_cost: Vec<f64>,
     /// Per part: the least an attempt on it costs (what finding it missing costs).
     attempt: Vec<f64>,
     /// Per part: whether it must leave whole (target, `keep`, or uncuttable and never
@@ -195,7 +208,7 @@ struct Bound {
     targets: Vec<usize>,
     /// Targets that may be missing.
     may_be_missing: Vec<bool>,
-    /// `holds[i]`: the parts that block part i (a whole part) whatever else is gone.
+    /// `holds[i]`: the parts that block part i whatever else is gone.
     holds: Vec<Vec<usize>>,
     /// Parts that can be acted on (in the plan, not clamped).
     actable: Vec<bool>,
@@ -237,6 +250,7 @@ impl Bound {
         let mut attempt = vec![f64::INFINITY; n];
         let mut cuttable = vec![false; n];
         let mut cut = vec![f64::INFINITY; n];
+        let mut whole_cost = vec![f64::INFINITY; n];
         // More tools than bits would only weaken the change count: those are left out of it.
         let mut tools = vec![0u32; n];
         let tool_index: Vec<usize> = system.tools.iter().map(|t| t.index).take(16).collect();
@@ -268,12 +282,14 @@ impl Bound {
                     }
                 } else {
                     least[i] = least[i].min(time + system.t_place_s);
+                    whole_cost[i] = whole_cost[i].min(time + system.t_place_s);
                     attempt[i] = attempt[i].min(time);
                 }
             }
         }
         for i in (0..n).filter(|&i| may_be_missing[i]) {
             least[i] = least[i].min(attempt[i]);
+            whole_cost[i] = whole_cost[i].min(attempt[i]);
         }
         let targets_set: Vec<bool> = (0..n).map(|i| targets.contains(&i)).collect();
         // A target's holders are needed on the way to the goal even if it may be missing
@@ -287,7 +303,7 @@ impl Bound {
         let stays: Vec<bool> = actable.iter().map(|a| !a).collect();
         let holds = (0..n)
             .map(|i| {
-                if !whole[i] {
+                if !actable[i] && !targets_set[i] {
                     return vec![];
                 }
                 (0..n)
@@ -326,6 +342,7 @@ impl Bound {
         Bound {
             failure_penalty: b.graph.failure_penalty,
             least,
+            whole_cost,
             attempt,
             whole,
             targets,
@@ -359,10 +376,9 @@ impl Bound {
     }
 
     /// The bound for state `s` knowing `k`, untouched variables at `priors`: the cost of
-    /// each needed part depends on the conditions where a condition decides whether it can
-    /// leave whole (a stuck nut must be cut), and the expectation is taken over the
-    /// untouched variables - of the minimum with giving up, per assignment, which is what
-    /// keeps it a bound.
+    /// each needed part is a distribution over the untouched variables (struct doc), and
+    /// the expectation is taken of the minimum with giving up, per assignment, which is
+    /// what keeps it a bound.
     fn value(&self, s: &State, k: &Knowledge, priors: &[f64]) -> f64 {
         if s.terminal.is_some() {
             return 0.0;
@@ -370,7 +386,9 @@ impl Bound {
         let present = |i: usize| !s.removed.contains(&i);
         let n = self.least.len();
         let mut needed = vec![false; n];
-        // (part, the needed part it must make way for; itself for a target).
+        // The parts needed whatever the way: the targets and, through every part that
+        // must leave whole, what holds it; each with the needed part it makes way for
+        // (itself for a target).
         let mut todo: Vec<(usize, usize)> = self
             .targets
             .iter()
@@ -384,40 +402,13 @@ impl Bound {
                 give_up = give_up.min(self.attempt[t]);
             }
         }
-        let mut fixed_cost = 0.0;
-        // Per untouched variable: the cost it adds when false, and when true.
-        let mut by_var: BTreeMap<usize, (f64, f64)> = BTreeMap::new();
         let mut list = vec![];
         while let Some((i, parent)) = todo.pop() {
             if std::mem::replace(&mut needed[i], true) {
                 continue;
             }
-            list.push(i);
-            if !self.actable[i] {
-                // A part that cannot be acted on never leaves: the goal is out of reach.
-                fixed_cost = f64::INFINITY;
-                continue;
-            }
-            let leaves = self
-                .leaves
-                .get(&(i, parent))
-                .copied()
-                .unwrap_or(Leaves::Depends);
-            match leaves {
-                Leaves::Never => fixed_cost += self.cut[i],
-                Leaves::Always | Leaves::Depends => fixed_cost += self.least[i],
-                Leaves::UnlessTrue(v) => match settled(k, v) {
-                    Some(true) => fixed_cost += self.cut[i],
-                    Some(false) => fixed_cost += self.least[i],
-                    None if k.vars.contains(&v) => fixed_cost += self.least[i],
-                    None => {
-                        let e = by_var.entry(v).or_insert((0.0, 0.0));
-                        e.0 += self.least[i];
-                        e.1 += self.cut[i];
-                    }
-                },
-            }
-            if self.whole[i] {
+            list.push((i, parent));
+            if self.actable[i] && self.whole[i] {
                 todo.extend(
                     self.holds[i]
                         .iter()
@@ -427,29 +418,165 @@ impl Bound {
                 );
             }
         }
-        if fixed_cost.is_finite() {
-            fixed_cost += self.t_change * self.changes(&list, s.tool) as f64;
+        let parts: Vec<usize> = list.iter().map(|&(i, _)| i).collect();
+        let mut walk = Walk {
+            bound: self,
+            present: &present,
+            k,
+            priors,
+            claimed: needed,
+            seen: vec![],
+        };
+        let mut total = Dist::point(0.0);
+        for &(i, parent) in &list {
+            total = total.add(&walk.cost(i, parent));
         }
-        // The cost's distribution over the untouched variables (independent priors).
-        let mut points: Vec<(f64, f64)> = vec![(fixed_cost, 1.0)];
-        for (&v, &(if_false, if_true)) in &by_var {
-            let q = priors.get(v).copied().unwrap_or(0.0);
-            let mut next = Vec::with_capacity(points.len() * 2);
-            for &(c, p) in &points {
-                if q < 1.0 {
-                    next.push((c + if_false, p * (1.0 - q)));
-                }
-                if q > 0.0 {
-                    next.push((c + if_true, p * q));
+        let changes = self.t_change * self.changes(&parts, s.tool) as f64;
+        -total.add(&Dist::point(changes)).expect_min(give_up)
+    }
+}
+
+/// One walk of [`Bound::value`] over the parts a state needs: which are counted already, and
+/// which variables are weighed already.
+struct Walk<'w, P: Fn(usize) -> bool> {
+    bound: &'w Bound,
+    present: &'w P,
+    k: &'w Knowledge,
+    priors: &'w [f64],
+    /// Parts whose cost is counted (or being counted) somewhere.
+    claimed: Vec<bool>,
+    /// Variables weighed by a distribution already.
+    seen: Vec<usize>,
+}
+
+impl<P: Fn(usize) -> bool> Walk<'_, P> {
+    /// What part `i` costs on the way to `parent` (itself for a target): its cut, or its
+    /// removal whole after what holds it and is not counted elsewhere, as the conditions
+    /// allow.
+    fn cost(&mut self, i: usize, parent: usize) -> Dist {
+        let b = self.bound;
+        if !b.actable[i] {
+            // A part that cannot be acted on never leaves: the goal is out of reach.
+            return Dist::point(f64::INFINITY);
+        }
+        let leaves = b
+            .leaves
+            .get(&(i, parent))
+            .copied()
+            .unwrap_or(Leaves::Depends);
+        if matches!(leaves, Leaves::Never) {
+            return Dist::point(b.cut[i]);
+        }
+        // The removal whole: the part itself, then what holds it and is counted nowhere.
+        let mut whole = Dist::point(if b.whole[i] {
+            b.least[i]
+        } else {
+            b.whole_cost[i]
+        });
+        let holders: Vec<usize> = b.holds[i]
+            .iter()
+            .copied()
+            .filter(|&j| (self.present)(j) && !self.claimed[j])
+            .collect();
+        for &j in &holders {
+            self.claimed[j] = true;
+        }
+        for j in holders {
+            whole = whole.add(&self.cost(j, i));
+        }
+        // Either way, whichever is cheaper (a part that must leave whole has no cut).
+        let either = if b.whole[i] {
+            whole
+        } else {
+            whole.min_const(b.cut[i])
+        };
+        let Leaves::UnlessTrue(v) = leaves else {
+            return either;
+        };
+        match settled(self.k, v) {
+            Some(true) => return Dist::point(b.cut[i]),
+            Some(false) => return either,
+            None => {}
+        }
+        if self.k.vars.contains(&v) || self.seen.contains(&v) {
+            // Tabulated with others, or weighed already: the cheaper value.
+            return either;
+        }
+        self.seen.push(v);
+        let q = self.priors.get(v).copied().unwrap_or(0.0);
+        Dist::mix(q, &Dist::point(b.cut[i]), &either)
+    }
+}
+
+/// A cost's distribution over independent conditions: (cost, probability) points, sorted by
+/// cost, equal costs merged. Beyond [`MAX_POINTS`] points costs are rounded down onto a grid,
+/// which only lowers them (so a bound stays a bound).
+#[derive(Clone, Debug)]
+struct Dist(Vec<(f64, f64)>);
+
+impl Dist {
+    fn point(c: f64) -> Dist {
+        Dist(vec![(c, 1.0)])
+    }
+
+    /// The sum of two independent costs.
+    fn add(&self, o: &Dist) -> Dist {
+        let mut out = Vec::with_capacity(self.0.len() * o.0.len());
+        for &(a, p) in &self.0 {
+            for &(b, q) in &o.0 {
+                out.push((a + b, p * q));
+            }
+        }
+        Dist::merged(out)
+    }
+
+    /// The cost, or `c` where that is cheaper.
+    fn min_const(&self, c: f64) -> Dist {
+        Dist::merged(self.0.iter().map(|&(x, p)| (x.min(c), p)).collect())
+    }
+
+    /// `a` with probability q, else `b`.
+    fn mix(q: f64, a: &Dist, b: &Dist) -> Dist {
+        let mut out = vec![];
+        if q > 0.0 {
+            out.extend(a.0.iter().map(|&(x, p)| (x, p * q)));
+        }
+        if q < 1.0 {
+            out.extend(b.0.iter().map(|&(x, p)| (x, p * (1.0 - q))));
+        }
+        Dist::merged(out)
+    }
+
+    /// E[min(cost, cap)].
+    fn expect_min(&self, cap: f64) -> f64 {
+        self.0.iter().map(|&(x, p)| p * x.min(cap)).sum()
+    }
+
+    fn merged(mut points: Vec<(f64, f64)>) -> Dist {
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if points.len() > MAX_POINTS {
+            let finite: Vec<f64> = points
+                .iter()
+                .map(|p| p.0)
+                .filter(|x| x.is_finite())
+                .collect();
+            if let (Some(&lo), Some(&hi)) = (finite.first(), finite.last()) {
+                let step = (hi - lo) / (MAX_POINTS / 2) as f64;
+                if step > 0.0 {
+                    for p in points.iter_mut().filter(|p| p.0.is_finite()) {
+                        p.0 = lo + ((p.0 - lo) / step).floor() * step;
+                    }
                 }
             }
-            points = next;
-            if points.len() > MAX_POINTS {
-                let cheapest: f64 = by_var.values().map(|(f, t)| f.min(*t)).sum();
-                return -give_up.min(fixed_cost + cheapest);
+        }
+        let mut out: Vec<(f64, f64)> = Vec::with_capacity(points.len());
+        for (x, p) in points {
+            match out.last_mut() {
+                Some(last) if last.0 == x => last.1 += p,
+                _ => out.push((x, p)),
             }
         }
-        -points.iter().map(|&(c, p)| p * give_up.min(c)).sum::<f64>()
+        Dist(out)
     }
 }
 

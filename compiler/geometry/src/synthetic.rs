@@ -357,6 +357,109 @@ pub fn bracket_row_spec(parts: &[SynthPart], meshes: &str, priors: &[f64]) -> St
          system cell {\n  tools: [gripper, wrench, splitter]\n  observers: [torque]\n  t_change: 10 s\n  t_place: 5 s\n}\n"
 }
 
+/// The one-cover family of many doubts: a cover screwed onto a clamped tray by `n` screws
+/// in two rows along its long sides, over a core (the target) in the tray's cavity. Each
+/// screw's shank passes through square holes in the cover and the tray's wall and floor
+/// (0.1 mm clearance); its head sits on the cover. The core leaves upwards once the cover
+/// is off; the cover once every screw is out, or by a cut. `n` >= 1 parts `screw1..=n`.
+pub fn cover(n: usize) -> Vec<SynthPart> {
+    let n = n.max(1);
+    let pitch = 10.0;
+    let per_row = n.div_ceil(2);
+    let length = pitch * per_row as f64 + 12.0;
+    let width = 40.0;
+    let at = |k: usize| {
+        let x = 6.0 + pitch * (k / 2) as f64 + pitch / 2.0;
+        let y = if k.is_multiple_of(2) {
+            3.0
+        } else {
+            width - 3.0
+        };
+        (x, y)
+    };
+    let hole = |k: usize, half: f64| {
+        let (x, y) = at(k);
+        ([x - half, y - half], [x + half, y + half])
+    };
+    let holes: Vec<([f64; 2], [f64; 2])> = (0..n).map(|k| hole(k, 1.0)).collect();
+    let mut wall_holes = holes.clone();
+    wall_holes.push(([6.0, 6.0], [length - 6.0, width - 6.0]));
+    let floor = holed_slab([0.0, 0.0, -10.0], [length, width, 0.0], 2, &holes);
+    let wall = holed_slab([0.0, 0.0, 0.0], [length, width, 20.0], 2, &wall_holes);
+    let part = |name: String, kind: &'static str, mesh: Mesh| SynthPart {
+        name,
+        kind,
+        on: None,
+        mesh,
+    };
+    let mut parts = vec![
+        part("tray".into(), "base", Mesh::concat([floor, wall])),
+        part(
+            "core".into(),
+            "core",
+            Mesh::cuboid([6.1, 6.1, 0.0], [length - 6.1, width - 6.1, 19.9]),
+        ),
+        part(
+            "cover".into(),
+            "cover",
+            holed_slab([0.0, 0.0, 20.0], [length, width, 24.0], 2, &holes),
+        ),
+    ];
+    for k in 0..n {
+        let (x, y) = at(k);
+        let head = Mesh::cuboid([x - 2.5, y - 2.5, 24.0], [x + 2.5, y + 2.5, 27.0]);
+        let shank = Mesh::cuboid([x - 0.9, y - 0.9, -6.0], [x + 0.9, y + 0.9, 24.0]);
+        parts.push(part(
+            format!("screw{}", k + 1),
+            "screw",
+            Mesh::concat([head, shank]),
+        ));
+    }
+    parts
+}
+
+/// The prior of screw k (1-based) of the cover family: distinct, 0.5-8 %, spread by the
+/// golden ratio so that no two are equal and their order is not the screws'.
+pub fn cover_prior(k: usize) -> f64 {
+    let frac = (k as f64 * 0.618_033_988_749_895).fract();
+    ((0.005 + 0.075 * frac) * 1e4).round() / 1e4
+}
+
+/// The cover family as a `.dsm` spec whose meshes are `{meshes}/{part}.stl`: the tray
+/// clamped, the core wanted (1000 s), screw k stuck with [`cover_prior`]; a gripper, a screwdriver
+/// (8 s a screw) and a mill that cuts the cover away (60 s and its 600 s of value); an
+/// ideal check of whether a part moved.
+pub fn cover_spec(parts: &[SynthPart], meshes: &str) -> String {
+    let n = parts.iter().filter(|p| p.kind == "screw").count();
+    let mut s = format!(
+        "// A cover held by {n} screws, each with its own doubt (dsm_geometry::synthetic::cover).\n\
+         product cover_{n} {{\n  targets: [core]\n  fixed: [tray]\n  system: cell\n}}\n\n"
+    );
+    for p in parts {
+        let value = match p.kind {
+            "core" => 1000,
+            "cover" => 600,
+            "screw" => 1,
+            _ => 0,
+        };
+        s += &format!(
+            "part {} {{\n  mesh: \"{meshes}/{}.stl\"\n  kind: {}\n  value: {value} s\n}}\n\n",
+            p.name, p.name, p.kind
+        );
+    }
+    for k in 1..=n {
+        s += &format!(
+            "condition screw{k}_stuck {{\n  effect: stuck(screw{k})\n  prior: {}\n}}\n\n",
+            cover_prior(k)
+        );
+    }
+    s + "tool gripper {\n  motion: pull\n  separates: [core, cover]\n  time: 4 s\n}\n\n\
+         tool screwdriver {\n  motion: unscrew\n  separates: kind(screw)\n  time: 8 s\n}\n\n\
+         tool mill {\n  motion: mill\n  separates: [cover]\n  time: 60 s\n}\n\n\
+         observer feel {\n  mode: action_feedback\n  detects: stuck\n  p_tp: 1.0\n  p_fp: 0.0\n}\n\n\
+         system cell {\n  tools: [gripper, screwdriver, mill]\n  observers: [feel]\n  t_change: 5 s\n  t_place: 2 s\n}\n"
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -300,6 +300,27 @@ pub fn solve_spec_on_demand(
     give_up: Option<GiveUp>,
     options: &CompileOptions,
 ) -> Result<SolvedOnDemand, SolveSpecError> {
+    solve_spec_on_demand_with(
+        world,
+        path,
+        system,
+        scenario,
+        give_up,
+        options,
+        dsm_runtime::solve::exact::Options::default(),
+    )
+}
+
+/// [`solve_spec_on_demand`] within the exact search's budget.
+pub fn solve_spec_on_demand_with(
+    world: &dyn Provider,
+    path: &Path,
+    system: Option<&str>,
+    scenario: Option<&str>,
+    give_up: Option<GiveUp>,
+    options: &CompileOptions,
+    search: dsm_runtime::solve::exact::Options,
+) -> Result<SolvedOnDemand, SolveSpecError> {
     let CheckedProduct {
         model,
         db,
@@ -337,6 +358,7 @@ pub fn solve_spec_on_demand(
         options.graph,
         give_up,
         &priors,
+        search,
     )
     .map_err(SolveSpecError::Solve)?;
     let solve_ms = t.elapsed().as_secs_f64() * 1e3;

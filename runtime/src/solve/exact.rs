@@ -20,6 +20,17 @@
 //! action could not have been chosen (the choice needs a strictly better value), so the
 //! policy is the one the exhaustive search finds; only the work shrinks. On a space that
 //! builds states on demand this is what keeps memory to the states the search needs.
+//!
+//! **Anytime, with certified bounds.** With a budget ([`Options::max_expansions`]: beliefs
+//! whose actions are all weighed, work rather than time, so the same on every machine) the
+//! search stops weighing alternatives once the budget is spent. Every belief solved after
+//! that takes the action with the best bound and is evaluated exactly through to the end
+//! (a complete policy, so its value is a true lower bound on the optimum), and carries an
+//! upper bound: the best of its solved action's upper bound and the bounds of the actions it
+//! did not weigh. At the start belief the two give `ExactPolicy::upper`, an upper bound on
+//! the optimal total reward, and the gap to the policy's own value. Without a budget, or
+//! when the budget was not reached, the gap is 0 and the policy is the one the exhaustive
+//! search finds.
 
 use super::{
     Evaluation, Nondeterminism, SolveError, Stats, give_up, outcome_time, reading_branches,
@@ -32,7 +43,17 @@ use crate::model::space::{Space, Whole};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
-/// The optimal policy as a decision table over the beliefs it reaches, and its value.
+/// How far the search may go.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Options {
+    /// At most this many beliefs have all their actions weighed (`None`: no limit, the
+    /// optimal policy). Past it, beliefs follow the action with the best bound (module doc).
+    /// With several branches of start readings the budget is shared, in branch order.
+    pub max_expansions: Option<usize>,
+}
+
+/// The optimal policy (or, with a budget that ran out, the best found) as a decision table
+/// over the beliefs it reaches, and its value.
 pub struct ExactPolicy {
     pub evaluation: Evaluation,
     /// Per branch of the initial readings: its probability and the chosen first action.
@@ -50,6 +71,16 @@ pub struct ExactPolicy {
     /// (mass times the widest range a value can have); both 0 otherwise.
     pub collapsed: f64,
     pub error_bound: f64,
+    /// An upper bound on the optimal expected total reward at the start: equal to
+    /// `evaluation.total_reward` when `complete`, else above it by the gap left open.
+    pub upper: f64,
+    /// Whether the search weighed every action it had to (no budget ran out): the policy
+    /// is optimal and `upper` is its value.
+    pub complete: bool,
+    /// Beliefs whose actions were all weighed (what `max_expansions` counts).
+    pub expansions: usize,
+    /// Beliefs solved past the budget by their best-bound action alone.
+    pub completions: usize,
 }
 
 /// Why the exact planner stopped: the model is outside what it solves, or the space could
@@ -96,7 +127,7 @@ struct Solver<'s, S: Space> {
     space: &'s mut S,
     priors: Vec<f64>,
     /// Per belief (canonical naming): its value and the best action, in that naming.
-    memo: BTreeMap<Key, (Stats, Option<ActionKey>)>,
+    memo: BTreeMap<Key, Entry>,
     /// Beliefs on the recursion stack: reaching one again would be a cycle.
     open: std::collections::BTreeSet<Key>,
     n: usize,
@@ -112,6 +143,40 @@ struct Solver<'s, S: Space> {
     /// Depth of the recursion: chance-learnt variables are settled beyond
     /// [`MAX_CHANCE_DEPTH`].
     depth: usize,
+    /// Expansions left (`None`: no limit), and the counts of the two kinds of belief.
+    budget: Option<usize>,
+    expansions: usize,
+    completions: usize,
+}
+
+/// A solved belief: its policy's sums, the action (canonical naming), an upper bound on the
+/// optimal value there, and whether that bound is the policy's value (nothing left open).
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    stats: Stats,
+    action: Option<ActionKey>,
+    upper: f64,
+    complete: bool,
+}
+
+/// What [`Solver::value`] returns: an [`Entry`] with the action named for the caller.
+#[derive(Clone, Copy, Debug)]
+struct Valued {
+    stats: Stats,
+    action: Option<usize>,
+    upper: f64,
+    complete: bool,
+}
+
+impl Valued {
+    const fn terminal(stats: Stats) -> Valued {
+        Valued {
+            stats,
+            action: None,
+            upper: 0.0,
+            complete: true,
+        }
+    }
 }
 
 /// The interchangeable parts of a graph compiled with symmetry, and their variables.
@@ -246,6 +311,10 @@ struct BranchResult {
     readings: Vec<bool>,
     stats: Stats,
     action: Option<usize>,
+    upper: f64,
+    complete: bool,
+    expansions: usize,
+    completions: usize,
     beliefs: usize,
     decisions: Vec<Decision>,
     expanded: std::collections::BTreeSet<usize>,
@@ -255,27 +324,42 @@ struct BranchResult {
 /// problems: solved in parallel, then combined in branch order (the result does not depend
 /// on the thread count).
 pub fn solve(g: &Graph, priors: &[f64]) -> Result<ExactPolicy, SolveError> {
+    solve_with(g, priors, Options::default())
+}
+
+/// [`solve`] within a budget: with one, the branches are solved one after the other, each
+/// with what the earlier ones left (the same result on any thread count).
+pub fn solve_with(g: &Graph, priors: &[f64], options: Options) -> Result<ExactPolicy, SolveError> {
     check_observers(g)?;
     for a in &g.actions {
         check_action(g, a)?;
     }
     let whole = Whole::new(g);
     let twins = Twins::of(g);
-    let solved: Vec<BranchResult> = reading_branches(g, priors)?
-        .into_par_iter()
-        .enumerate()
-        .map(|(branch, (p, post, readings))| {
-            let mut space = Whole {
-                graph: g,
-                bound: whole.bound.clone(),
-            };
-            solve_branch(&mut space, &twins, branch, p, post, readings)
-        })
-        .collect::<Result<_, SearchError<std::convert::Infallible>>>()
-        .map_err(|e| match e {
-            SearchError::Solve(e) => e,
-            SearchError::Space(never) => match never {},
-        })?;
+    let branches = reading_branches(g, priors)?;
+    let solved: Vec<BranchResult> = if options.max_expansions.is_some() {
+        let mut space = Whole {
+            graph: g,
+            bound: whole.bound,
+        };
+        solve_branches(&mut space, &twins, branches, options)
+    } else {
+        branches
+            .into_par_iter()
+            .enumerate()
+            .map(|(branch, (p, post, readings))| {
+                let mut space = Whole {
+                    graph: g,
+                    bound: whole.bound.clone(),
+                };
+                solve_branch(&mut space, &twins, branch, (p, post, readings), None)
+            })
+            .collect()
+    }
+    .map_err(|e| match e {
+        SearchError::Solve(e) => e,
+        SearchError::Space(never) => match never {},
+    })?;
     Ok(assemble(g, solved))
 }
 
@@ -285,23 +369,45 @@ pub fn solve_in<S: Space>(
     space: &mut S,
     priors: &[f64],
 ) -> Result<ExactPolicy, SearchError<S::Error>> {
+    solve_in_with(space, priors, Options::default())
+}
+
+/// [`solve_in`] within a budget shared by the branches in order.
+pub fn solve_in_with<S: Space>(
+    space: &mut S,
+    priors: &[f64],
+    options: Options,
+) -> Result<ExactPolicy, SearchError<S::Error>> {
     check_observers(space.graph())?;
     let twins = Twins::of(space.graph());
     let branches = reading_branches(space.graph(), priors)?;
-    let mut solved = vec![];
-    for (branch, (p, post, readings)) in branches.into_iter().enumerate() {
-        solved.push(solve_branch(space, &twins, branch, p, post, readings)?);
-    }
+    let solved = solve_branches(space, &twins, branches, options)?;
     Ok(assemble(space.graph(), solved))
+}
+
+/// The branches one after the other, the budget carried from each to the next.
+fn solve_branches<S: Space>(
+    space: &mut S,
+    twins: &Twins,
+    branches: Vec<super::ReadingBranch>,
+    options: Options,
+) -> Result<Vec<BranchResult>, SearchError<S::Error>> {
+    let mut budget = options.max_expansions;
+    let mut solved = vec![];
+    for (branch, b) in branches.into_iter().enumerate() {
+        let r = solve_branch(space, twins, branch, b, budget)?;
+        budget = budget.map(|left| left.saturating_sub(r.expansions));
+        solved.push(r);
+    }
+    Ok(solved)
 }
 
 fn solve_branch<S: Space>(
     space: &mut S,
     twins: &Twins,
     branch: usize,
-    p: f64,
-    post: Vec<f64>,
-    readings: Vec<bool>,
+    (p, post, readings): super::ReadingBranch,
+    budget: Option<usize>,
 ) -> Result<BranchResult, SearchError<S::Error>> {
     let n = space.graph().hidden.len();
     let start = space.graph().start;
@@ -317,14 +423,21 @@ fn solve_branch<S: Space>(
         expanded: Default::default(),
         chance,
         depth: 0,
+        budget,
+        expansions: 0,
+        completions: 0,
     };
-    let (stats, action) = s.value(start, Knowledge::default(), post)?;
+    let v = s.value(start, Knowledge::default(), post)?;
     let decisions = s.reachable(branch)?;
     Ok(BranchResult {
         p,
         readings,
-        stats,
-        action,
+        stats: v.stats,
+        action: v.action,
+        upper: v.upper,
+        complete: v.complete,
+        expansions: s.expansions,
+        completions: s.completions,
         beliefs: s.memo.len(),
         decisions,
         expanded: s.expanded,
@@ -342,9 +455,17 @@ fn assemble(g: &Graph, solved: Vec<BranchResult>) -> ExactPolicy {
         states_expanded: 0,
         collapsed: 0.0,
         error_bound: 0.0,
+        upper: 0.0,
+        complete: true,
+        expansions: 0,
+        completions: 0,
     };
     let mut expanded = std::collections::BTreeSet::new();
     for b in solved {
+        policy.upper += b.p * b.upper;
+        policy.complete &= b.complete;
+        policy.expansions += b.expansions;
+        policy.completions += b.completions;
         policy.branch_readings.push(b.readings);
         policy.beliefs += b.beliefs;
         total.mix(b.p, &b.stats);
@@ -353,6 +474,9 @@ fn assemble(g: &Graph, solved: Vec<BranchResult>) -> ExactPolicy {
         expanded.extend(b.expanded);
     }
     policy.evaluation = total.evaluation();
+    if policy.complete {
+        policy.upper = policy.evaluation.total_reward;
+    }
     policy.states_expanded = expanded.len();
     policy.collapsed = total.collapsed;
     policy.error_bound = total.collapsed * value_range(g);
@@ -434,7 +558,7 @@ impl<S: Space> Solver<'_, S> {
             if !seen.insert((state, k.clone(), twin)) {
                 continue;
             }
-            let (_, action) = self.value(state, k.clone(), priors.clone())?;
+            let action = self.value(state, k.clone(), priors.clone())?.action;
             out.push(Decision {
                 branch,
                 state,
@@ -671,24 +795,27 @@ impl<S: Space> Solver<'_, S> {
         state: usize,
         k: Knowledge,
         priors: Vec<f64>,
-    ) -> Result<(Stats, Option<usize>), SearchError<S::Error>> {
+    ) -> Result<Valued, SearchError<S::Error>> {
         match self.g().states[state].terminal {
-            Some(Terminal::Goal) => return Ok((Stats::GOAL, None)),
-            Some(Terminal::Failure) => return Ok((Stats::FAILURE, None)),
+            Some(Terminal::Goal) => return Ok(Valued::terminal(Stats::GOAL)),
+            Some(Terminal::Failure) => return Ok(Valued::terminal(Stats::FAILURE)),
             None => {}
         }
         let (key, parts, pc) = self.key(state, &k, &priors);
         // The canonical action, named back for the caller (inverse of the part map).
-        let back = |g: &Graph, a: Option<ActionKey>| {
-            a.and_then(|a| {
+        let back = |g: &Graph, e: &Entry| Valued {
+            stats: e.stats,
+            action: e.action.and_then(|a| {
                 let part = a
                     .part
                     .map(|p| parts.iter().position(|&q| q == p).unwrap_or(p));
                 ActionKey { part, ..a }.find(g, state).map(|x| x.id)
-            })
+            }),
+            upper: e.upper,
+            complete: e.complete,
         };
-        if let Some((stats, a)) = self.memo.get(&key).cloned() {
-            return Ok((stats, back(self.g(), a)));
+        if let Some(e) = self.memo.get(&key) {
+            return Ok(back(self.g(), e));
         }
         self.expand(state)?;
         self.open.insert(key.clone());
@@ -697,18 +824,39 @@ impl<S: Space> Solver<'_, S> {
         self.depth -= 1;
         self.open.remove(&key);
         let result = result?;
+        let valued = back(self.g(), &result);
         self.memo.insert(key, result);
-        Ok((result.0, back(self.g(), result.1)))
+        Ok(valued)
+    }
+
+    /// Takes one belief from the budget: `false` when none is left, and the belief follows
+    /// its best-bound action alone.
+    fn spend(&mut self) -> bool {
+        match &mut self.budget {
+            Some(0) => {
+                self.completions += 1;
+                false
+            }
+            Some(left) => {
+                *left -= 1;
+                self.expansions += 1;
+                true
+            }
+            None => {
+                self.expansions += 1;
+                true
+            }
+        }
     }
 
     /// The best action at a belief (canonical naming) and its value: branch and bound over
-    /// the state's actions.
+    /// the state's actions (past the budget, the best-bound action alone).
     fn choose(
         &mut self,
         state: usize,
         key: &Key,
         pc: &[f64],
-    ) -> Result<(Stats, Option<ActionKey>), SearchError<S::Error>> {
+    ) -> Result<Entry, SearchError<S::Error>> {
         let kc = key.1.clone();
         let actions = self.g().states[state].actions.clone();
         // Every action worth weighing, with its bound: the rewards plus each outcome
@@ -730,12 +878,6 @@ impl<S: Space> Solver<'_, S> {
             let bound = self.bound(&steps);
             candidates.push((pos, ai, steps, bound));
         }
-        // The most promising first, so that the best is found early and the bounds skip
-        // the rest. The choice does not depend on this order: the highest value, and of
-        // values within 1e-9 of it the action first in the state's list. A skipped action
-        // could not have been chosen: its bound is below the best found by more than
-        // 1e-9, or at most 1e-9 above it while it comes later in the list.
-        candidates.sort_by(|x, y| y.3.total_cmp(&x.3).then(x.0.cmp(&y.0)));
         // An inspection is no progress: it never keeps giving up from being allowed.
         let alternative = candidates
             .iter()
@@ -749,28 +891,51 @@ impl<S: Space> Solver<'_, S> {
                 candidates.push((pos, ai, steps, bound));
             }
         }
+        // The most promising first, so that the best is found early and the bounds skip
+        // the rest. The choice does not depend on this order: the highest value, and of
+        // values within 1e-9 of it the action first in the state's list. A skipped action
+        // could not have been chosen: its bound is below the best found by more than
+        // 1e-9, or at most 1e-9 above it while it comes later in the list.
+        candidates.sort_by(|x, y| y.3.total_cmp(&x.3).then(x.0.cmp(&y.0)));
+        let weigh_all = self.spend();
         let mut solved: Vec<(usize, Stats, usize)> = vec![];
         let mut best: Option<(f64, usize)> = None;
+        // The upper bound: the best of the solved actions' and the unweighed ones' bounds.
+        let mut upper = f64::NEG_INFINITY;
+        let mut complete = true;
         for (pos, ai, steps, bound) in candidates {
+            if !weigh_all && !solved.is_empty() {
+                upper = upper.max(bound);
+                complete = false;
+                continue;
+            }
             if let Some((v, at)) = best
                 && (bound < v - 1e-9 || (bound <= v + 1e-9 && pos > at))
             {
+                upper = upper.max(bound);
                 continue;
             }
             let mut stats = Stats::default();
             let mut stay = vec![];
+            let mut high = 0.0;
             for s in steps {
                 if s.looped {
                     stay.push((s.p, s.reward, s.time));
                     continue;
                 }
-                let (next, _) = self.value(s.next, s.after, s.priors)?;
-                stats.add(s.p, s.reward, s.time, &next);
+                let next = self.value(s.next, s.after, s.priors)?;
+                stats.add(s.p, s.reward, s.time, &next.stats);
                 stats.collapse(s.p, s.lost);
+                high += s.p * (s.reward + next.upper);
+                complete &= next.complete;
             }
             if !stay.is_empty() {
                 stats = stats.closed_loop(&stay);
+                let p: f64 = stay.iter().map(|l| l.0).sum();
+                let pr: f64 = stay.iter().map(|l| l.0 * l.1).sum();
+                high = (high + pr) / (1.0 - p);
             }
+            upper = upper.max(high);
             if best.is_none_or(|(v, at)| {
                 stats.value > v + 1e-9 || (stats.value >= v - 1e-9 && pos < at)
             }) {
@@ -787,9 +952,26 @@ impl<S: Space> Solver<'_, S> {
             .filter(|x| x.1.value >= top - 1e-9)
             .min_by_key(|x| x.0)
             .map(|(_, stats, ai)| (stats, ai));
-        Ok(best.map_or((Stats::FAILURE, None), |(s, a)| {
-            (s, Some(ActionKey::of(&self.g().actions[a])))
-        }))
+        Ok(match best {
+            None => Entry {
+                stats: Stats::FAILURE,
+                action: None,
+                upper: Stats::FAILURE.value,
+                complete: true,
+            },
+            Some((stats, a)) => Entry {
+                stats,
+                action: Some(ActionKey::of(&self.g().actions[a])),
+                // Nothing left open: the bound is the value (the skipped actions' bounds
+                // exceed it by at most the 1e-9 of the tie rule).
+                upper: if complete {
+                    stats.value
+                } else {
+                    upper.max(stats.value)
+                },
+                complete,
+            },
+        })
     }
 }
 

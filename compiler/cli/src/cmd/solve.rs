@@ -9,6 +9,7 @@ use dsm_builder::build::GraphOptions;
 use dsm_pipeline::SolveSpecError;
 use dsm_runtime::planner;
 use dsm_runtime::policy::{PolicyFile, Progress, Rule};
+use dsm_runtime::solve::exact;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -55,12 +56,22 @@ pub struct Args {
     /// states the search needs (same policy; for comparison and export).
     #[arg(long)]
     full_graph: bool,
+    /// Exact planner: weigh every action at no more than this many beliefs, then complete
+    /// the policy by best bounds and report how far from optimal it may be (work, not time:
+    /// the same policy on any machine).
+    #[arg(long)]
+    max_expansions: Option<usize>,
     #[command(flatten)]
     geometry: GeometryArgs,
 }
 
 impl Args {
     pub fn run(self) -> ExitCode {
+        if self.max_expansions.is_some() && !matches!(self.planner.planner, PlannerKind::Exact) {
+            return usage(
+                "`--max-expansions` is the exact planner's budget: use it with `--planner exact`",
+            );
+        }
         if self
             .input
             .extension()
@@ -117,7 +128,10 @@ impl Args {
                 eprintln!("warning: {w}");
             }
         }
-        let planner = self.planner.planner(gamma);
+        let planner = match self.planner.planner {
+            PlannerKind::Exact => Box::new(planner::ExactWithin(self.search())),
+            _ => self.planner.planner(gamma),
+        };
         let file = match planner::solve(planner.as_ref(), &g, scenario) {
             Ok(f) => f,
             Err(e) => return fail(e),
@@ -131,6 +145,13 @@ impl Args {
         ExitCode::SUCCESS
     }
 
+    /// The exact planner's budget from the flags.
+    fn search(&self) -> exact::Options {
+        exact::Options {
+            max_expansions: self.max_expansions,
+        }
+    }
+
     /// The exact planner on a spec, the graph made as its search needs it.
     fn solve_on_demand(&self, graph: GraphOptions) -> ExitCode {
         let options = dsm_pipeline::CompileOptions {
@@ -139,13 +160,14 @@ impl Args {
             cache_dir: cache_dir(&self.input, true),
         };
         let scenario = self.scenario.as_deref();
-        let solved = match dsm_pipeline::solve_spec_on_demand(
+        let solved = match dsm_pipeline::solve_spec_on_demand_with(
             crate::world(),
             &self.input,
             self.system.as_deref(),
             scenario,
             self.give_up.map(GiveUpArg::mode),
             &options,
+            self.search(),
         ) {
             Ok(s) => s,
             Err(SolveSpecError::Failed(f)) => {
@@ -183,6 +205,7 @@ impl Args {
                 v["states_made"] = serde_json::json!(made);
                 v["states_expanded"] = serde_json::json!(expanded);
             }
+            v["peak_memory_mb"] = serde_json::json!(peak_memory_mb());
             print_json(&v);
         } else {
             let e = file.evaluation;
@@ -216,6 +239,21 @@ impl Args {
             if let Some((made, expanded)) = states {
                 println!(
                     "on demand: {made} states made, {expanded} expanded (`--full-graph` builds every reachable one)"
+                );
+            }
+            if let Rule::Exact {
+                search: Some(s), ..
+            } = &file.rule
+                && !s.complete
+            {
+                let lower = e.total_reward;
+                println!(
+                    "not proven optimal: the budget (--max-expansions) ran out after {} beliefs; the optimal total reward is at most {:.3}, this policy's is {lower:.3} (gap {:.3}, {:.2} %); {} beliefs past the budget follow their best-bound action",
+                    s.expansions,
+                    s.upper,
+                    s.upper - lower,
+                    100.0 * relative_gap(lower, s.upper),
+                    s.completions,
                 );
             }
         }
@@ -345,6 +383,24 @@ impl Args {
     }
 }
 
+/// The gap as a fraction of the bound's magnitude (0 when both are 0).
+fn relative_gap(lower: f64, upper: f64) -> f64 {
+    let scale = lower.abs().max(upper.abs());
+    if scale > 0.0 {
+        (upper - lower) / scale
+    } else {
+        0.0
+    }
+}
+
+/// This process's peak resident memory in MB (Linux's VmHWM), `None` where it is not known.
+fn peak_memory_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
 /// The documented summary of a policy (docs/planners.md): what `solve --json` prints.
 pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
     let g = &file.graph;
@@ -371,8 +427,21 @@ pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
         branches,
         decisions,
         error_bound,
+        search,
     } = &file.rule
     {
+        // The exact search's bounds are on the optimal expected total reward.
+        if let Some(s) = search {
+            let lower = file.evaluation.total_reward;
+            v["lower"] = serde_json::json!(lower);
+            v["upper"] = serde_json::json!(s.upper);
+            v["gap"] = serde_json::json!(s.upper - lower);
+            v["relative_gap"] = serde_json::json!(relative_gap(lower, s.upper));
+            v["bounds_on"] = serde_json::json!("total_reward");
+            v["optimal"] = serde_json::json!(s.complete);
+            v["expansions"] = serde_json::json!(s.expansions);
+            v["completions"] = serde_json::json!(s.completions);
+        }
         // Tools that fail at random: how far the value may be from the truth.
         if decisions.iter().any(|d| !d.marginals.is_empty()) {
             v["error_bound"] = serde_json::json!(error_bound);
@@ -395,6 +464,7 @@ pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
     }
     if let (Some(l), Some(u)) = (file.lower, file.upper) {
         v["gap"] = serde_json::json!(u - l);
+        v["bounds_on"] = serde_json::json!("value");
     }
     if let Rule::Sarsop {
         backups,

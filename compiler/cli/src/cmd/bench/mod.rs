@@ -6,6 +6,7 @@ mod lsp;
 mod planners;
 mod psi;
 mod scale;
+mod uncertainty;
 
 #[cfg(feature = "bench-alloc")]
 pub mod alloc;
@@ -31,6 +32,13 @@ pub struct Args {
     /// 2,4,8,12,20,40; a row of k brackets has 5k + 4 parts).
     #[arg(long, value_delimiter = ',')]
     brackets: Option<Vec<usize>>,
+    /// `uncertainty`: the numbers of screws of the covers to solve (default
+    /// 4,8,12,14,16,20,30,40).
+    #[arg(long, value_delimiter = ',')]
+    screws: Option<Vec<usize>>,
+    /// `uncertainty`: the exact search's budget, beliefs weighed (default 2000).
+    #[arg(long)]
+    budget: Option<usize>,
     /// `planners`: also the N-screw family in a noisy cell, from these meshes
     /// (examples/meshes/lid_family), N = 1..=4.
     #[arg(long)]
@@ -50,6 +58,9 @@ enum Stage {
     Symmetry,
     /// The language server: check and hover latency per keystroke.
     Lsp,
+    /// The exact planner against the number of uncertain conditions: one cover held by N
+    /// screws with distinct priors, within a budget and without (`--screws`, `--budget`).
+    Uncertainty,
     /// Compile + exact solve against size: a plate with k brackets (14-204 parts), plus
     /// the specs given (e.g. AS1 from STEP).
     Scale,
@@ -82,7 +93,9 @@ fn products(specs: &[PathBuf]) -> Result<Vec<PathBuf>, ExitCode> {
 impl Args {
     pub fn run(self) -> ExitCode {
         let specs = match self.stage {
-            Stage::Symmetry | Stage::Lsp | Stage::Planners => self.specs.clone(),
+            Stage::Symmetry | Stage::Lsp | Stage::Planners | Stage::Uncertainty => {
+                self.specs.clone()
+            }
             _ => match products(&self.specs) {
                 Ok(s) => s,
                 Err(code) => return code,
@@ -99,6 +112,11 @@ impl Args {
                 self.brackets.as_deref().unwrap_or(&scale::BRACKETS),
                 self.geometry.options(),
                 self.plot.as_deref(),
+            ),
+            Stage::Uncertainty => uncertainty::uncertainty(
+                self.screws.as_deref().unwrap_or(&uncertainty::SCREWS),
+                self.budget.unwrap_or(uncertainty::BUDGET),
+                self.geometry.options(),
             ),
             Stage::Symmetry => planners::symmetry(
                 specs

@@ -1,0 +1,225 @@
+//! Many independent doubts: the one-cover family (`dsm_geometry::synthetic::cover`, a cover
+//! held by N screws with distinct stuck priors, a mill as the fallback). The exact planner
+//! against the closed form of least-cost testing sequences, and its budgeted search against
+//! the optimum it bounds.
+
+use dsm_frontend::source::MemProvider;
+use dsm_geometry::synthetic::{ascii_stl, cover, cover_prior, cover_spec};
+use dsm_pipeline::CompileOptions;
+use dsm_runtime::model::graph::{ActionKind, Graph, Terminal};
+use dsm_runtime::planner::{self, Exact, ExactWithin};
+use dsm_runtime::policy::{PolicyFile, Progress, Rule};
+use dsm_runtime::simulate;
+use dsm_runtime::solve::exact;
+use std::path::{Path, PathBuf};
+
+fn sources(n: usize) -> (MemProvider, PathBuf) {
+    let parts = cover(n);
+    let mut provider = MemProvider::default();
+    for p in &parts {
+        provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
+    }
+    let path = PathBuf::from("cover.dsm");
+    (provider.with(path.clone(), cover_spec(&parts, "m")), path)
+}
+
+fn compile(world: &MemProvider, path: &Path) -> Graph {
+    let checked = dsm_frontend::check(path, world);
+    let model = checked.model.expect("the cover spec checks");
+    dsm_pipeline::compile(&model, &checked.db, world, None, &CompileOptions::default())
+        .map(|(g, _, _)| g)
+        .map_err(|e| format!("{e:?}"))
+        .expect("the cover compiles")
+}
+
+/// The one action of `kind` on `part` in state `s` (any tool).
+fn action(g: &Graph, s: usize, kind: ActionKind, part: &str) -> usize {
+    let p = g.parts.iter().position(|x| x.name == part).expect("part");
+    *g.states[s]
+        .actions
+        .iter()
+        .find(|&&a| g.actions[a].kind == kind && g.actions[a].part == Some(p))
+        .unwrap_or_else(|| panic!("no {kind:?} {part} in state {s}"))
+}
+
+/// Takes action `a` under the hidden assignment `h`: its reward and the next state.
+fn take(g: &Graph, a: usize, h: &[bool]) -> (f64, usize) {
+    let o = g.actions[a]
+        .outcomes
+        .iter()
+        .find(|o| o.probability(h) > 0.5)
+        .expect("a sure outcome");
+    (o.reward, o.next)
+}
+
+/// The expected total reward of "unscrew in `order`; at the first stuck screw mill the
+/// cover; then lift the core", every assignment of the conditions weighed by its prior.
+fn order_value(g: &Graph, order: &[usize], priors: &[f64]) -> f64 {
+    let n = priors.len();
+    let mut total = 0.0;
+    for bits in 0..1usize << n {
+        let h: Vec<bool> = (0..n).map(|v| bits >> v & 1 == 1).collect();
+        let p: f64 = (0..n)
+            .map(|v| if h[v] { priors[v] } else { 1.0 - priors[v] })
+            .product();
+        let (mut s, mut reward) = (g.start, 0.0);
+        let mut step = |s: &mut usize, a: usize| {
+            let (r, next) = take(g, a, &h);
+            reward += r;
+            let moved = g.states[next].removed.len() > g.states[*s].removed.len();
+            *s = next;
+            moved
+        };
+        let mut milled = false;
+        for &k in order {
+            let a = action(g, s, ActionKind::Remove, &format!("screw{}", k + 1));
+            if !step(&mut s, a) {
+                let mill = action(g, s, ActionKind::Destroy, "cover");
+                step(&mut s, mill);
+                milled = true;
+                break;
+            }
+        }
+        if !milled {
+            let lift = action(g, s, ActionKind::Remove, "cover");
+            step(&mut s, lift);
+        }
+        let core = action(g, s, ActionKind::Remove, "core");
+        step(&mut s, core);
+        assert_eq!(
+            g.states[s].terminal,
+            Some(Terminal::Goal),
+            "order {order:?}"
+        );
+        total += p * reward;
+    }
+    total
+}
+
+fn permutations(n: usize) -> Vec<Vec<usize>> {
+    if n == 0 {
+        return vec![vec![]];
+    }
+    let mut out = vec![];
+    for rest in permutations(n - 1) {
+        for at in 0..=rest.len() {
+            let mut p = rest.clone();
+            p.insert(at, n - 1);
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Least-cost testing sequences: with equal costs per screw and a fallback whose cost does
+/// not depend on how far the sequence got, the best order tries the screws most likely
+/// stuck first. The exact planner is general; the closed form is only its oracle here.
+#[test]
+fn one_cover_is_solved_as_the_closed_form_says() {
+    let n = 5;
+    let (world, path) = sources(n);
+    let g = compile(&world, &path);
+    let priors = g.priors(None).expect("declared priors");
+    let best = permutations(n)
+        .into_iter()
+        .map(|o| (order_value(&g, &o, &priors), o))
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .expect("orders");
+    let mut by_prior: Vec<usize> = (0..n).collect();
+    by_prior.sort_by(|&a, &b| cover_prior(b + 1).total_cmp(&cover_prior(a + 1)));
+    assert_eq!(best.1, by_prior, "the closed form: most likely stuck first");
+    let file = planner::solve(&Exact, &g, None).expect("solves");
+    assert!(
+        (file.evaluation.total_reward - best.0).abs() < 1e-9,
+        "exact {} against the best order's {}",
+        file.evaluation.total_reward,
+        best.0
+    );
+    let first = file
+        .executor()
+        .act(&Progress::new(&file))
+        .map(|k| k.label(&g));
+    let likeliest = format!("remove screw{} (screwdriver)", by_prior[0] + 1);
+    assert_eq!(first.as_deref(), Some(likeliest.as_str()));
+    let Rule::Exact {
+        search: Some(s), ..
+    } = &file.rule
+    else {
+        panic!("an exact rule with its search");
+    };
+    assert!(s.complete && s.upper == file.evaluation.total_reward);
+}
+
+/// The expected total reward of a policy file, every assignment played through the runtime.
+fn played(file: &PolicyFile) -> f64 {
+    let n = file.priors.len();
+    let exec = file.executor();
+    (0..1usize << n)
+        .map(|bits| {
+            let h: Vec<bool> = (0..n).map(|v| bits >> v & 1 == 1).collect();
+            let p: f64 = (0..n)
+                .map(|v| {
+                    if h[v] {
+                        file.priors[v]
+                    } else {
+                        1.0 - file.priors[v]
+                    }
+                })
+                .product();
+            let e = simulate::episode(&exec, 1, 0, Some(&h));
+            assert!(e.success, "{h:?}: {:?}", e.steps);
+            p * e.reward
+        })
+        .sum()
+}
+
+/// Within a budget the search stops weighing alternatives, completes its policy by best
+/// bounds and says how far from optimal it may be: the optimum lies between the policy's own
+/// value (which the runtime reproduces) and the upper bound, and a budget large enough
+/// gives the optimum itself, proven.
+#[test]
+fn a_budget_gives_a_complete_policy_and_certified_bounds() {
+    let (world, path) = sources(8);
+    let g = compile(&world, &path);
+    let optimum = planner::solve(&Exact, &g, None).expect("solves");
+    let v = optimum.evaluation.total_reward;
+    let mut gaps = vec![];
+    for budget in [0, 10, 100, 100_000] {
+        let search = exact::Options {
+            max_expansions: Some(budget),
+        };
+        let file = planner::solve(&ExactWithin(search), &g, None).expect("solves");
+        let Rule::Exact {
+            search: Some(s), ..
+        } = &file.rule
+        else {
+            panic!("an exact rule with its search");
+        };
+        let lower = file.evaluation.total_reward;
+        assert!(s.expansions <= budget, "{budget}: {} weighed", s.expansions);
+        assert!(
+            lower <= v + 1e-9 && v <= s.upper + 1e-9,
+            "{budget}: {lower} <= {v} <= {}",
+            s.upper
+        );
+        assert!(
+            (played(&file) - lower).abs() < 1e-6,
+            "{budget}: the runtime agrees"
+        );
+        file.validate().expect("a valid policy file");
+        gaps.push(s.upper - lower);
+        if budget == 100_000 {
+            assert!(s.complete && (lower - v).abs() < 1e-9 && gaps[3] == 0.0);
+        } else {
+            assert!(!s.complete, "{budget}: the budget ran out");
+        }
+    }
+    assert!(gaps[0] > 0.0, "no budget at all leaves a gap: {gaps:?}");
+    // The same budget, the same policy: work, not time.
+    let search = exact::Options {
+        max_expansions: Some(10),
+    };
+    let a = planner::solve(&ExactWithin(search), &g, None).expect("solves");
+    let b = planner::solve(&ExactWithin(search), &g, None).expect("solves");
+    assert_eq!(a.rule, b.rule);
+}
