@@ -3,7 +3,7 @@
 //! - no module of a crate imports, directly or through others, a module that imports it;
 //! - the crate map in ARCHITECTURE.md is the workspace.
 
-mod common;
+use crate::common;
 
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};

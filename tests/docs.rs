@@ -2,7 +2,7 @@
 //! with no file it names missing (its shell commands are run by
 //! compiler/cli/tests/doc_commands.rs).
 
-mod common;
+use crate::common;
 
 use dsm_frontend::source::MemProvider;
 

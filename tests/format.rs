@@ -1,6 +1,6 @@
 //! `dsmc fmt` keeps meaning and is idempotent, on every example and bad input that parses.
 
-mod common;
+use crate::common;
 
 use common::{dsm_files, root, shape_of};
 

@@ -2,7 +2,7 @@
 //! of every example go through `check` (and `format`, when they parse), and every
 //! diagnostic must point inside the text it names.
 
-mod common;
+use crate::common;
 
 use common::{Rooted, dsm_files, root};
 use std::panic::{AssertUnwindSafe, catch_unwind};

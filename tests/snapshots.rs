@@ -3,8 +3,8 @@
 //! Examples snapshot their resolved model (and must check clean); bad inputs snapshot the
 //! diagnostics exactly as a user sees them, and as editors receive them (JSON).
 
+use crate::common;
 use dsm_frontend::diagnostic::{render, to_json};
-mod common;
 
 use common::{Rooted, relative};
 use std::path::Path;

@@ -1,7 +1,7 @@
 //! The belief filter, the executor, the simulator, sessions with journals and the protocol,
 //! on graphs small enough to compute by hand.
 
-mod common;
+use crate::common;
 
 use common::cap_graph;
 use dsm_runtime::belief::{Belief, BeliefError};

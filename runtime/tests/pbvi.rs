@@ -2,7 +2,7 @@
 //! tests/fixtures/pomdp (SARSOP bounds and pomdp-solve's exact values at the start belief,
 //! listed in that folder's SOURCE.md).
 
-mod common;
+use crate::common;
 
 use common::bench;
 use dsm_runtime::pomdp::parse;
@@ -31,23 +31,6 @@ fn bounds_bracket_the_published_values() {
             exact - p.lower < 0.02 * exact.abs().max(1.0),
             "{file}: lower bound {} far from {exact}",
             p.lower
-        );
-    }
-}
-
-#[test]
-#[ignore = "prints the bounds for the notes"]
-fn print_bounds() {
-    for file in ["tiger.95.pomdp", "tiger.aaai.pomdp", "1d.pomdp"] {
-        let m = parse(&bench(file)).expect("parses");
-        let t = std::time::Instant::now();
-        let p = solve(&m, Config::default()).expect("solves");
-        println!(
-            "| {file} | {:.4} | {:.4} | {} | {:.0} ms |",
-            p.lower,
-            p.upper,
-            p.beliefs,
-            t.elapsed().as_secs_f64() * 1e3
         );
     }
 }

@@ -1,6 +1,6 @@
 //! The .pomdp reader on the classic benchmark models of tests/fixtures/pomdp.
 
-mod common;
+use crate::common;
 
 use common::{bench, cap_graph};
 use dsm_runtime::pomdp::parse;

@@ -3,7 +3,7 @@
 //! the target gap; a backup budget stops it with valid bounds; the same model gives the same
 //! vectors.
 
-mod common;
+use crate::common;
 
 use common::bench;
 use dsm_runtime::pomdp::parse;

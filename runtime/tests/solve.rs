@@ -1,6 +1,6 @@
 //! Planners on a model whose optimum is computed by hand.
 
-mod common;
+use crate::common;
 
 use common::cap_graph;
 use dsm_runtime::solve::{deterministic, exact};

@@ -4,7 +4,7 @@
 //! thousands of one-field edits, none may panic, and every refusal names the file and a
 //! field.
 
-mod common;
+use crate::common;
 
 use common::cap_graph;
 use dsm_runtime::model::graph::Graph;

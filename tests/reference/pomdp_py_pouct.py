@@ -4,11 +4,14 @@ POUCT at its start belief: an independent, established solver for cross-checks.
 
     python3 tests/reference/pomdp_py_pouct.py MODEL.pomdp [--sims 20000] [--depth 25]
 
-Prints one JSON object: the best first action and POUCT's value estimate of it. Exits 3
-(with a message) when pomdp_py is not installed, so that callers can skip.
+Prints one JSON object: the best first action, POUCT's value estimate of it and the versions
+of pomdp_py and Python. Exits 3 (with a message) when pomdp_py is not installed, so that
+callers can say what to install. With PYTHONHASHSEED=0 and a fixed --seed the figures are
+reproducible for one version of pomdp_py.
 """
 
 import argparse
+import importlib.metadata
 import json
 import random
 import sys
@@ -178,7 +181,17 @@ def main():
     )
     action = planner.plan(agent)
     value = agent.tree[action].value
-    print(json.dumps({"action": action.name, "value": value, "sims": args.sims}))
+    print(
+        json.dumps(
+            {
+                "action": action.name,
+                "value": value,
+                "sims": args.sims,
+                "pomdp_py": importlib.metadata.version("pomdp-py"),
+                "python": sys.version.split()[0],
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

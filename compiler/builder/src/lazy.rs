@@ -174,8 +174,7 @@ pub fn solve(
 /// that holds it whatever else is gone and whatever the hidden conditions (psi with only
 /// the two and the parts that never leave present, which more parts can only restrict);
 /// those are needed in turn, each at
-/// least the cheaper of its removal and its cut; a part that may be cut needs nothing
-/// cleared behind it. Every needed part takes a tool that separates it, and every tool
+/// least the cheaper of its removal and its cut. Every needed part takes a tool that separates it, and every tool
 /// other than the mounted one takes a change: at least the smallest set of tools that
 /// covers the needed parts, less the mounted one. So the value is at most
 /// -min(F, missing, needed + changes).

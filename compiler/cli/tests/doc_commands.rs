@@ -10,7 +10,7 @@
 //! Regenerate the transcripts after an intended change of output (and review the diff):
 //!
 //! ```sh
-//! DSM_UPDATE_DOC_COMMANDS=1 cargo test -p dsmc --test doc_commands
+//! DSM_UPDATE_DOC_COMMANDS=1 cargo test -p dsmc --test main -- doc_commands
 //! ```
 //!
 //! Not every command runs in full, so that the test stays cheap on CI's two cores with a
@@ -370,6 +370,7 @@ fn masked(text: &str, dir: &Path) -> String {
                 let key = k.trim_matches('"');
                 if t.starts_with('"')
                     && (key.ends_with("_ms")
+                        || key.ends_with("_mb")
                         || key == "check"
                         || key == "geometry"
                         || key == "graph")
@@ -378,7 +379,8 @@ fn masked(text: &str, dir: &Path) -> String {
                 {
                     let indent = &line[..line.len() - t.len()];
                     let comma = if t.ends_with(',') { "," } else { "" };
-                    return format!("{indent}{k}: [ms]{comma}");
+                    let unit = if key.ends_with("_mb") { "MB" } else { "ms" };
+                    return format!("{indent}{k}: [{unit}]{comma}");
                 }
             }
             mask_units(line)
@@ -703,7 +705,7 @@ fn every_documented_command_runs_as_written() {
     let _ = std::fs::remove_dir_all(&dir);
     for (page, diff) in &changed {
         failures.push(format!(
-            "{page}: output differs from {} ({diff}); if intended, regenerate with DSM_UPDATE_DOC_COMMANDS=1 cargo test -p dsmc --test doc_commands and review the diff",
+            "{page}: output differs from {} ({diff}); if intended, regenerate with DSM_UPDATE_DOC_COMMANDS=1 cargo test -p dsmc --test main -- doc_commands and review the diff",
             transcript_path(page).display()
         ));
     }

@@ -1,7 +1,7 @@
 //! The paper's claims (Sec. VII, Fig. 6) as tests of the experiment pipeline: compiled
 //! products, every planner solved, policies simulated (modest episode counts, fixed seed).
 
-mod common;
+use crate::common;
 
 use common::compile;
 use dsm_pipeline::experiment::{self, Config, Row};

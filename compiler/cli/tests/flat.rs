@@ -6,7 +6,7 @@
 //! every product, PBVI's on the smallest (single-lid motor, system A, scenario IV: its fast
 //! informed bound takes seconds per hundred flat states in a debug build).
 
-mod common;
+use crate::common;
 
 use common::compile;
 use dsm_runtime::export::{discount_warning, flat_discount, min_discount};

@@ -1,7 +1,7 @@
 //! The compiled POMDP graphs of the paper's products, checked against what the paper says
 //! and snapshotted whole (as text) for review.
 
-mod common;
+use crate::common;
 
 use common::{compile, compile_with};
 use dsm_builder::build::GraphOptions;

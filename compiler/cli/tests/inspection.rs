@@ -2,7 +2,7 @@
 //! trying it only when the reading is worth its time, and the runtime asks the cell for
 //! the reading and updates its belief (`examples/inspecting_cell.dsm`).
 
-mod common;
+use crate::common;
 
 use common::compile;
 use dsm_runtime::model::graph::ActionKind;

@@ -1,7 +1,7 @@
 //! The exact planner on a graph made as its search needs it: the same policy as on the
 //! whole graph, from a fraction of the states.
 
-mod common;
+use crate::common;
 
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::model::space::{Space, Whole, best_case};

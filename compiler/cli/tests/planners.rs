@@ -1,6 +1,6 @@
 //! The paper's claims about its planners (Sec. VII), on the compiled example products.
 
-mod common;
+use crate::common;
 
 use common::compile;
 use dsm_runtime::model::graph::Graph;

@@ -6,7 +6,7 @@
 //! what is in the way. The same verdicts after a seeded rotation and a 1 m shift of every
 //! mesh. Snapshots: the small graphs on `slim` and `wide` (`snapshots/reach__*.snap`).
 
-mod common;
+use crate::common;
 
 use dsm_builder::build::GraphOptions;
 use dsm_frontend::source::MemProvider;

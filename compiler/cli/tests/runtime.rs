@@ -2,7 +2,7 @@
 //! simulation with the ground truth fixed, and `dsmc simulate` / `dsmc run` driven as a user
 //! or a robot cell would (stdio, TCP, the Python client, a crash and a resume).
 
-mod common;
+use crate::common;
 
 use common::compile;
 use dsm_runtime::planner::{self, Deterministic, Exact, Planner, QLearning};
@@ -328,25 +328,111 @@ fn listening(policy: &Path) -> (std::process::Child, String) {
     (server, addr)
 }
 
-fn python() -> Option<&'static str> {
-    ["python3", "python"].into_iter().find(|p| {
-        Command::new(p)
-            .arg("--version")
-            .output()
-            .is_ok_and(|o| o.status.success())
-    })
+/// The Python client's session over TCP, recorded by the live test below (`<` a line the
+/// runtime sent, `>` one the client sent; tests/reference/README.md).
+fn cell_client_transcript() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/reference/cell_client.transcript")
+}
+
+/// The lines one side of a transcript sent, in order, parsed as JSON where they are.
+fn side(transcript: &[String], mark: &str) -> Vec<serde_json::Value> {
+    transcript
+        .iter()
+        .filter_map(|l| l.strip_prefix(mark))
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|_| serde_json::Value::String(l.into())))
+        .collect()
+}
+
+fn recorded_transcript() -> Vec<String> {
+    std::fs::read_to_string(cell_client_transcript())
+        .expect("tests/reference/cell_client.transcript")
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(String::from)
+        .collect()
+}
+
+/// The recorded client's lines, replayed from Rust: the runtime answers them today as it
+/// answered the Python client when the transcript was recorded, line for line.
+#[test]
+fn the_runtime_answers_the_python_client_s_recorded_session_as_recorded() {
+    use std::net::TcpStream;
+    let transcript = recorded_transcript();
+    let want = side(&transcript, "< ");
+    assert!(want.len() > 5, "{transcript:?}");
+    let policy = policy_file("tcp-replay.policy.json", "motor_one_lid", "B", "II");
+    let (mut server, addr) = listening(&policy);
+    let s = TcpStream::connect(&addr).expect("connects");
+    let (mut r, mut w) = (BufReader::new(s.try_clone().expect("clone")), s);
+    let mut got = vec![];
+    for line in &transcript {
+        if let Some(sent) = line.strip_prefix("> ") {
+            writeln!(w, "{sent}").expect("writes");
+        } else if line.starts_with("< ") {
+            let mut l = String::new();
+            r.read_line(&mut l).expect("reads");
+            got.push(serde_json::from_str(l.trim()).unwrap_or(serde_json::Value::String(l)));
+        }
+    }
+    assert_eq!(got, want);
+    let done = got.last().expect("lines");
+    assert_eq!(done["type"], "done");
+    assert_eq!(done["success"], true);
+    assert!(server.wait().expect("exits").success());
+}
+
+/// Forwards one connection to `upstream` line by line, logging each line (`<` from
+/// upstream, `>` to it); returns the proxy's address and the log.
+fn recording_proxy(upstream: String) -> (String, std::sync::Arc<std::sync::Mutex<Vec<String>>>) {
+    use std::net::{TcpListener, TcpStream};
+    use std::sync::{Arc, Mutex};
+    let listener = TcpListener::bind("127.0.0.1:0").expect("binds");
+    let addr = listener.local_addr().expect("address").to_string();
+    let log = Arc::new(Mutex::new(vec![]));
+    let shared = log.clone();
+    std::thread::spawn(move || {
+        let (client, _) = listener.accept().expect("accepts");
+        let server = TcpStream::connect(&upstream).expect("connects upstream");
+        let pipe = |from: TcpStream, mut to: TcpStream, mark: &'static str| {
+            let log = shared.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(from).lines() {
+                    let Ok(line) = line else { break };
+                    log.lock().expect("log").push(format!("{mark}{line}"));
+                    if writeln!(to, "{line}").is_err() {
+                        break;
+                    }
+                }
+                let _ = to.shutdown(std::net::Shutdown::Write);
+            })
+        };
+        let a = pipe(
+            server.try_clone().expect("clone"),
+            client.try_clone().expect("clone"),
+            "< ",
+        );
+        let b = pipe(client, server, "> ");
+        let _ = (a.join(), b.join());
+    });
+    (addr, log)
 }
 
 #[test]
+#[ignore = "needs python3: the client in examples/ (standard library only)"]
 fn the_python_client_drives_a_run_over_tcp() {
-    let Some(py) = python() else {
-        eprintln!("skipped: no python3 on PATH (the client in examples/ needs it)");
-        return;
-    };
+    let runs = Command::new("python3")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        runs,
+        "the Python client's test cannot run: install Python 3"
+    );
     let policy = policy_file("tcp.policy.json", "motor_one_lid", "B", "II");
-    let (mut server, addr) = listening(&policy);
+    let (mut server, upstream) = listening(&policy);
+    let (addr, log) = recording_proxy(upstream);
     let client = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/cell_client.py");
-    let out = Command::new(py)
+    let out = Command::new("python3")
         .arg(client)
         .arg(&addr)
         .args(["--stuck", "screw1", "--quiet"])
@@ -367,6 +453,36 @@ fn the_python_client_drives_a_run_over_tcp() {
         "{v}"
     );
     assert!(server.wait().expect("exits").success());
+    // The runtime has closed its side: the proxy has logged every line.
+    let mut live = vec![];
+    for _ in 0..100 {
+        live = log.lock().expect("log").clone();
+        if side(&live, "< ")
+            .last()
+            .is_some_and(|d| d["type"] == "done")
+        {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    if std::env::var_os("DSM_UPDATE_REFERENCE").is_some() {
+        let header = "# examples/cell_client.py --stuck screw1 against `dsmc run --listen` on motor_one_lid, system B, scenario II\n# (`<` the runtime, `>` the client; recorded by compiler/cli/tests/runtime.rs, tests/reference/README.md)\n";
+        std::fs::write(
+            cell_client_transcript(),
+            format!("{header}{}\n", live.join("\n")),
+        )
+        .expect("records");
+    } else {
+        // Each side's lines as recorded (how the two interleave is up to the scheduler).
+        let recorded = recorded_transcript();
+        for mark in ["< ", "> "] {
+            assert_eq!(
+                side(&live, mark),
+                side(&recorded, mark),
+                "the session differs from tests/reference/cell_client.transcript ({mark}); if intended, regenerate it (tests/reference/README.md)"
+            );
+        }
+    }
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! bolts with nuts, a rod through every upright with a nut at each end. Only the wanted
 //! bracket's joint and the rod matter, whatever k.
 
-mod common;
+use crate::common;
 
 use dsm_frontend::source::MemProvider;
 use dsm_geometry::synthetic::{ascii_stl, bracket_row, bracket_row_spec};

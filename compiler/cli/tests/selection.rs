@@ -1,7 +1,7 @@
 //! Selective disassembly: parts that cannot matter for the targets stay in place, and the
 //! optimum does not change.
 
-mod common;
+use crate::common;
 
 use dsm_builder::build::GraphOptions;
 use dsm_runtime::model::graph::Graph;

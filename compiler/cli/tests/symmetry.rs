@@ -1,7 +1,7 @@
 //! Graphs compiled with symmetry (twin screws share states): the same optimum as the plain
 //! graph, executed on the right physical parts, and the N-screw family solved at N = 20.
 
-mod common;
+use crate::common;
 
 use common::compile_with;
 use dsm_builder::build::GraphOptions;

@@ -3,7 +3,7 @@
 //! below it; the bolt (radius 3.9 mm in 4 mm holes) would slide out either way without the
 //! thread.
 
-mod common;
+use crate::common;
 
 use dsm_frontend::source::MemProvider;
 use dsm_runtime::model::graph::{ActionKind, Graph};
