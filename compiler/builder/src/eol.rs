@@ -189,6 +189,31 @@ impl<'a> Eol<'a> {
             .map(|r| r.var)
     }
 
+    /// The parts whose freedom hidden variable `v` can change: the part its condition is on
+    /// and, for a stuck part, the parts it then holds (its named partner or every part it
+    /// touches). `None` for a `missing` variable, which bears on every part it blocked.
+    /// What the on-demand bound asks to know which attempts can reveal a condition.
+    pub fn touched_by(&self, v: usize) -> Option<Vec<usize>> {
+        let mut out = vec![];
+        for r in self.rules.iter().filter(|r| r.var == v) {
+            if r.missing {
+                return None;
+            }
+            out.push(r.part);
+            if matches!(r.op, Op::Block) {
+                match r.with {
+                    Some(w) => out.push(w),
+                    None => {
+                        out.extend((0..self.contacts.len()).filter(|&i| self.contacts[i][r.part]))
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        Some(out)
+    }
+
     /// Whether rule r changes psi_ij.
     fn acts_on(&self, r: &Rule, i: usize, j: usize) -> bool {
         if r.missing {

@@ -9,7 +9,7 @@
 
 use crate::build::{BuildError, Builder, GraphOptions, seed_parts};
 use crate::symmetry::Symmetry;
-use dsm_frontend::model::{ActionTime, GiveUpMode, Model, System};
+use dsm_frontend::model::{ActionTime, GiveUpMode, Model, ObserverMode, System};
 use dsm_geometry::psi::{Analysis, Solid};
 use dsm_runtime::model::graph::{GiveUp, Graph, State};
 use dsm_runtime::model::knowledge::Knowledge;
@@ -165,6 +165,22 @@ pub fn solve(
     }
 }
 
+/// The bound [`Bound`] puts on the start state's value before any reading, with every
+/// part in the plan: what the search starts from. For tests that hold it against optima.
+pub fn start_bound(
+    model: &Model,
+    system: &System,
+    analysis: &Analysis,
+    solids: &[Solid],
+    opts: GraphOptions,
+    priors: &[f64],
+) -> Result<f64, BuildError> {
+    let relevant = vec![true; model.parts.len()];
+    let space = OnDemand::new(model, system, analysis, solids, opts, &relevant)?;
+    let g = space.graph();
+    Ok(space.value_bound(g.start, &Knowledge::default(), priors))
+}
+
 /// An admissible bound on what a state is worth, from the product's structure alone.
 ///
 /// Every way on ends in one of three ways. Giving up costs the failure penalty F. Finding a
@@ -201,6 +217,14 @@ struct Bound {
     whole: Vec<bool>,
     /// Per part: the system's tools that separate it, as bits over `system.tools`.
     tools: Vec<u32>,
+    /// Per part: the bits of `tools` that cut it (destructive tools).
+    cut_tools: Vec<u32>,
+    /// Whether an inspection can read a condition without an attempt (then an attempt is
+    /// not the only way to learn one, and the sequential bound prices learning at 0).
+    inspects: bool,
+    /// Per hidden variable of a `leaves` entry: the parts whose freedom it can change
+    /// (`Eol::touched_by`), so the only attempts that can reveal it.
+    touched: BTreeMap<usize, Option<Vec<usize>>>,
     /// Per bit of `tools`: the tool's index in the model.
     tool_index: Vec<usize>,
     t_change: f64,
@@ -252,6 +276,7 @@ impl Bound {
         let mut whole_cost = vec![f64::INFINITY; n];
         // More tools than bits would only weaken the change count: those are left out of it.
         let mut tools = vec![0u32; n];
+        let mut cut_tools = vec![0u32; n];
         let tool_index: Vec<usize> = system.tools.iter().map(|t| t.index).take(16).collect();
         for (i, part) in model.parts.iter().enumerate() {
             for (bit, t) in system.tools.iter().enumerate() {
@@ -261,6 +286,9 @@ impl Bound {
                 }
                 if bit < tool_index.len() {
                     tools[i] |= 1 << bit;
+                    if tool.motion.is_destructive() {
+                        cut_tools[i] |= 1 << bit;
+                    }
                 } else {
                     tools[i] = u32::MAX;
                 }
@@ -338,8 +366,22 @@ impl Bound {
                 leaves.insert((j, k), leaves_with(j, k));
             }
         }
+        let touched = leaves
+            .values()
+            .filter_map(|l| match l {
+                Leaves::UnlessTrue(v) => Some((*v, b.eol.touched_by(*v))),
+                _ => None,
+            })
+            .collect();
+        let inspects = system
+            .observers
+            .iter()
+            .any(|o| model.observers[o.index].mode == ObserverMode::Inspection);
         Bound {
             failure_penalty: b.graph.failure_penalty,
+            cut_tools,
+            inspects,
+            touched,
             least,
             whole_cost,
             attempt,
@@ -418,20 +460,33 @@ impl Bound {
             }
         }
         let parts: Vec<usize> = list.iter().map(|&(i, _)| i).collect();
+        let changes = self.t_change * self.changes(&parts, s.tool) as f64;
         let mut walk = Walk {
             bound: self,
             present: &present,
             k,
             priors,
-            claimed: needed,
+            claimed: needed.clone(),
             seen: vec![],
+            mounted: s.tool,
+            parts: &parts,
         };
         let mut total = Dist::point(0.0);
         for &(i, parent) in &list {
             total = total.add(&walk.cost(i, parent));
         }
-        let changes = self.t_change * self.changes(&parts, s.tool) as f64;
-        -total.add(&Dist::point(changes)).expect_min(give_up)
+        let revealed = total.add(&Dist::point(changes)).expect_min(give_up);
+        // The same walk, pricing what learning a condition costs (struct doc of `Seq`).
+        let mut walk = Walk {
+            claimed: needed,
+            seen: vec![],
+            ..walk
+        };
+        if give_up < self.failure_penalty {
+            // A target may be missing: the sequential bound does not model finding it so.
+            return -revealed;
+        }
+        -walk.sequential(&list, changes, give_up).max(revealed)
     }
 }
 
@@ -446,6 +501,10 @@ struct Walk<'w, P: Fn(usize) -> bool> {
     claimed: Vec<bool>,
     /// Variables weighed by a distribution already.
     seen: Vec<usize>,
+    /// The tool mounted in the state.
+    mounted: Option<usize>,
+    /// The parts needed whatever the way (what the tool-change count covers).
+    parts: &'w [usize],
 }
 
 impl<P: Fn(usize) -> bool> Walk<'_, P> {
@@ -504,6 +563,231 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         self.seen.push(v);
         let q = self.priors.get(v).copied().unwrap_or(0.0);
         Dist::mix(q, &Dist::point(b.cut[i]), &either)
+    }
+}
+
+/// The sequential bound: what the revealed-for-free bound leaves out is that learning a
+/// condition costs an attempt. A part that may be cut (a cover) with holders that each may
+/// be stuck (its screws) is, relaxed, a series test with a fallback: try the holders in some
+/// order, each attempt costing at least `attempt`, and at the first that is stuck cut the
+/// part instead (its cut, `M`; a stuck holder that could itself be cut for no less than `M`
+/// adds nothing). Its optimal expected cost is `min(M, g)`, `g` the cost of trying every
+/// holder in increasing order of expected test cost over prior and cutting at the first
+/// failure (the series-testing order: Mitten 1960, Garey 1973), and of what is left (the
+/// part's own removal, holders whose cost is tabulated as in the revealed bound) paid only
+/// when the part leaves whole. Three relaxations keep it a bound: what is left paid as late
+/// as possible, a holder that is not such a simple test revealed for free, and a holder's
+/// outcome learnt exactly by its first attempt - or, where an inspection could read it, at
+/// cost 0 and before any holder is removed (learning no longer means removing). The parts sum (independent conditions, disjoint
+/// holders), with the tool changes; a state may be given up instead, which the sum ignores,
+/// so it stands only where giving up costs at least the most the relaxed problem can still
+/// cost (`Seq::worst` summed, with the changes and the revealed parts' outcome).
+///
+/// Where cutting the part takes a tool that no other present part uses, while a part
+/// needed anyway takes only a tool that also lifts this one, the cut costs one tool change
+/// more than the change count already holds: the tools a way uses, less that cutting tool,
+/// still cover every needed part.
+struct Seq {
+    /// Expected cost of the relaxed part.
+    expected: f64,
+    /// The most completing the relaxed part can cost from any point.
+    worst: f64,
+}
+
+/// How the sequential bound prices one needed part.
+enum Priced {
+    Sequential(Seq),
+    /// Its cost's distribution, the conditions revealed for free (as in [`Bound::value`]).
+    Revealed(Dist),
+}
+
+/// A holder tried as a simple test: its attempt's cost, its prior of being stuck, and what
+/// its removal costs beyond the attempt (paid when it comes out, as a removal pays its
+/// placing, unless an inspection could have told first).
+struct Test {
+    attempt: f64,
+    q: f64,
+    rest: f64,
+}
+
+impl<P: Fn(usize) -> bool> Walk<'_, P> {
+    /// The sequential bound's cost of the needed parts `list` (with their parents) plus
+    /// `changes` (struct doc of [`Seq`]). The parts priced sequentially sum; the others
+    /// are revealed for free, and under each of their outcomes the sum stands where giving
+    /// up (`give_up`) cannot undercut what is left, and otherwise the outcome's cost, or
+    /// giving up where cheaper, bounds it alone.
+    fn sequential(&mut self, list: &[(usize, usize)], changes: f64, give_up: f64) -> f64 {
+        let (mut expected, mut worst) = (0.0, 0.0);
+        let mut revealed = Dist::point(changes);
+        for &(i, parent) in list {
+            match self.seq(i, parent) {
+                Priced::Sequential(part) => {
+                    expected += part.expected;
+                    worst += part.worst;
+                }
+                Priced::Revealed(d) => revealed = revealed.add(&d),
+            }
+        }
+        revealed
+            .0
+            .iter()
+            .map(|&(x, p)| {
+                p * if x + worst <= give_up {
+                    x + expected
+                } else {
+                    x.min(give_up)
+                }
+            })
+            .sum()
+    }
+
+    /// Part `i` on the way to `parent`: sequentially where it may be cut (its holders that
+    /// are simple tests in series), otherwise its revealed distribution.
+    fn seq(&mut self, i: usize, parent: usize) -> Priced {
+        let b = self.bound;
+        let leaves = b.leaves.get(&(i, parent)).copied();
+        let cuttable = b.actable[i] && !b.whole[i] && b.cut[i].is_finite();
+        if !cuttable || matches!(leaves, Some(Leaves::Never)) {
+            return Priced::Revealed(self.cost(i, parent));
+        }
+        let cut = b.cut[i] + self.extra_change(i);
+        // The part's own condition: stuck, it can only be cut.
+        let mut own_q = 0.0;
+        if let Some(Leaves::UnlessTrue(v)) = leaves {
+            match settled(self.k, v) {
+                Some(true) => {
+                    return Priced::Sequential(Seq {
+                        expected: cut,
+                        worst: cut,
+                    });
+                }
+                Some(false) => {}
+                None if self.k.vars.contains(&v) || self.seen.contains(&v) => {}
+                None => {
+                    self.seen.push(v);
+                    own_q = self.priors.get(v).copied().unwrap_or(0.0);
+                }
+            }
+        }
+        let holders: Vec<usize> = b.holds[i]
+            .iter()
+            .copied()
+            .filter(|&j| (self.present)(j) && !self.claimed[j])
+            .collect();
+        for &j in &holders {
+            self.claimed[j] = true;
+        }
+        let mut tests = vec![];
+        let mut deferred = Dist::point(b.whole_cost[i]);
+        for j in holders {
+            match self.test(j, i, cut) {
+                Some(t) => tests.push(t),
+                None => deferred = deferred.add(&self.cost(j, i)),
+            }
+        }
+        // Where only an attempt reveals a holder, learning it is removing it: its rest is
+        // paid then. Where an inspection may read it, the removal can wait until every
+        // holder is known: its rest is left to the end.
+        let now = !b.inspects;
+        let spent = |t: &Test| t.attempt + if now { (1.0 - t.q) * t.rest } else { 0.0 };
+        let later: f64 = if now {
+            0.0
+        } else {
+            tests.iter().map(|t| t.rest).sum()
+        };
+        // The series-testing order: a test's expected cost over its prior, increasing.
+        tests.sort_by(|x, y| (spent(x) * y.q).total_cmp(&(spent(y) * x.q)));
+        let (mut before, mut through) = (0.0, 1.0);
+        for t in &tests {
+            before += through * (spent(t) + t.q * cut);
+            through *= 1.0 - t.q;
+        }
+        let whole: f64 = deferred
+            .0
+            .iter()
+            .map(|&(d, p)| p * cut.min(before + through * (d + later)))
+            .sum();
+        Priced::Sequential(Seq {
+            expected: own_q * cut + (1.0 - own_q) * whole,
+            worst: cut,
+        })
+    }
+
+    /// Holder `j` of `parent` as a simple test: it has a condition of its own that nothing
+    /// has settled or weighed yet and that only an attempt on it can reveal (the other
+    /// parts whose freedom the condition changes are `parent`, which `j` holds anyway, or
+    /// parts never acted on), nothing else holds it, and when stuck it is no cheaper to cut
+    /// than `parent` is (so the way on is the parent's cut).
+    fn test(&mut self, j: usize, parent: usize, cut: f64) -> Option<Test> {
+        let b = self.bound;
+        let Some(Leaves::UnlessTrue(v)) = b.leaves.get(&(j, parent)).copied() else {
+            return None;
+        };
+        let q = self.priors.get(v).copied().unwrap_or(0.0);
+        let removal = if b.whole[j] {
+            b.least[j]
+        } else {
+            b.whole_cost[j]
+        };
+        let only_by_attempt = b.touched.get(&v).is_some_and(|t| {
+            t.as_ref().is_some_and(|t| {
+                t.contains(&j) && t.iter().all(|&x| x == j || x == parent || !b.actable[x])
+            })
+        });
+        let simple = only_by_attempt
+            && settled(self.k, v).is_none()
+            && !self.k.vars.contains(&v)
+            && !self.seen.contains(&v)
+            && q > 0.0
+            && q < 1.0
+            && b.actable[j]
+            && removal.is_finite()
+            && removal <= b.cut[j]
+            && b.cut[j] >= cut
+            && b.holds[j]
+                .iter()
+                .all(|&h| !(self.present)(h) || self.claimed[h]);
+        if !simple {
+            return None;
+        }
+        self.seen.push(v);
+        let attempt = if b.inspects {
+            0.0
+        } else {
+            b.attempt[j].min(removal)
+        };
+        Some(Test {
+            attempt,
+            q,
+            rest: removal - attempt,
+        })
+    }
+
+    /// The tool change that cutting part `i` adds to the change count (struct doc of
+    /// [`Seq`]): its cutting tools serve no other present part and are not mounted, and a
+    /// needed part takes only tools that also lift `i`.
+    fn extra_change(&self, i: usize) -> f64 {
+        let b = self.bound;
+        let knife = b.cut_tools[i];
+        let lifts = b.tools[i] & !knife;
+        if knife == 0 || b.tools[i] == u32::MAX || b.t_change <= 0.0 {
+            return 0.0;
+        }
+        let mounted = self
+            .mounted
+            .and_then(|m| b.tool_index.iter().position(|&t| t == m))
+            .is_some_and(|bit| knife & (1 << bit) != 0);
+        let alone = (0..b.tools.len())
+            .filter(|&r| r != i && b.actable[r] && (self.present)(r))
+            .all(|r| b.tools[r] & knife == 0);
+        let covered = self.parts.iter().any(|&r| {
+            r != i && b.tools[r] != 0 && b.tools[r] != u32::MAX && b.tools[r] & !lifts == 0
+        });
+        if !mounted && alone && covered {
+            b.t_change
+        } else {
+            0.0
+        }
     }
 }
 

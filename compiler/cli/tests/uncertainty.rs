@@ -3,7 +3,7 @@
 //! against the closed form of least-cost testing sequences, and its budgeted search against
 //! the optimum it bounds.
 
-use dsm_frontend::source::MemProvider;
+use dsm_frontend::source::{MemProvider, Provider};
 use dsm_geometry::synthetic::{ascii_stl, cover, cover_prior, cover_spec};
 use dsm_pipeline::CompileOptions;
 use dsm_runtime::model::graph::{ActionKind, Graph, Terminal};
@@ -222,4 +222,136 @@ fn a_budget_gives_a_complete_policy_and_certified_bounds() {
     let a = planner::solve(&ExactWithin(search), &g, None).expect("solves");
     let b = planner::solve(&ExactWithin(search), &g, None).expect("solves");
     assert_eq!(a.rule, b.rule);
+}
+
+/// A small deterministic generator for the variants below (xorshift64*).
+struct Draw(u64);
+
+impl Draw {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn pick<T: Copy>(&mut self, from: &[T]) -> T {
+        from[((self.next() * from.len() as f64) as usize).min(from.len() - 1)]
+    }
+}
+
+/// The cover spec with its figures redrawn: priors (some 0, 1 or shared), the
+/// screwdriver's, the mill's and the change's times, the cover's value, and now and then
+/// an inspection that reads a screw's state, a mill that may also cut the screws, or no
+/// gripper for the cover (only the cut takes it off).
+fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf) {
+    let parts = cover(n);
+    let mut spec = cover_spec(&parts, "m");
+    let shared = draw.pick(&[0.02, 0.3, 0.5]);
+    for k in 1..=n {
+        let p = match draw.pick(&[0, 1, 2, 3, 3, 3]) {
+            0 => 0.0,
+            1 => 1.0,
+            2 => shared,
+            _ => (draw.next() * 0.6 * 1e4).round() / 1e4,
+        };
+        spec = spec.replacen(
+            &format!("prior: {}\n", cover_prior(k)),
+            &format!("prior: {p}\n"),
+            1,
+        );
+    }
+    let time = |d: &mut Draw, lo: f64, hi: f64| (lo + d.next() * (hi - lo)).round();
+    spec = spec
+        .replace("time: 8 s", &format!("time: {} s", time(draw, 1.0, 40.0)))
+        .replace("time: 60 s", &format!("time: {} s", time(draw, 5.0, 200.0)))
+        .replace(
+            "t_change: 5 s",
+            &format!("t_change: {} s", time(draw, 0.0, 30.0)),
+        )
+        .replace(
+            "value: 600 s",
+            &format!("value: {} s", time(draw, 0.0, 900.0)),
+        );
+    if draw.next() < 0.25 {
+        spec = spec.replace("separates: [cover]\n", "separates: [cover, kind(screw)]\n");
+    }
+    if draw.next() < 0.25 {
+        spec = spec.replace("separates: [core, cover]", "separates: [core]");
+    }
+    if inspection || draw.next() < 0.25 {
+        spec = spec.replace("observers: [feel]", "observers: [feel, look]")
+            + "\nobserver look {\n  mode: inspection\n  detects: stuck\n  parts: [kind(screw)]\n  time: 3 s\n}\n";
+    }
+    let mut provider = MemProvider::default();
+    for p in &parts {
+        provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
+    }
+    let path = PathBuf::from("variant.dsm");
+    (provider.with(path.clone(), spec), path)
+}
+
+/// The on-demand search prunes with the structure's bound, which prices what learning a
+/// condition costs (an attempt on the screw): on variants of the cover family it must find
+/// the full graph's optimum to 1e-9, and with no budget at all its upper bound must not be
+/// below that optimum - a bound that overreached would cut the optimal branch or claim a
+/// certificate it does not have.
+#[test]
+fn the_on_demand_bound_never_cuts_the_optimum_on_cover_variants() {
+    let mut draw = Draw(0x5eed_c0de_d15c_0001);
+    // The geometry is the same for a number of screws: computed once per number.
+    let cache = std::env::temp_dir().join(format!("dsm-cover-variants-{}", std::process::id()));
+    let options = CompileOptions {
+        cache_dir: Some(cache.clone()),
+        ..CompileOptions::default()
+    };
+    for round in 0..14 {
+        let n = 3 + round % 3;
+        // The last rounds inspect for sure: an inspection can make learning cheaper than
+        // an attempt, which the bound must allow for.
+        let (world, path) = variant(n, &mut draw, round >= 12);
+        let spec = world.read(&path).expect("spec");
+        let g = compile(&world, &path);
+        let optimum = planner::solve(&Exact, &g, None)
+            .expect("solves")
+            .evaluation
+            .total_reward;
+        let start = dsm_pipeline::start_bound(&world, &path, None, &options).expect("bound");
+        assert!(
+            start >= optimum - 1e-9 * optimum.abs().max(1.0),
+            "{round}: the start's bound {start} is below the optimum {optimum}\n{spec}"
+        );
+        // Each budget stops the search at another frontier, whose states' bounds make the
+        // upper bound: together they check the bound at many beliefs.
+        let budgets = [0, 1, 2, 3, 5, 8, 13, 21].map(Some);
+        for budget in std::iter::once(None).chain(budgets) {
+            let search = exact::Options {
+                max_expansions: budget,
+            };
+            let lazy = dsm_pipeline::solve_spec_on_demand_with(
+                &world, &path, None, None, None, &options, search,
+            )
+            .unwrap_or_else(|_| panic!("{round}: does not solve on demand:\n{spec}"));
+            let Rule::Exact {
+                search: Some(s), ..
+            } = &lazy.file.rule
+            else {
+                panic!("an exact rule with its search");
+            };
+            let lower = lazy.file.evaluation.total_reward;
+            let tol = 1e-9 * optimum.abs().max(1.0);
+            assert!(
+                lower <= optimum + tol && optimum <= s.upper + tol,
+                "{round} {budget:?}: {lower} <= {optimum} <= {}\n{spec}",
+                s.upper
+            );
+            if budget.is_none() {
+                assert!(
+                    (lower - optimum).abs() < tol,
+                    "{round}: on demand {lower}, full graph {optimum}\n{spec}"
+                );
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&cache);
 }

@@ -380,6 +380,29 @@ pub fn solve_spec_on_demand_with(
     })
 }
 
+/// The on-demand search's bound on the start state's value (the spec's priors, before any
+/// reading; `dsm_builder::lazy::start_bound`): never below the optimal expected total
+/// reward. `None` when the spec does not check or compile.
+pub fn start_bound(
+    world: &dyn Provider,
+    path: &Path,
+    system: Option<&str>,
+    options: &CompileOptions,
+) -> Option<f64> {
+    let checked = check_product(world, path).ok()?;
+    let model = &checked.model;
+    let prepared = prepare(model, world, system, options).ok()?;
+    dsm_builder::lazy::start_bound(
+        model,
+        prepared.system,
+        &prepared.analysis,
+        &prepared.solids,
+        options.graph,
+        &model.priors(None),
+    )
+    .ok()
+}
+
 /// A warning per target that no state of the graph removes intact, with the chain of
 /// parts that holds it on this system (from psi, nominally).
 fn never_removed(

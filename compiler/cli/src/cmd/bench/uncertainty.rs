@@ -2,8 +2,9 @@
 //! The one-cover family (`dsm_geometry::synthetic::cover`: a cover held by N screws, each
 //! with its own stuck prior, a mill as the fallback) for each N: the search within a budget
 //! (lower and upper bound on the optimal total reward, the gap, beliefs weighed and
-//! completed, time and peak heap), and side by side the search without a budget (the
-//! optimum, proven) where it finishes under a cap of beliefs.
+//! completed, time and peak heap), the search without a budget (the optimum, proven), and
+//! side by side the enumeration it replaces - the whole graph compiled, then solved exactly
+//! - up to [`FULL_GRAPH_UP_TO`] screws (beyond, about 2^N states: minutes and gigabytes).
 
 use super::planners::{mb_cell, measured};
 use dsm_frontend::source::MemProvider;
@@ -21,9 +22,8 @@ pub const SCREWS: [usize; 8] = [4, 8, 12, 14, 16, 20, 30, 40];
 /// Beliefs weighed at most by the budgeted search.
 pub const BUDGET: usize = 2_000;
 
-/// The unlimited search is run only up to this many screws (beyond, it enumerates about
-/// 2^N beliefs: minutes and gigabytes).
-const UNLIMITED_UP_TO: usize = 14;
+/// The whole graph is compiled and solved only up to this many screws.
+const FULL_GRAPH_UP_TO: usize = 10;
 
 /// The N-screw cover's meshes and spec in memory, and the spec's path.
 pub fn cover_sources(n: usize) -> (MemProvider, PathBuf) {
@@ -86,6 +86,24 @@ fn solve(
     })
 }
 
+/// The enumeration: the whole graph compiled and solved exactly - its optimum, states, time
+/// (compile and solve) and peak heap, as a table's cells.
+fn full_graph(world: &MemProvider, path: &Path, options: &CompileOptions) -> String {
+    let (result, ms, mb) = measured(|| {
+        let checked = dsm_frontend::check(path, world);
+        let model = checked.model.ok_or("the spec does not check")?;
+        let (g, _, _) = dsm_pipeline::compile(&model, &checked.db, world, None, options)
+            .map_err(|_| "does not compile")?;
+        let file = dsm_runtime::planner::solve(&dsm_runtime::planner::Exact, &g, None)
+            .map_err(|_| "does not solve")?;
+        Ok::<_, &str>((file.evaluation.total_reward, g.states.len()))
+    });
+    match result {
+        Ok((value, states)) => format!("{value:.3} | {states} | {ms:.0} | {} |", mb_cell(mb)),
+        Err(e) => format!("error: {e} | | | |"),
+    }
+}
+
 pub fn uncertainty(screws: &[usize], budget: usize, geometry: Options) -> ExitCode {
     let options = CompileOptions {
         geometry,
@@ -96,9 +114,9 @@ pub fn uncertainty(screws: &[usize], budget: usize, geometry: Options) -> ExitCo
         "one cover, N screws with distinct stuck priors (0.5-8 %), mill as the fallback; exact planner on demand, budget {budget} beliefs (`--max-expansions`); bounds on the optimal expected total reward (s)\n"
     );
     println!(
-        "| N | lower (policy) | upper | gap | beliefs weighed | completed | search ms | peak MB | first action | unlimited: optimum | beliefs | search ms | peak MB |"
+        "| N | lower (policy) | upper | gap | beliefs weighed | completed | search ms | peak MB | first action | unlimited: optimum | beliefs | search ms | peak MB | full graph: optimum | states | compile + solve ms | peak MB |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut code = ExitCode::SUCCESS;
     for &n in screws {
         let (world, path) = cover_sources(n);
@@ -112,22 +130,23 @@ pub fn uncertainty(screws: &[usize], budget: usize, geometry: Options) -> ExitCo
         };
         let gap = budgeted.upper - budgeted.lower;
         let rel = gap / budgeted.lower.abs().max(budgeted.upper.abs()).max(1e-12);
-        let unlimited = if n <= UNLIMITED_UP_TO {
-            match solve(&world, &path, &options, None) {
-                Ok(f) => format!(
-                    "{:.3} | {} | {:.0} | {} |",
-                    f.lower,
-                    f.expansions,
-                    f.search_ms,
-                    mb_cell(f.mb)
-                ),
-                Err(e) => format!("error: {e} | | | |"),
-            }
+        let unlimited = match solve(&world, &path, &options, None) {
+            Ok(f) => format!(
+                "{:.3} | {} | {:.0} | {} |",
+                f.lower,
+                f.expansions,
+                f.search_ms,
+                mb_cell(f.mb)
+            ),
+            Err(e) => format!("error: {e} | | | |"),
+        };
+        let full = if n <= FULL_GRAPH_UP_TO {
+            full_graph(&world, &path, &options)
         } else {
-            "not run (about 2^N beliefs) | | | |".into()
+            "not run (about 2^N states) | | | |".into()
         };
         println!(
-            "| {n} | {:.3} | {:.3} | {:.3} ({:.2} %) | {} | {} | {:.0} | {} | {} | {unlimited}",
+            "| {n} | {:.3} | {:.3} | {:.3} ({:.2} %) | {} | {} | {:.0} | {} | {} | {unlimited} {full}",
             budgeted.lower,
             budgeted.upper,
             gap,
