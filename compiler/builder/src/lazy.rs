@@ -619,7 +619,13 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
     fn sequential(&mut self, list: &[(usize, usize)], changes: f64, give_up: f64) -> f64 {
         let (mut expected, mut worst) = (0.0, 0.0);
         let mut revealed = Dist::point(changes);
+        let alone = list.iter().filter(|&&(i, parent)| i == parent).count() == 1;
         for &(i, parent) in list {
+            if let Some(cost) = self.doomed(i, parent, alone, give_up) {
+                expected += cost;
+                worst += cost;
+                continue;
+            }
             match self.seq(i, parent) {
                 Priced::Sequential(part) => {
                     expected += part.expected;
@@ -639,6 +645,36 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                 }
             })
             .sum()
+    }
+
+    /// The expected cost of the only target, `i`, when a condition of its own that only
+    /// its attempt reveals (glue) may keep it from leaving: it is tried only once all
+    /// that holds it is gone, so the way there is paid either way and then its removal, or
+    /// the attempt and giving up. `None` where that is not the case.
+    fn doomed(&mut self, i: usize, parent: usize, alone: bool, give_up: f64) -> Option<f64> {
+        let b = self.bound;
+        // An inspection might tell sooner, for less than the way there.
+        if i != parent || !alone || !b.whole[i] || b.cut[i].is_finite() || b.inspects {
+            return None;
+        }
+        let Some(Leaves::UnlessTrue(v)) = b.leaves.get(&(i, i)).copied() else {
+            return None;
+        };
+        let q = self.priors.get(v).copied().unwrap_or(0.0);
+        let only_by_attempt = b.touched.get(&v).is_some_and(|t| {
+            t.as_ref()
+                .is_some_and(|t| t.contains(&i) && t.iter().all(|&x| x == i || !b.actable[x]))
+        });
+        let open = settled(self.k, v).is_none()
+            && !self.k.vars.contains(&v)
+            && !self.seen.contains(&v)
+            && q > 0.0
+            && q < 1.0;
+        if !(only_by_attempt && open && b.actable[i] && b.least[i].is_finite()) {
+            return None;
+        }
+        self.seen.push(v);
+        Some((1.0 - q) * b.least[i] + q * (b.attempt[i] + give_up))
     }
 
     /// Part `i` on the way to `parent`: sequentially where it may be cut (its holders that

@@ -896,3 +896,34 @@ fn give_up_and_delta_are_solve_options() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(text(&bad.stderr).contains("not a probability in [0, 1)"));
 }
+
+/// A bench flag for another stage is refused, naming the stage it is for, before any work.
+#[test]
+fn bench_refuses_flags_of_other_stages() {
+    for (args, says) in [
+        (
+            &["bench", "psi", "--screws", "4"][..],
+            "`--screws` is for `bench uncertainty`",
+        ),
+        (
+            &["bench", "uncertainty", "--brackets", "2"][..],
+            "`--brackets` is for `bench scale`",
+        ),
+        (
+            &["bench", "runtime", "--budget", "9"][..],
+            "`--budget` is for `bench uncertainty`",
+        ),
+        (
+            &["bench", "uncertainty", "examples/motor_one_lid.dsm"][..],
+            "takes no specs",
+        ),
+    ] {
+        let out = dsmc(args, &workspace());
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(
+            text(&out.stderr).contains(says),
+            "{args:?}: {}",
+            text(&out.stderr)
+        );
+    }
+}

@@ -67,6 +67,10 @@ const PARSE_ONLY: &[(&str, &str)] = &[
         "trains Q-learning at up to 50,000 episodes per product and scenario: minutes in a debug build (run below on one product: `bench planners examples/motor_one_lid.dsm` is not shown, so only parse)",
     ),
     (
+        "bench uncertainty",
+        "solves covers of up to 40 screws and compiles the full graph up to 10: minutes in a debug build (tests/uncertainty.rs checks the family, its closed form and the bounds)",
+    ),
+    (
         "bench runtime",
         "times millions of steps; its figures are machine-dependent and shown from a release build",
     ),

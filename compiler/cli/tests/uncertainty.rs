@@ -242,8 +242,8 @@ impl Draw {
 
 /// The cover spec with its figures redrawn: priors (some 0, 1 or shared), the
 /// screwdriver's, the mill's and the change's times, the cover's value, and now and then
-/// an inspection that reads a screw's state, a mill that may also cut the screws, or no
-/// gripper for the cover (only the cut takes it off).
+/// an inspection that reads a screw's state, a mill that may also cut the screws, no
+/// gripper for the cover (only the cut takes it off) or a core glued to the tray.
 fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf) {
     let parts = cover(n);
     let mut spec = cover_spec(&parts, "m");
@@ -262,6 +262,9 @@ fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf
         );
     }
     let time = |d: &mut Draw, lo: f64, hi: f64| (lo + d.next() * (hi - lo)).round();
+    // A glued core makes failing likelier: a cheaper cover keeps finishing worth it.
+    let glued = draw.next() < 0.5;
+    let value = if glued { 300.0 } else { 900.0 };
     spec = spec
         .replace("time: 8 s", &format!("time: {} s", time(draw, 1.0, 40.0)))
         .replace("time: 60 s", &format!("time: {} s", time(draw, 5.0, 200.0)))
@@ -271,13 +274,20 @@ fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf
         )
         .replace(
             "value: 600 s",
-            &format!("value: {} s", time(draw, 0.0, 900.0)),
+            &format!("value: {} s", time(draw, 0.0, value)),
         );
     if draw.next() < 0.25 {
         spec = spec.replace("separates: [cover]\n", "separates: [cover, kind(screw)]\n");
     }
     if draw.next() < 0.25 {
         spec = spec.replace("separates: [core, cover]", "separates: [core]");
+    }
+    if glued {
+        let p = 0.02 + draw.next() * 0.2;
+        spec += &format!(
+            "\ncondition core_glued {{\n  effect: stuck(core, with: tray)\n  prior: {:.3}\n}}\n",
+            p
+        );
     }
     if inspection || draw.next() < 0.25 {
         spec = spec.replace("observers: [feel]", "observers: [feel, look]")
@@ -352,6 +362,69 @@ fn the_on_demand_bound_never_cuts_the_optimum_on_cover_variants() {
                 );
             }
         }
+    }
+    let _ = std::fs::remove_dir_all(&cache);
+}
+
+/// Two covers over one core share the mill, and the core may be glued: cutting both costs
+/// one change of tool, not two, and the glue is found only at the end. The on-demand
+/// search must still find the full graph's optimum, and its bound at the start must not be
+/// below it, for covers worth little (finishing always worth it) and much.
+#[test]
+fn two_covers_sharing_a_mill_keep_the_bound_admissible() {
+    use dsm_geometry::synthetic::{CoversSpec, covers, covers_spec};
+    let cache = std::env::temp_dir().join(format!("dsm-two-covers-{}", std::process::id()));
+    let options = CompileOptions {
+        cache_dir: Some(cache.clone()),
+        ..CompileOptions::default()
+    };
+    let parts = covers(2, 2);
+    for (value, glued, doubt) in [
+        (100.0, Some(0.1), None),
+        (100.0, None, None),
+        (400.0, Some(0.05), None),
+        (100.0, None, Some(0.5)),
+        (50.0, Some(0.02), Some(0.3)),
+    ] {
+        let extra = CoversSpec {
+            cover_value_s: value,
+            glued,
+            ..CoversSpec::default()
+        };
+        let mut world = MemProvider::default();
+        for p in &parts {
+            world = world.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
+        }
+        let path = PathBuf::from("two.dsm");
+        let mut spec = covers_spec(&parts, "m", &extra);
+        // Likely stuck screws: both covers are often cut, where a second change would count.
+        if let Some(q) = doubt {
+            for k in 1..=4 {
+                spec = spec.replace(
+                    &format!("prior: {}\n", cover_prior(k)),
+                    &format!("prior: {q}\n"),
+                );
+            }
+        }
+        let world = world.with(path.clone(), spec);
+        let g = compile(&world, &path);
+        let optimum = planner::solve(&Exact, &g, None)
+            .expect("solves")
+            .evaluation
+            .total_reward;
+        let tol = 1e-9 * optimum.abs().max(1.0);
+        let start = dsm_pipeline::start_bound(&world, &path, None, &options).expect("bound");
+        assert!(
+            start >= optimum - tol,
+            "{value} {glued:?}: {start} < {optimum}"
+        );
+        let lazy = dsm_pipeline::solve_spec_on_demand(&world, &path, None, None, None, &options)
+            .unwrap_or_else(|_| panic!("{value} {glued:?}: does not solve on demand"));
+        let found = lazy.file.evaluation.total_reward;
+        assert!(
+            (found - optimum).abs() < tol,
+            "{value} {glued:?}: {found} against {optimum}"
+        );
     }
     let _ = std::fs::remove_dir_all(&cache);
 }

@@ -363,28 +363,41 @@ pub fn bracket_row_spec(parts: &[SynthPart], meshes: &str, priors: &[f64]) -> St
 /// (0.1 mm clearance); its head sits on the cover. The core leaves upwards once the cover
 /// is off; the cover once every screw is out, or by a cut. `n` >= 1 parts `screw1..=n`.
 pub fn cover(n: usize) -> Vec<SynthPart> {
-    let n = n.max(1);
+    covers(1, n)
+}
+
+/// `k` covers side by side over one long core, 2 mm apart, each screwed down by `n` screws
+/// as in [`cover`]: the core leaves once every cover is off. With `k` = 1 the parts are
+/// `cover` and `screw1..=n`; otherwise `cover1..=k` and screw `j` of cover `c` is
+/// `screw{c}_{j}`.
+pub fn covers(k: usize, n: usize) -> Vec<SynthPart> {
+    let (k, n) = (k.max(1), n.max(1));
     let pitch = 10.0;
     let per_row = n.div_ceil(2);
-    let length = pitch * per_row as f64 + 12.0;
+    let segment = pitch * per_row as f64 + 12.0;
+    let length = segment * k as f64;
     let width = 40.0;
-    let at = |k: usize| {
-        let x = 6.0 + pitch * (k / 2) as f64 + pitch / 2.0;
-        let y = if k.is_multiple_of(2) {
+    // Screw j of cover c: along the long sides, within its cover's segment.
+    let at = |c: usize, j: usize| {
+        let x = segment * c as f64 + 6.0 + pitch * (j / 2) as f64 + pitch / 2.0;
+        let y = if j.is_multiple_of(2) {
             3.0
         } else {
             width - 3.0
         };
         (x, y)
     };
-    let hole = |k: usize, half: f64| {
-        let (x, y) = at(k);
-        ([x - half, y - half], [x + half, y + half])
+    let hole = |c: usize, j: usize| {
+        let (x, y) = at(c, j);
+        ([x - 1.0, y - 1.0], [x + 1.0, y + 1.0])
     };
-    let holes: Vec<([f64; 2], [f64; 2])> = (0..n).map(|k| hole(k, 1.0)).collect();
-    let mut wall_holes = holes.clone();
+    let all: Vec<([f64; 2], [f64; 2])> = (0..k)
+        .flat_map(|c| (0..n).map(move |j| (c, j)))
+        .map(|(c, j)| hole(c, j))
+        .collect();
+    let mut wall_holes = all.clone();
     wall_holes.push(([6.0, 6.0], [length - 6.0, width - 6.0]));
-    let floor = holed_slab([0.0, 0.0, -10.0], [length, width, 0.0], 2, &holes);
+    let floor = holed_slab([0.0, 0.0, -10.0], [length, width, 0.0], 2, &all);
     let wall = holed_slab([0.0, 0.0, 0.0], [length, width, 20.0], 2, &wall_holes);
     let part = |name: String, kind: &'static str, mesh: Mesh| SynthPart {
         name,
@@ -399,21 +412,39 @@ pub fn cover(n: usize) -> Vec<SynthPart> {
             "core",
             Mesh::cuboid([6.1, 6.1, 0.0], [length - 6.1, width - 6.1, 19.9]),
         ),
-        part(
-            "cover".into(),
-            "cover",
-            holed_slab([0.0, 0.0, 20.0], [length, width, 24.0], 2, &holes),
-        ),
     ];
-    for k in 0..n {
-        let (x, y) = at(k);
-        let head = Mesh::cuboid([x - 2.5, y - 2.5, 24.0], [x + 2.5, y + 2.5, 27.0]);
-        let shank = Mesh::cuboid([x - 0.9, y - 0.9, -6.0], [x + 0.9, y + 0.9, 24.0]);
+    let cover_name = |c: usize| {
+        if k == 1 {
+            "cover".to_string()
+        } else {
+            format!("cover{}", c + 1)
+        }
+    };
+    let screw_name = |c: usize, j: usize| {
+        if k == 1 {
+            format!("screw{}", j + 1)
+        } else {
+            format!("screw{}_{}", c + 1, j + 1)
+        }
+    };
+    for c in 0..k {
+        let holes: Vec<_> = (0..n).map(|j| hole(c, j)).collect();
+        // Neighbouring covers 2 mm apart: each can be lifted or cut on its own.
+        let x0 = segment * c as f64 + if c == 0 { 0.0 } else { 1.0 };
+        let x1 = segment * (c + 1) as f64 - if c + 1 == k { 0.0 } else { 1.0 };
         parts.push(part(
-            format!("screw{}", k + 1),
-            "screw",
-            Mesh::concat([head, shank]),
+            cover_name(c),
+            "cover",
+            holed_slab([x0, 0.0, 20.0], [x1, width, 24.0], 2, &holes),
         ));
+    }
+    for c in 0..k {
+        for j in 0..n {
+            let (x, y) = at(c, j);
+            let head = Mesh::cuboid([x - 2.5, y - 2.5, 24.0], [x + 2.5, y + 2.5, 27.0]);
+            let shank = Mesh::cuboid([x - 0.9, y - 0.9, -6.0], [x + 0.9, y + 0.9, 24.0]);
+            parts.push(part(screw_name(c, j), "screw", Mesh::concat([head, shank])));
+        }
     }
     parts
 }
@@ -430,34 +461,99 @@ pub fn cover_prior(k: usize) -> f64 {
 /// (8 s a screw) and a mill that cuts the cover away (60 s and its 600 s of value); an
 /// ideal check of whether a part moved.
 pub fn cover_spec(parts: &[SynthPart], meshes: &str) -> String {
-    let n = parts.iter().filter(|p| p.kind == "screw").count();
-    let mut s = format!(
-        "// A cover held by {n} screws, each with its own doubt (dsm_geometry::synthetic::cover).\n\
-         product cover_{n} {{\n  targets: [core]\n  fixed: [tray]\n  system: cell\n}}\n\n"
-    );
+    covers_spec(parts, meshes, &CoversSpec::default())
+}
+
+/// What [`covers_spec`] declares beyond the parts.
+#[derive(Clone, Debug)]
+pub struct CoversSpec {
+    /// Each cover's value (what cutting it loses), seconds.
+    pub cover_value_s: f64,
+    /// The prior that the core is glued to the tray (a condition only its own attempt
+    /// reveals), if any.
+    pub glued: Option<f64>,
+    /// How often the check of whether a part moved errs (both ways); 0 for an ideal one.
+    pub check_error: f64,
+    /// The screwdriver's chance of turning a free screw out (below 1: it slips).
+    pub screwdriver_success: f64,
+}
+
+impl Default for CoversSpec {
+    fn default() -> Self {
+        CoversSpec {
+            cover_value_s: 600.0,
+            glued: None,
+            check_error: 0.0,
+            screwdriver_success: 1.0,
+        }
+    }
+}
+
+/// The spec of [`covers`] (or [`cover`]): the tray clamped, the core wanted (1000 s),
+/// screw k (counted over all covers) stuck with [`cover_prior`]; a gripper, a screwdriver
+/// (8 s a screw) and a mill that cuts a cover away (60 s and its value); a check of
+/// whether a part moved; what `extra` adds (glue, errors, slips).
+pub fn covers_spec(parts: &[SynthPart], meshes: &str, extra: &CoversSpec) -> String {
+    let screws: Vec<&str> = parts
+        .iter()
+        .filter(|p| p.kind == "screw")
+        .map(|p| p.name.as_str())
+        .collect();
+    let covers = parts.iter().filter(|p| p.kind == "cover").count();
+    let n = screws.len();
+    let mut s = if covers == 1 {
+        format!(
+            "// A cover held by {n} screws, each with its own doubt (dsm_geometry::synthetic::cover).\n\
+             product cover_{n} {{\n  targets: [core]\n  fixed: [tray]\n  system: cell\n}}\n\n"
+        )
+    } else {
+        format!(
+            "// {covers} covers held by {} screws each, each screw with its own doubt (dsm_geometry::synthetic::covers).\n\
+             product covers_{covers}x{} {{\n  targets: [core]\n  fixed: [tray]\n  system: cell\n}}\n\n",
+            n / covers,
+            n / covers
+        )
+    };
     for p in parts {
         let value = match p.kind {
-            "core" => 1000,
-            "cover" => 600,
-            "screw" => 1,
-            _ => 0,
+            "core" => 1000.0,
+            "cover" => extra.cover_value_s,
+            "screw" => 1.0,
+            _ => 0.0,
         };
         s += &format!(
             "part {} {{\n  mesh: \"{meshes}/{}.stl\"\n  kind: {}\n  value: {value} s\n}}\n\n",
             p.name, p.name, p.kind
         );
     }
-    for k in 1..=n {
+    for (k, name) in screws.iter().enumerate() {
         s += &format!(
-            "condition screw{k}_stuck {{\n  effect: stuck(screw{k})\n  prior: {}\n}}\n\n",
-            cover_prior(k)
+            "condition {name}_stuck {{\n  effect: stuck({name})\n  prior: {}\n}}\n\n",
+            cover_prior(k + 1)
         );
     }
-    s + "tool gripper {\n  motion: pull\n  separates: [core, cover]\n  time: 4 s\n}\n\n\
-         tool screwdriver {\n  motion: unscrew\n  separates: kind(screw)\n  time: 8 s\n}\n\n\
-         tool mill {\n  motion: mill\n  separates: [cover]\n  time: 60 s\n}\n\n\
-         observer feel {\n  mode: action_feedback\n  detects: stuck\n  p_tp: 1.0\n  p_fp: 0.0\n}\n\n\
-         system cell {\n  tools: [gripper, screwdriver, mill]\n  observers: [feel]\n  t_change: 5 s\n  t_place: 2 s\n}\n"
+    if let Some(q) = extra.glued {
+        s += &format!(
+            "condition core_glued {{\n  effect: stuck(core, with: tray)\n  prior: {q}\n}}\n\n"
+        );
+    }
+    let slip = if extra.screwdriver_success < 1.0 {
+        format!("\n  p_success: {}", extra.screwdriver_success)
+    } else {
+        String::new()
+    };
+    let e = extra.check_error;
+    let cover = if covers == 1 { "cover" } else { "kind(cover)" };
+    s + &format!(
+        "tool gripper {{\n  motion: pull\n  separates: [core, {cover}]\n  time: 4 s\n}}\n\n"
+    ) + &format!(
+        "tool screwdriver {{\n  motion: unscrew\n  separates: kind(screw)\n  time: 8 s{slip}\n}}\n\n"
+    ) + &format!("tool mill {{\n  motion: mill\n  separates: [{cover}]\n  time: 60 s\n}}\n\n")
+        + &format!(
+            "observer feel {{\n  mode: action_feedback\n  detects: stuck\n  p_tp: {:?}\n  p_fp: {e:?}\n}}\n\n",
+            1.0 - e
+        )
+        + "system cell {\n  tools: [gripper, screwdriver, mill]\n  observers: [feel]\n  t_change: 5 s\n  t_place: 2 s\n}\n"
 }
 
 #[cfg(test)]

@@ -45,7 +45,7 @@ pub struct Args {
     lids: Option<PathBuf>,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Stage {
     /// psi: raw parry queries, each product, scaling with parts and directions.
     Psi,
@@ -91,7 +91,37 @@ fn products(specs: &[PathBuf]) -> Result<Vec<PathBuf>, ExitCode> {
 }
 
 impl Args {
+    /// A flag given to a stage that does not use it, in words: refused rather than ignored.
+    fn misplaced(&self) -> Option<String> {
+        let stage = self.stage;
+        let only = |given: bool, flag: &str, wanted: &[Stage]| {
+            (given && !wanted.contains(&stage)).then(|| {
+                let names: Vec<String> = wanted
+                    .iter()
+                    .filter_map(|w| w.to_possible_value())
+                    .map(|v| format!("`bench {}`", v.get_name()))
+                    .collect();
+                format!("{flag} is for {} only", names.join(" and "))
+            })
+        };
+        only(self.plot.is_some(), "`--plot`", &[Stage::Scale])
+            .or_else(|| only(self.brackets.is_some(), "`--brackets`", &[Stage::Scale]))
+            .or_else(|| only(self.screws.is_some(), "`--screws`", &[Stage::Uncertainty]))
+            .or_else(|| only(self.budget.is_some(), "`--budget`", &[Stage::Uncertainty]))
+            .or_else(|| only(self.lids.is_some(), "`--lids`", &[Stage::Planners]))
+            .or_else(|| {
+                (matches!(stage, Stage::Uncertainty) && !self.specs.is_empty()).then(|| {
+                    "`bench uncertainty` measures its own synthetic covers and takes no specs"
+                        .to_string()
+                })
+            })
+    }
+
     pub fn run(self) -> ExitCode {
+        if let Some(why) = self.misplaced() {
+            eprintln!("error: {why}");
+            return ExitCode::from(2);
+        }
         let specs = match self.stage {
             Stage::Symmetry | Stage::Lsp | Stage::Planners | Stage::Uncertainty => {
                 self.specs.clone()
