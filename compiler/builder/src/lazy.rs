@@ -195,6 +195,9 @@ pub fn start_bound(
 /// covers the needed parts, less the mounted one. So the value is at most
 /// -min(F, missing, needed + changes).
 ///
+/// A second bound prices what learning the conditions costs ([`Seq`],
+/// [`Walk::sequential`]); the value is the smaller of the two.
+///
 /// A needed part that may be cut costs the cheaper of its cut and its removal whole, and
 /// the removal whole needs gone first what holds it (each such part counted once, in the
 /// first place that needs it, so no cost is counted twice). The conditions decide which of
@@ -219,8 +222,9 @@ struct Bound {
     tools: Vec<u32>,
     /// Per part: the bits of `tools` that cut it (destructive tools).
     cut_tools: Vec<u32>,
-    /// Whether an inspection can read a condition without an attempt (then an attempt is
-    /// not the only way to learn one, and the sequential bound prices learning at 0).
+    /// Whether the system has an inspection, which may read a condition without an
+    /// attempt: the sequential bound then prices learning at 0 (whatever the inspection
+    /// detects and watches) and leaves a glued target to the revealed bound.
     inspects: bool,
     /// Per hidden variable of a `leaves` entry: the parts whose freedom it can change
     /// (`Eol::touched_by`), so the only attempts that can reveal it.
@@ -647,8 +651,9 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             .sum()
     }
 
-    /// The expected cost of the only target, `i`, when a condition of its own that only
-    /// its attempt reveals (glue) may keep it from leaving: it is tried only once all
+    /// The expected cost of target `i`, the only one the needed parts lead to (`alone`),
+    /// when a condition of its own that only its attempt reveals (glue) may keep it from
+    /// leaving: it is tried only once all
     /// that holds it is gone, so the way there is paid either way and then its removal, or
     /// the attempt and giving up. `None` where that is not the case.
     fn doomed(&mut self, i: usize, parent: usize, alone: bool, give_up: f64) -> Option<f64> {
@@ -752,8 +757,8 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
     /// Holder `j` of `parent` as a simple test: it has a condition of its own that nothing
     /// has settled or weighed yet and that only an attempt on it can reveal (the other
     /// parts whose freedom the condition changes are `parent`, which `j` holds anyway, or
-    /// parts never acted on), nothing else holds it, and when stuck it is no cheaper to cut
-    /// than `parent` is (so the way on is the parent's cut).
+    /// parts never acted on), whatever holds it is counted elsewhere, and when stuck it is
+    /// no cheaper to cut than `parent` is (so the way on is the parent's cut).
     fn test(&mut self, j: usize, parent: usize, cut: f64) -> Option<Test> {
         let b = self.bound;
         let Some(Leaves::UnlessTrue(v)) = b.leaves.get(&(j, parent)).copied() else {
@@ -800,8 +805,8 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
     }
 
     /// The tool change that cutting part `i` adds to the change count (struct doc of
-    /// [`Seq`]): its cutting tools serve no other present part and are not mounted, and a
-    /// needed part takes only tools that also lift `i`.
+    /// [`Seq`]): its cutting tools serve no other present part that can be acted on and are
+    /// not mounted, and a needed part takes only tools that also lift `i`.
     fn extra_change(&self, i: usize) -> f64 {
         let b = self.bound;
         let knife = b.cut_tools[i];

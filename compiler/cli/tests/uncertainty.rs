@@ -243,7 +243,8 @@ impl Draw {
 /// The cover spec with its figures redrawn: priors (some 0, 1 or shared), the
 /// screwdriver's, the mill's and the change's times, the cover's value, and now and then
 /// an inspection that reads a screw's state, a mill that may also cut the screws, no
-/// gripper for the cover (only the cut takes it off) or a core glued to the tray.
+/// gripper for the cover (only the cut takes it off), a core glued to the tray, or a
+/// screwdriver and a gripper that slip.
 fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf) {
     let parts = cover(n);
     let mut spec = cover_spec(&parts, "m");
@@ -289,6 +290,26 @@ fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf
             p
         );
     }
+    // Tools that slip: a free screw may take several attempts, and the core's lift may
+    // fail at random (the closest calls of the bound's argument).
+    // (Three screws at most: each failure of a slipping tool moves a belief by degrees, so
+    // the beliefs multiply with the screws.)
+    if n <= 3 && draw.next() < 0.5 {
+        let p = (0.6 + draw.next() * 0.35).min(0.95);
+        spec = spec.replace(
+            "separates: kind(screw)\n",
+            &format!("separates: kind(screw)\n  p_success: {p:.2}\n"),
+        );
+        let place = time(draw, 2.0, 60.0);
+        spec = spec.replace("t_place: 2 s", &format!("t_place: {place} s"));
+    }
+    if n <= 3 && draw.next() < 0.5 {
+        let p = (0.5 + draw.next() * 0.45).min(0.95);
+        spec = spec.replace(
+            "motion: pull\n",
+            &format!("motion: pull\n  p_success: {p:.2}\n"),
+        );
+    }
     if inspection || draw.next() < 0.25 {
         spec = spec.replace("observers: [feel]", "observers: [feel, look]")
             + "\nobserver look {\n  mode: inspection\n  detects: stuck\n  parts: [kind(screw)]\n  time: 3 s\n}\n";
@@ -315,11 +336,11 @@ fn the_on_demand_bound_never_cuts_the_optimum_on_cover_variants() {
         cache_dir: Some(cache.clone()),
         ..CompileOptions::default()
     };
-    for round in 0..14 {
+    for round in 0..16 {
         let n = 3 + round % 3;
         // The last rounds inspect for sure: an inspection can make learning cheaper than
         // an attempt, which the bound must allow for.
-        let (world, path) = variant(n, &mut draw, round >= 12);
+        let (world, path) = variant(n, &mut draw, round >= 14);
         let spec = world.read(&path).expect("spec");
         let g = compile(&world, &path);
         let optimum = planner::solve(&Exact, &g, None)
