@@ -927,3 +927,41 @@ fn bench_refuses_flags_of_other_stages() {
         );
     }
 }
+
+/// `--gamma` acts only where a planner discounts by it (pbvi, sarsop on a product's flat
+/// model); elsewhere it is refused, saying why, rather than ignored.
+#[test]
+fn solve_refuses_a_gamma_it_would_ignore() {
+    for planner in ["exact", "deterministic", "qlearning"] {
+        let out = dsmc(
+            &[
+                "solve",
+                "examples/motor_one_lid.dsm",
+                "--system",
+                "B",
+                "--planner",
+                planner,
+                "--gamma",
+                "0.9",
+            ],
+            &workspace(),
+        );
+        assert_eq!(out.status.code(), Some(2), "{planner}");
+        assert!(
+            text(&out.stderr).contains("`--gamma` is the discount of the point-based planners'"),
+            "{planner}: {}",
+            text(&out.stderr)
+        );
+    }
+    let out = dsmc(
+        &[
+            "solve",
+            "tests/fixtures/pomdp/tiger.95.pomdp",
+            "--gamma",
+            "0.9",
+        ],
+        &workspace(),
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("declares its own discount"));
+}

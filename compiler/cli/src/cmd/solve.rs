@@ -25,8 +25,9 @@ pub struct Args {
     scenario: Option<String>,
     #[command(flatten)]
     planner: PlannerArgs,
-    /// pbvi on a product: the discount of the flat model (a .pomdp file brings its own);
-    /// default 0.99, or higher where the graph needs it for stalling not to pay.
+    /// pbvi and sarsop on a product: the discount of the flat model; default 0.99, or higher
+    /// where the graph needs it for stalling not to pay. Refused with the other planners,
+    /// which do not discount by it, and with a .pomdp file, which declares its own.
     #[arg(long)]
     gamma: Option<f64>,
     /// When the plan may give up: never, unreachable (the paper) or economic; default: the
@@ -66,17 +67,37 @@ pub struct Args {
 }
 
 impl Args {
+    /// Why `--gamma` would not act here: only the point-based planners discount, and only
+    /// on a product's flat model (a `.pomdp` file declares its own discount).
+    fn gamma_refused(&self, pomdp_file: bool) -> Option<String> {
+        if pomdp_file {
+            return Some(
+                "`--gamma`: a .pomdp file declares its own discount (its `discount:` line)".into(),
+            );
+        }
+        match self.planner.planner {
+            PlannerKind::Pbvi | PlannerKind::Sarsop => None,
+            _ => Some(format!(
+                "`--gamma` is the discount of the point-based planners' flat model (`--planner pbvi` or `sarsop`), which this planner does not use: the exact and deterministic planners maximise the undiscounted total reward, Q-learning trains at the paper's 0.99, and every `value` is reported at discount {}",
+                dsm_runtime::solve::DISCOUNT
+            )),
+        }
+    }
+
     pub fn run(self) -> ExitCode {
         if self.max_expansions.is_some() && !matches!(self.planner.planner, PlannerKind::Exact) {
             return usage(
                 "`--max-expansions` is the exact planner's budget: use it with `--planner exact`",
             );
         }
-        if self
+        let pomdp_file = self
             .input
             .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("pomdp"))
-        {
+            .is_some_and(|e| e.eq_ignore_ascii_case("pomdp"));
+        if let Some(why) = self.gamma.and_then(|_| self.gamma_refused(pomdp_file)) {
+            return usage(why);
+        }
+        if pomdp_file {
             return self.solve_pomdp_file();
         }
         let opts = GraphOptions {
