@@ -253,7 +253,7 @@ pub fn reachable(g: &Graph, part: usize) -> bool {
 }
 
 /// Per target: whether it can be had, the cheapest way, what waits for what, and the
-/// conditions on the way with their `priors` (a scenario's).
+/// conditions on the way with their `priors` (a scenario's; those at 0 left out).
 pub fn targets(g: &Graph, priors: &[f64]) -> Vec<TargetPlan> {
     (0..g.parts.len())
         .filter(|&t| g.parts[t].target)
@@ -313,6 +313,8 @@ fn target_plan(g: &Graph, t: usize, priors: &[f64]) -> TargetPlan {
         .enumerate()
         .filter(|(_, h)| parts.contains(&h.part))
         .map(|(v, h)| (h.name.clone(), priors.get(v).copied().unwrap_or(h.prior)))
+        // A condition the scenario rules out (prior 0) is nothing on the way.
+        .filter(|(_, p)| *p > 0.0)
         .collect();
     plan
 }

@@ -416,3 +416,27 @@ fn the_worth_of_the_chosen_first_action_is_the_exact_policys_evaluation() {
         }
     }
 }
+
+/// A condition the scenario rules out is not "on the way": scenario I of the single-lid
+/// motor sets every screw's prior to 0, scenario II to 5 %.
+#[test]
+fn conditions_at_prior_zero_are_not_on_the_way() {
+    let args = |s| {
+        [
+            "explain",
+            "examples/motor_one_lid.dsm",
+            "--system",
+            "A",
+            "--scenario",
+            s,
+        ]
+    };
+    let nominal = text(&dsmc(&args("I")).stdout);
+    assert!(nominal.contains("the cheapest way"), "{nominal}");
+    assert!(!nominal.contains("conditions on the way"), "{nominal}");
+    let doubtful = text(&dsmc(&args("II")).stdout);
+    assert!(
+        doubtful.contains("conditions on the way: screw1_stuck (prior 5.0 %)"),
+        "{doubtful}"
+    );
+}
