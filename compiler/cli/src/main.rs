@@ -88,6 +88,23 @@ pub(crate) fn world() -> &'static dsm_frontend::source::World {
     WORLD.get_or_init(dsm_pipeline::disk_world)
 }
 
+/// The most worker threads `RAYON_NUM_THREADS` may ask for: each costs a stack and the
+/// work does not split finer, while thousands stall the machine (or abort the pool's start).
+const MAX_THREADS: usize = 256;
+
+/// Why the thread count the environment asks for is refused, if it is: a number from 0
+/// (one per core) to [`MAX_THREADS`], as the thread pool reads it.
+fn threads_refused() -> Option<String> {
+    let value = std::env::var_os("RAYON_NUM_THREADS")?;
+    let text = value.to_string_lossy();
+    match text.trim().parse::<usize>() {
+        Ok(n) if n <= MAX_THREADS => None,
+        _ => Some(format!(
+            "RAYON_NUM_THREADS=`{text}`: expected a thread count from 1 to {MAX_THREADS} (0 or unset: one per core)"
+        )),
+    }
+}
+
 fn main() -> ExitCode {
     // Die quietly when a reader such as `head` closes the pipe, like other command-line
     // tools, instead of panicking on the failed write.
@@ -95,6 +112,10 @@ fn main() -> ExitCode {
     // SAFETY: restoring the default action of one signal before any thread starts.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    if let Some(why) = threads_refused() {
+        eprintln!("error: {why}");
+        return ExitCode::from(2);
     }
     Cli::parse().command.run()
 }

@@ -965,3 +965,30 @@ fn solve_refuses_a_gamma_it_would_ignore() {
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
     assert!(text(&out.stderr).contains("declares its own discount"));
 }
+
+/// A thread count no machine needs is refused before any work, naming the variable and the
+/// range; a sensible one is taken.
+#[test]
+fn an_absurd_thread_count_is_refused() {
+    for bad in ["5000", "-3", "many"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_dsmc"))
+            .args(["check", "examples/motor_one_lid.dsm"])
+            .env("RAYON_NUM_THREADS", bad)
+            .current_dir(workspace())
+            .output()
+            .expect("dsmc runs");
+        assert_eq!(out.status.code(), Some(2), "{bad}");
+        assert!(
+            text(&out.stderr).contains("RAYON_NUM_THREADS=") && text(&out.stderr).contains("256"),
+            "{bad}: {}",
+            text(&out.stderr)
+        );
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_dsmc"))
+        .args(["check", "examples/motor_one_lid.dsm"])
+        .env("RAYON_NUM_THREADS", "2")
+        .current_dir(workspace())
+        .output()
+        .expect("dsmc runs");
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+}
