@@ -211,6 +211,15 @@ fn simulate_prints_the_documented_json_and_refuses_unknown_conditions() {
         msg.contains("no hidden condition `screw9_stuck`") && msg.contains("screw1_stuck"),
         "{msg}"
     );
+    // A count past the cap is refused before anything is reserved for it.
+    let huge = dsmc()
+        .args(["simulate", "--episodes", "1000000000000"])
+        .arg(&policy)
+        .output()
+        .expect("runs");
+    assert_eq!(huge.status.code(), Some(2));
+    let msg = String::from_utf8_lossy(&huge.stderr);
+    assert!(msg.contains("at most 1000000"), "{msg}");
 }
 
 /// Reads protocol lines until one of type `kind`, answering nothing.

@@ -212,6 +212,10 @@ pub fn fail(message: impl std::fmt::Display) -> ExitCode {
 }
 
 /// Says `error: MESSAGE` and gives exit code 2 (the command line asked for the impossible).
+/// The most episodes `simulate` (or `experiment`, per cell) runs: each is kept, its steps
+/// too, until the quantiles are taken - a few hundred bytes apiece.
+pub const MAX_EPISODES: usize = 1_000_000;
+
 pub fn usage(message: impl std::fmt::Display) -> ExitCode {
     eprintln!("error: {message}");
     ExitCode::from(2)

@@ -24,7 +24,7 @@ pub struct Args {
     // planners and the error below lists the runtime's names, pbvi included.
     #[arg(long, default_value = "deterministic,qlearning,exact")]
     planners: String,
-    /// Simulated episodes per cell.
+    /// Simulated episodes per cell (at most 1,000,000).
     #[arg(long, default_value_t = 1000)]
     episodes: usize,
     /// Q-learning's training episodes.
@@ -78,6 +78,13 @@ impl Args {
         }
         if cfg.episodes == 0 {
             return usage("--episodes must be at least 1");
+        }
+        if cfg.episodes > super::common::MAX_EPISODES {
+            return usage(format_args!(
+                "--episodes {}: at most {} per cell (every episode is kept for the quantiles)",
+                cfg.episodes,
+                super::common::MAX_EPISODES
+            ));
         }
         if let Err(code) = known_systems(&self.file, &list(self.systems.as_deref())) {
             return code;

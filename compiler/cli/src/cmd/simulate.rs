@@ -1,7 +1,7 @@
 //! `dsmc simulate`: a solved policy run against simulated products (hidden conditions
 //! drawn from the policy's priors, or fixed with `--truth`): time distribution, success.
 
-use super::common::{load_policy, print_json, usage};
+use super::common::{MAX_EPISODES, load_policy, print_json, usage};
 use dsm_runtime::policy::PolicyFile;
 use dsm_runtime::simulate;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -12,6 +12,7 @@ use std::process::ExitCode;
 #[derive(clap::Args)]
 pub struct Args {
     policy: PathBuf,
+    /// Episodes to simulate (at most 1,000,000).
     #[arg(long, default_value_t = 1000)]
     episodes: usize,
     #[arg(long, default_value_t = 1)]
@@ -107,6 +108,12 @@ impl Args {
         if self.episodes == 0 {
             return usage("--episodes must be at least 1");
         }
+        if self.episodes > MAX_EPISODES {
+            return usage(format_args!(
+                "--episodes {}: at most {MAX_EPISODES} (every episode is kept for the quantiles)",
+                self.episodes
+            ));
+        }
         let cfg = simulate::Config {
             episodes: self.episodes,
             seed: self.seed,
@@ -125,7 +132,8 @@ impl Args {
             bar.set_style(style);
         }
         let t = std::time::Instant::now();
-        let mut eps = Vec::with_capacity(self.episodes);
+        // Grown with the episodes run, not reserved for the count asked.
+        let mut eps = Vec::new();
         // In chunks, so the bar moves; episodes stay the same whatever the chunking.
         const CHUNK: usize = 512;
         for start in (0..self.episodes).step_by(CHUNK) {
