@@ -992,3 +992,70 @@ fn an_absurd_thread_count_is_refused() {
         .expect("dsmc runs");
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
 }
+
+/// An output never replaces an input, a link or a special file: `compile spec -o spec`,
+/// `solve G -o G`, `-o` a symbolic link or a FIFO are refused (exit 1, the input intact),
+/// and `fmt` through a link formats the file it points to and keeps the link.
+#[cfg(unix)]
+#[test]
+fn outputs_never_replace_inputs_links_or_special_files() {
+    let dir = scratch("outputs");
+    let spec = dir.join("spec.dsm");
+    let original =
+        std::fs::read_to_string(workspace().join("examples/motor_one_lid.dsm")).expect("example");
+    std::fs::copy(
+        workspace().join("examples/cells.dsm"),
+        dir.join("cells.dsm"),
+    )
+    .expect("cells");
+    std::os::unix::fs::symlink(workspace().join("examples/meshes"), dir.join("meshes"))
+        .expect("meshes");
+    std::fs::write(&spec, &original).expect("spec");
+    let compile = |out: &str| dsmc(&["compile", "spec.dsm", "--system", "A", "-o", out], &dir);
+    let refused = |o: &Output, says: &str| {
+        assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+        assert!(text(&o.stderr).contains(says), "{}", text(&o.stderr));
+    };
+    refused(&compile("spec.dsm"), "it is one of this command's inputs");
+    assert_eq!(std::fs::read_to_string(&spec).expect("spec"), original);
+    std::os::unix::fs::symlink("elsewhere.json", dir.join("link.json")).expect("link");
+    refused(&compile("link.json"), "symbolic link");
+    assert!(
+        std::fs::symlink_metadata(dir.join("link.json")).is_ok_and(|m| m.file_type().is_symlink())
+    );
+    let fifo = std::process::Command::new("mkfifo")
+        .arg(dir.join("pipe.json"))
+        .status()
+        .is_ok_and(|s| s.success());
+    if fifo {
+        refused(&compile("pipe.json"), "not a regular file");
+    }
+    assert_eq!(compile("g.json").status.code(), Some(0));
+    let graph = std::fs::read_to_string(dir.join("g.json")).expect("graph");
+    refused(
+        &dsmc(
+            &["solve", "g.json", "--scenario", "II", "-o", "g.json"],
+            &dir,
+        ),
+        "it is one of this command's inputs",
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("g.json")).expect("graph"),
+        graph
+    );
+    // fmt through a link: the target is formatted, the link stays a link.
+    std::fs::write(
+        dir.join("messy.dsm"),
+        "part a { shape: box(size:[1,2,3]mm) }\n",
+    )
+    .expect("w");
+    std::os::unix::fs::symlink("messy.dsm", dir.join("alias.dsm")).expect("link");
+    assert_eq!(dsmc(&["fmt", "alias.dsm"], &dir).status.code(), Some(0));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("messy.dsm")).expect("read"),
+        "part a {\n  shape: box(size: [1, 2, 3] mm)\n}\n"
+    );
+    assert!(
+        std::fs::symlink_metadata(dir.join("alias.dsm")).is_ok_and(|m| m.file_type().is_symlink())
+    );
+}

@@ -322,6 +322,12 @@ impl World {
         self.base.files.get(path).map(String::as_str)
     }
 
+    /// The files read from disk so far (what a command must not overwrite).
+    pub fn paths_read(&self) -> Vec<PathBuf> {
+        let cache = self.bytes.lock().unwrap_or_else(|e| e.into_inner());
+        cache.keys().cloned().collect()
+    }
+
     fn cached_bytes(&self, path: &Path) -> io::Result<Arc<[u8]>> {
         let Some(version) = self.base.version(path) else {
             return self.base.read_bytes(path).map(Arc::from);

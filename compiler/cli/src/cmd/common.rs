@@ -237,6 +237,43 @@ pub fn read(path: &Path) -> Result<String, String> {
 /// an interrupted write never leaves a half-written file. The temporary name is unique
 /// (process, time, a counter; created exclusively), so concurrent writers of one path
 /// never share one: the last rename wins with a whole file.
+/// Files this process read that are not read through the World (graphs, policies).
+static INPUTS: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+/// Remembers `path` as an input, which no output may then replace.
+pub fn note_input(path: &Path) {
+    INPUTS
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push(path.to_path_buf());
+}
+
+/// Why `path` must not be written: it is a link (the write would replace the link, not
+/// what it points to), not a regular file (a FIFO, a device, a folder), or a file this
+/// command read.
+fn destination_refused(path: &Path) -> Option<String> {
+    let meta = std::fs::symlink_metadata(path).ok()?;
+    if meta.file_type().is_symlink() {
+        return Some("it is a symbolic link: give the path it points to, or another".into());
+    }
+    if !meta.is_file() {
+        return Some("it is not a regular file (a folder, a FIFO or a device)".into());
+    }
+    let here = std::fs::canonicalize(path).ok()?;
+    let read = INPUTS
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .clone()
+        .into_iter()
+        .chain(crate::world().paths_read());
+    for input in read {
+        if std::fs::canonicalize(&input).is_ok_and(|p| p == here) {
+            return Some("it is one of this command's inputs".into());
+        }
+    }
+    None
+}
+
 pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -280,6 +317,12 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
 /// [`write_atomic`], saying `error: cannot write PATH: ...` (exit 1) when it fails;
 /// gzip-compressed when the path ends in `.gz` (`graph.json.gz`, docs/model.md).
 pub fn write_output(path: &Path, contents: &str) -> Result<(), ExitCode> {
+    if let Some(why) = destination_refused(path) {
+        return Err(fail(format_args!(
+            "will not write {}: {why}",
+            path.display()
+        )));
+    }
     write_atomic(path, &dsm_runtime::model::encoding::encode(path, contents))
         .map_err(|e| fail(format_args!("cannot write {}: {e}", path.display())))
 }
@@ -313,11 +356,13 @@ pub fn list(s: Option<&str>) -> Vec<String> {
 
 /// A compiled graph file, validated (errors name the file and the field).
 pub fn load_graph(path: &Path) -> Result<Graph, String> {
+    note_input(path);
     Graph::load(path).map_err(|e| e.to_string())
 }
 
 /// A policy file and its text (the journal fingerprints the text), validated.
 pub fn load_policy(path: &Path) -> Result<(PolicyFile, String), ExitCode> {
+    note_input(path);
     PolicyFile::load(path).map_err(fail)
 }
 

@@ -60,7 +60,13 @@ fn fmt_one(file: &Path, check_only: bool) -> Result<bool, FmtError> {
     if check_only {
         return Ok(false);
     }
-    write_atomic(file, formatted.as_bytes()).map_err(|e| FmtError::Io(e.to_string()))?;
+    // Through a link, the file it points to is the one formatted (the link stays); a
+    // FIFO or a device is no spec to rewrite.
+    let real = std::fs::canonicalize(file).map_err(|e| FmtError::Io(e.to_string()))?;
+    if !std::fs::metadata(&real).is_ok_and(|m| m.is_file()) {
+        return Err(FmtError::Io("not a regular file".into()));
+    }
+    write_atomic(&real, formatted.as_bytes()).map_err(|e| FmtError::Io(e.to_string()))?;
     Ok(true)
 }
 
