@@ -693,3 +693,23 @@ fn graphs_and_policies_written_as_json_gz_are_compressed_and_load_like_json() {
         "{err}"
     );
 }
+
+/// A timeline that would replace the policy is refused before the run starts, and the
+/// policy (which a journal's resume needs) is left as it was.
+#[test]
+fn a_timeline_over_the_policy_is_refused_before_the_run() {
+    let policy = policy_file("self-timeline.policy.json", "motor_one_lid", "B", "II");
+    let before = std::fs::read_to_string(&policy).expect("policy");
+    let out = dsmc()
+        .args(["run", "--interactive", "--timeline"])
+        .arg(&policy)
+        .arg(&policy)
+        .stdin(Stdio::null())
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(1));
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(msg.contains("it is one of this command's inputs"), "{msg}");
+    assert!(out.stdout.is_empty(), "no action was shown");
+    assert_eq!(std::fs::read_to_string(&policy).expect("policy"), before);
+}

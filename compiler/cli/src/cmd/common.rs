@@ -314,15 +314,23 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
     written
 }
 
-/// [`write_atomic`], saying `error: cannot write PATH: ...` (exit 1) when it fails;
-/// gzip-compressed when the path ends in `.gz` (`graph.json.gz`, docs/model.md).
-pub fn write_output(path: &Path, contents: &str) -> Result<(), ExitCode> {
-    if let Some(why) = destination_refused(path) {
-        return Err(fail(format_args!(
+/// `error: will not write PATH: ...` (exit 1) where an output may not go (see
+/// `destination_refused`): a command checks before its work what it writes after it.
+pub fn check_destination(path: &Path) -> Result<(), ExitCode> {
+    match destination_refused(path) {
+        Some(why) => Err(fail(format_args!(
             "will not write {}: {why}",
             path.display()
-        )));
+        ))),
+        None => Ok(()),
     }
+}
+
+/// [`write_atomic`] where [`check_destination`] allows, saying `error: cannot write PATH:
+/// ...` (exit 1) when it fails; gzip-compressed when the path ends in `.gz`
+/// (`graph.json.gz`, docs/model.md).
+pub fn write_output(path: &Path, contents: &str) -> Result<(), ExitCode> {
+    check_destination(path)?;
     write_atomic(path, &dsm_runtime::model::encoding::encode(path, contents))
         .map_err(|e| fail(format_args!("cannot write {}: {e}", path.display())))
 }

@@ -2,7 +2,7 @@
 //! person at the terminal or a robot cell speaking the protocol (docs/protocol.md); a
 //! journal records every step so that a session can be resumed.
 
-use super::common::{fail, load_policy, usage, write_output};
+use super::common::{check_destination, fail, load_policy, usage, write_output};
 use dsm_runtime::session::Session;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -66,6 +66,12 @@ impl Args {
             Ok(x) => x,
             Err(code) => return code,
         };
+        // Refused before the run rather than after it.
+        if let Some(svg) = &self.timeline
+            && let Err(code) = check_destination(svg)
+        {
+            return code;
+        }
         let session = match &self.resume {
             Some(j) => Session::resume(&file, &text, j),
             None => Session::new(&file, &policy_path, &text, self.journal.as_deref()),
