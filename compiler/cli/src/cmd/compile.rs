@@ -1,7 +1,8 @@
 //! `dsmc compile`: a spec's POMDP graph on one robot system, written as JSON, summarised.
 
 use super::common::{
-    GeometryArgs, cache_dir, print_json, render_failure, render_warnings, write_output,
+    GeometryArgs, cache_dir, check_destination, note_input, print_json, render_failure,
+    render_warnings, write_output,
 };
 use dsm_builder::build::GraphOptions;
 use dsm_pipeline::{CompileOptions, Compiled};
@@ -44,6 +45,14 @@ pub struct Args {
 
 impl Args {
     pub fn run(self) -> ExitCode {
+        // What can be refused before the work is (the spec itself, a link, a FIFO); the
+        // imports and meshes are known once read, and checked when the graph is written.
+        if let Some(out) = &self.output {
+            note_input(&self.file);
+            if let Err(code) = check_destination(out) {
+                return code;
+            }
+        }
         let options = CompileOptions {
             geometry: self.geometry.options(),
             graph: GraphOptions {

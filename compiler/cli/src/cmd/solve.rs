@@ -2,8 +2,9 @@
 //! file solved under a scenario's priors; the policy summarised, optionally written.
 
 use super::common::{
-    GeometryArgs, GiveUpArg, PlannerArgs, PlannerKind, cache_dir, fail, graph_of, is_graph_file,
-    print_json, read, render_failure, threshold, usage, write_json, write_output,
+    GeometryArgs, GiveUpArg, PlannerArgs, PlannerKind, cache_dir, check_destination, fail,
+    graph_of, is_graph_file, note_input, print_json, read, render_failure, threshold, usage,
+    write_json, write_output,
 };
 use dsm_builder::build::GraphOptions;
 use dsm_pipeline::SolveSpecError;
@@ -89,6 +90,13 @@ impl Args {
             return usage(
                 "`--max-expansions` is the exact planner's budget: use it with `--planner exact`",
             );
+        }
+        // The input itself, a link or a FIFO as the output is refused before the work.
+        if let Some(out) = &self.output {
+            note_input(&self.input);
+            if let Err(code) = check_destination(out) {
+                return code;
+            }
         }
         let pomdp_file = self
             .input
