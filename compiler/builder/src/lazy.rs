@@ -402,12 +402,34 @@ impl Bound {
         }
     }
 
+    /// The least a removal of part `i` whole costs: its cheapest way where it must leave
+    /// whole, its cheapest non-destructive way otherwise.
+    fn removal(&self, i: usize) -> f64 {
+        if self.whole[i] {
+            self.least[i]
+        } else {
+            self.whole_cost[i]
+        }
+    }
+
+    /// Whether only an attempt on `part` can reveal variable `v`: every other part whose
+    /// freedom `v` changes is in `also` (a part `part` holds anyway) or never acted on.
+    fn revealed_only_by(&self, v: usize, part: usize, also: &[usize]) -> bool {
+        self.touched.get(&v).is_some_and(|t| {
+            t.as_ref().is_some_and(|t| {
+                t.contains(&part)
+                    && t.iter()
+                        .all(|&x| x == part || also.contains(&x) || !self.actable[x])
+            })
+        })
+    }
+
     /// The fewest tool changes that can take every part in `needed` (a bit set over the
     /// system's tools per part), with `mounted` on: the smallest set of tools meeting every
     /// part's, less the mounted one if it is in it.
     fn changes(&self, needed: &[usize], mounted: Option<usize>) -> usize {
         let k = self.tool_index.len();
-        if needed.iter().any(|&j| self.tools[j] == u32::MAX) || k > 16 {
+        if needed.iter().any(|&j| self.tools[j] == u32::MAX) {
             return 0;
         }
         let on = mounted
@@ -530,19 +552,8 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             return Dist::point(b.cut[i]);
         }
         // The removal whole: the part itself, then what holds it and is counted nowhere.
-        let mut whole = Dist::point(if b.whole[i] {
-            b.least[i]
-        } else {
-            b.whole_cost[i]
-        });
-        let holders: Vec<usize> = b.holds[i]
-            .iter()
-            .copied()
-            .filter(|&j| (self.present)(j) && !self.claimed[j])
-            .collect();
-        for &j in &holders {
-            self.claimed[j] = true;
-        }
+        let mut whole = Dist::point(b.removal(i));
+        let holders = self.claim_holders(i);
         for j in holders {
             whole = whole.add(&self.cost(j, i));
         }
@@ -651,6 +662,29 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             .sum()
     }
 
+    /// The holders of `i` present and counted nowhere yet, now counted here.
+    fn claim_holders(&mut self, i: usize) -> Vec<usize> {
+        let holders: Vec<usize> = self.bound.holds[i]
+            .iter()
+            .copied()
+            .filter(|&j| (self.present)(j) && !self.claimed[j])
+            .collect();
+        for &j in &holders {
+            self.claimed[j] = true;
+        }
+        holders
+    }
+
+    /// Whether variable `v`, at prior `q`, is still open to weigh: neither settled nor
+    /// tabulated with others nor weighed already, and neither impossible nor certain.
+    fn open(&self, v: usize, q: f64) -> bool {
+        settled(self.k, v).is_none()
+            && !self.k.vars.contains(&v)
+            && !self.seen.contains(&v)
+            && q > 0.0
+            && q < 1.0
+    }
+
     /// The expected cost of target `i`, the only one the needed parts lead to (`alone`),
     /// when a condition of its own that only its attempt reveals (glue) may keep it from
     /// leaving: it is tried only once all
@@ -666,16 +700,11 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             return None;
         };
         let q = self.priors.get(v).copied().unwrap_or(0.0);
-        let only_by_attempt = b.touched.get(&v).is_some_and(|t| {
-            t.as_ref()
-                .is_some_and(|t| t.contains(&i) && t.iter().all(|&x| x == i || !b.actable[x]))
-        });
-        let open = settled(self.k, v).is_none()
-            && !self.k.vars.contains(&v)
-            && !self.seen.contains(&v)
-            && q > 0.0
-            && q < 1.0;
-        if !(only_by_attempt && open && b.actable[i] && b.least[i].is_finite()) {
+        let simple = b.revealed_only_by(v, i, &[])
+            && self.open(v, q)
+            && b.actable[i]
+            && b.least[i].is_finite();
+        if !simple {
             return None;
         }
         self.seen.push(v);
@@ -710,14 +739,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                 }
             }
         }
-        let holders: Vec<usize> = b.holds[i]
-            .iter()
-            .copied()
-            .filter(|&j| (self.present)(j) && !self.claimed[j])
-            .collect();
-        for &j in &holders {
-            self.claimed[j] = true;
-        }
+        let holders = self.claim_holders(i);
         let mut tests = vec![];
         let mut deferred = Dist::point(b.whole_cost[i]);
         for j in holders {
@@ -765,22 +787,9 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             return None;
         };
         let q = self.priors.get(v).copied().unwrap_or(0.0);
-        let removal = if b.whole[j] {
-            b.least[j]
-        } else {
-            b.whole_cost[j]
-        };
-        let only_by_attempt = b.touched.get(&v).is_some_and(|t| {
-            t.as_ref().is_some_and(|t| {
-                t.contains(&j) && t.iter().all(|&x| x == j || x == parent || !b.actable[x])
-            })
-        });
-        let simple = only_by_attempt
-            && settled(self.k, v).is_none()
-            && !self.k.vars.contains(&v)
-            && !self.seen.contains(&v)
-            && q > 0.0
-            && q < 1.0
+        let removal = b.removal(j);
+        let simple = b.revealed_only_by(v, j, &[parent])
+            && self.open(v, q)
             && b.actable[j]
             && removal.is_finite()
             && removal <= b.cut[j]

@@ -4,17 +4,13 @@
 
 use crate::common;
 
-use dsm_frontend::source::MemProvider;
-use dsm_geometry::synthetic::{ascii_stl, bracket_row, bracket_row_spec};
+use dsm_geometry::synthetic::{bracket_row, bracket_row_spec, in_memory};
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::planner::{self, Exact};
 
 fn compile(k: usize) -> Graph {
     let parts = bracket_row(k);
-    let mut provider = MemProvider::default();
-    for p in &parts {
-        provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
-    }
+    let provider = in_memory(&parts, "m");
     let provider = provider.with("row.dsm", bracket_row_spec(&parts, "m", &[0.0, 0.4]));
     common::compile_in_memory(&provider, "row.dsm")
 }

@@ -4,7 +4,7 @@
 //! the optimum it bounds.
 
 use dsm_frontend::source::{MemProvider, Provider};
-use dsm_geometry::synthetic::{ascii_stl, cover, cover_prior, cover_spec};
+use dsm_geometry::synthetic::{cover, cover_prior, cover_spec, in_memory};
 use dsm_pipeline::CompileOptions;
 use dsm_runtime::model::graph::{ActionKind, Graph, Terminal};
 use dsm_runtime::planner::{self, Exact, ExactWithin};
@@ -15,10 +15,7 @@ use std::path::{Path, PathBuf};
 
 fn sources(n: usize) -> (MemProvider, PathBuf) {
     let parts = cover(n);
-    let mut provider = MemProvider::default();
-    for p in &parts {
-        provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
-    }
+    let provider = in_memory(&parts, "m");
     let path = PathBuf::from("cover.dsm");
     (provider.with(path.clone(), cover_spec(&parts, "m")), path)
 }
@@ -314,10 +311,7 @@ fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf
         spec = spec.replace("observers: [feel]", "observers: [feel, look]")
             + "\nobserver look {\n  mode: inspection\n  detects: stuck\n  parts: [kind(screw)]\n  time: 3 s\n}\n";
     }
-    let mut provider = MemProvider::default();
-    for p in &parts {
-        provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
-    }
+    let provider = in_memory(&parts, "m");
     let path = PathBuf::from("variant.dsm");
     (provider.with(path.clone(), spec), path)
 }
@@ -412,10 +406,7 @@ fn two_covers_sharing_a_mill_keep_the_bound_admissible() {
             glued,
             ..CoversSpec::default()
         };
-        let mut world = MemProvider::default();
-        for p in &parts {
-            world = world.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
-        }
+        let world = in_memory(&parts, "m");
         let path = PathBuf::from("two.dsm");
         let mut spec = covers_spec(&parts, "m", &extra);
         // Likely stuck screws: both covers are often cut, where a second change would count.

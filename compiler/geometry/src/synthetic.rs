@@ -300,6 +300,19 @@ pub fn pocket_spec(meshes: &str, placement: &str) -> String {
          scenario nominal {}\n"
 }
 
+/// The parts' meshes in memory as ASCII STL, at `{meshes}/{part}.stl` (where the
+/// `*_spec` functions point), for a spec to be added beside them.
+pub fn in_memory(parts: &[SynthPart], meshes: &str) -> dsm_frontend::source::MemProvider {
+    parts
+        .iter()
+        .fold(dsm_frontend::source::MemProvider::default(), |m, p| {
+            m.with(
+                format!("{meshes}/{}.stl", p.name),
+                ascii_stl(&p.name, &p.mesh),
+            )
+        })
+}
+
 /// ASCII STL of a mesh, for specs written to memory or disk.
 pub fn ascii_stl(name: &str, m: &Mesh) -> String {
     use std::fmt::Write;

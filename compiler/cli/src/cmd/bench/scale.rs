@@ -9,7 +9,7 @@ use super::planners::{mb_cell, measured};
 use dsm_builder::build::GraphOptions;
 use dsm_frontend::source::MemProvider;
 use dsm_geometry::psi::Options;
-use dsm_geometry::synthetic::{ascii_stl, bracket_row, bracket_row_spec};
+use dsm_geometry::synthetic::{bracket_row, bracket_row_spec, in_memory};
 use dsm_pipeline::CompileOptions;
 use dsm_runtime::model::graph::Graph;
 use dsm_runtime::planner::{self, Exact};
@@ -98,10 +98,7 @@ pub fn scale(
 /// The k-bracket product's meshes and spec in memory, and the spec's path.
 fn bracket_row_sources(k: usize) -> (MemProvider, PathBuf) {
     let parts = bracket_row(k);
-    let mut provider = MemProvider::default();
-    for p in &parts {
-        provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
-    }
+    let provider = in_memory(&parts, "m");
     let spec = bracket_row_spec(&parts, "m", &PRIORS);
     (
         provider.with("bracket_row.dsm", spec),

@@ -9,7 +9,7 @@
 use super::planners::{mb_cell, measured};
 use dsm_frontend::source::MemProvider;
 use dsm_geometry::psi::Options;
-use dsm_geometry::synthetic::{ascii_stl, cover, cover_spec};
+use dsm_geometry::synthetic::{cover, cover_spec, in_memory};
 use dsm_pipeline::{CompileOptions, SolvedOnDemand};
 use dsm_runtime::policy::Rule;
 use dsm_runtime::solve::exact;
@@ -28,10 +28,7 @@ const FULL_GRAPH_UP_TO: usize = 10;
 /// The N-screw cover's meshes and spec in memory, and the spec's path.
 pub fn cover_sources(n: usize) -> (MemProvider, PathBuf) {
     let parts = cover(n);
-    let mut provider = MemProvider::default();
-    for p in &parts {
-        provider = provider.with(format!("m/{}.stl", p.name), ascii_stl(&p.name, &p.mesh));
-    }
+    let provider = in_memory(&parts, "m");
     let path = PathBuf::from(format!("cover_{n}.dsm"));
     (provider.with(path.clone(), cover_spec(&parts, "m")), path)
 }
