@@ -7,7 +7,7 @@ use crate::symmetry::Symmetry;
 use dsm_frontend::model::{ActionTime, Effect, GiveUpMode, Model, ObserverMode, System};
 use dsm_geometry::hull::convex_hull as hull;
 use dsm_geometry::mesh::V3;
-use dsm_geometry::psi::{Analysis, Solid};
+use dsm_geometry::psi::{Analysis, Bits, Solid};
 use dsm_runtime::model::graph::*;
 use std::collections::{BTreeMap, VecDeque};
 
@@ -108,6 +108,9 @@ pub(crate) struct Builder<'a> {
     /// Per part, once asked: the mill's approach directions grouped by the parts in their
     /// way (`approaches`).
     approaches: Vec<Option<Vec<Approach>>>,
+    /// Per hidden variable: whether some scenario (or the default) gives it a prior above
+    /// 0, so that the cuts offered cover every assignment a scenario allows.
+    possible: Vec<bool>,
 }
 
 /// Directions a cut of one part may come from that the same parts block: the parts, and
@@ -345,6 +348,7 @@ impl<'a> Builder<'a> {
             fixed,
             clearance: Clearance::new(solids),
             approaches: vec![None; model.parts.len()],
+            possible: possible_conditions(model),
         }
     }
 
@@ -626,6 +630,17 @@ impl Builder<'_> {
         let actable: Vec<bool> = (0..n)
             .map(|i| present[i] && self.relevant[i] && !self.fixed[i])
             .collect();
+        let cuts = self
+            .system
+            .tools
+            .iter()
+            .any(|t| self.model.tools[t.index].motion.is_destructive());
+        // Computed once per state for every cut's worth (`destroy`).
+        let held: Vec<bool> = if cuts {
+            (0..n).map(|j| self.may_be_held(j, present)).collect()
+        } else {
+            vec![]
+        };
         for i in (0..n).filter(|&i| actable[i]) {
             for t in self.system.tools.clone() {
                 let tool = &self.model.tools[t.index];
@@ -633,7 +648,7 @@ impl Builder<'_> {
                     continue;
                 }
                 let spec = if tool.motion.is_destructive() {
-                    self.destroy(key, present, i, t.index)
+                    self.destroy(key, present, &held, i, t.index)
                 } else {
                     self.remove(key, present, i, t.index)?
                 };
@@ -1081,10 +1096,79 @@ impl Builder<'_> {
         }))
     }
 
+    /// Whether part `j` may be held in place now: blocked in the nominal model by the parts
+    /// present, or a condition some scenario allows may change its relation to one of them.
+    fn may_be_held(&self, j: usize, present: &[bool]) -> bool {
+        !self.eol.nominally_free(j, present)
+            || (0..present.len())
+                .any(|k| k != j && present[k] && self.eol.may_change(j, k, &self.possible))
+    }
+
+    /// Whether part `i` surely comes out whole now: free in the nominal model, no condition
+    /// can hold it against the parts present, and a non-destructive tool of the system
+    /// takes it. Cutting such a part frees nothing that taking it out would not.
+    fn surely_whole(&self, i: usize, held: &[bool]) -> bool {
+        let part = &self.model.parts[i];
+        !held[i]
+            && self.system.tools.iter().any(|t| {
+                let tool = &self.model.tools[t.index];
+                !tool.motion.is_destructive() && tool.separates_part(i, part)
+            })
+    }
+
+    /// Whether part `k` may be cut out of the way: in the plan, not clamped, not a target
+    /// or `keep` part, and taken by a cutting tool of the system.
+    fn cuttable(&self, k: usize) -> bool {
+        let product = self.model.product.as_ref();
+        let protected =
+            product.is_some_and(|p| p.targets.iter().chain(&p.keep).any(|r| r.index == k));
+        self.relevant[k]
+            && !self.fixed[k]
+            && !protected
+            && self.system.tools.iter().any(|t| {
+                let tool = &self.model.tools[t.index];
+                tool.motion.is_destructive() && tool.separates_part(k, &self.model.parts[k])
+            })
+    }
+
+    /// The targets a cut of `i` may free under some assignment of the conditions that a
+    /// scenario allows, when `i` may not come out whole: a target that may be held now and
+    /// has a way out that cuts can clear - a direction in which only parts that may be cut
+    /// block it - that `i` is in the way of (or may be, under a condition; a nut is in its
+    /// bolt's way in every direction). Wider than what the cut frees at once in the nominal model: a glued
+    /// target comes free only when the tape under it is cut, and two covers over a core
+    /// whose screws may all be stuck need both cuts, neither of which frees the core alone
+    /// (issue "modelling, round two", conditional destructive actions). Only targets count:
+    /// a part that need not leave needs no way cleared, and one that may be cut is its own
+    /// way; a part that must leave whole to let a target out (a `keep` part in the way) is
+    /// not yet followed.
+    fn may_free(&self, i: usize, present: &[bool], held: &[bool]) -> Vec<usize> {
+        if self.surely_whole(i, held) {
+            return vec![];
+        }
+        let a = self.eol.analysis;
+        let n = present.len();
+        (0..n)
+            .filter(|&j| j != i && present[j] && held[j] && self.targets.contains(&j))
+            .filter(|&j| {
+                let mut way = Bits::new(a.directions.len(), true);
+                for k in (0..n).filter(|&k| k != j && present[k] && !self.cuttable(k)) {
+                    way.and(a.pair(j, k));
+                }
+                if self.eol.may_change(j, i, &self.possible) || self.eol.threaded_on(i) == Some(j) {
+                    way.any()
+                } else {
+                    way.any_outside(a.pair(j, i))
+                }
+            })
+            .collect()
+    }
+
     fn destroy(
         &mut self,
         key: &Key,
         present: &[bool],
+        held: &[bool],
         i: usize,
         tool_index: usize,
     ) -> Option<Spec> {
@@ -1096,17 +1180,21 @@ impl Builder<'_> {
         }
         let a = self.eol.analysis;
         // Cutting a part out is worth considering only when it frees a part that is stuck
-        // in place now (nominally): otherwise removing it whole is at least as good.
+        // in place now (nominally), or may free one under some assignment of the
+        // conditions: otherwise removing it whole is at least as good.
         let mut without = present.to_vec();
         without[i] = false;
         // Only parts the plan may take count: freeing a clamped part or one outside the
         // plan gains nothing.
-        let freed: Vec<usize> = (0..present.len())
+        let mut freed: Vec<usize> = (0..present.len())
             .filter(|&j| j != i && present[j] && self.relevant[j] && !self.fixed[j])
             .filter(|&j| {
                 !self.eol.nominally_free(j, present) && self.eol.nominally_free(j, &without)
             })
             .collect();
+        if freed.is_empty() {
+            freed = self.may_free(i, present, held);
+        }
         if freed.is_empty() {
             return None;
         }
@@ -1188,6 +1276,17 @@ impl Builder<'_> {
             )],
         })
     }
+}
+
+/// Per hidden variable: whether the default prior or some scenario's is above 0.
+fn possible_conditions(model: &Model) -> Vec<bool> {
+    let mut possible: Vec<bool> = model.priors(None).iter().map(|&p| p > 0.0).collect();
+    for s in &model.scenarios {
+        for (v, p) in model.priors(Some(s)).into_iter().enumerate() {
+            possible[v] |= p > 0.0;
+        }
+    }
+    possible
 }
 
 /// The parts of `outside` that block `j` along the free direction (with `present`) the

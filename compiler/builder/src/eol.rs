@@ -214,6 +214,14 @@ impl<'a> Eol<'a> {
         Some(out)
     }
 
+    /// Whether a condition that `possible` allows can change psi_ij (block it, or change
+    /// its directions); a `missing` condition only ever frees, so it does not count.
+    pub fn may_change(&self, i: usize, j: usize, possible: &[bool]) -> bool {
+        self.rules
+            .iter()
+            .any(|r| possible.get(r.var).copied().unwrap_or(true) && self.acts_on(r, i, j))
+    }
+
     /// Whether rule r changes psi_ij.
     fn acts_on(&self, r: &Rule, i: usize, j: usize) -> bool {
         if r.missing {

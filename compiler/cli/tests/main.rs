@@ -10,6 +10,7 @@ mod flat;
 mod graph;
 mod inspection;
 mod lsp;
+mod modelling;
 mod on_demand;
 mod planners;
 mod reach;

@@ -420,10 +420,15 @@ fn two_covers_sharing_a_mill_keep_the_bound_admissible() {
         }
         let world = world.with(path.clone(), spec);
         let g = compile(&world, &path);
-        let optimum = planner::solve(&Exact, &g, None)
-            .expect("solves")
-            .evaluation
-            .total_reward;
+        let best = planner::solve(&Exact, &g, None).expect("solves").evaluation;
+        let optimum = best.total_reward;
+        // Both covers' screws may be stuck at once: both covers are then cut, neither cut
+        // freeing the core alone, and the core always comes out.
+        assert!(
+            glued.is_some() || (best.success_probability - 1.0).abs() < 1e-12,
+            "{value}: success {}",
+            best.success_probability
+        );
         let tol = 1e-9 * optimum.abs().max(1.0);
         let start = dsm_pipeline::start_bound(&world, &path, None, &options).expect("bound");
         assert!(

@@ -85,6 +85,10 @@ impl Bits {
     pub fn any(&self) -> bool {
         self.0.iter().any(|w| *w != 0)
     }
+    /// Whether some direction of this set is not in `o`.
+    pub fn any_outside(&self, o: &Bits) -> bool {
+        self.0.iter().zip(&o.0).any(|(a, b)| a & !b != 0)
+    }
     pub fn count(&self) -> usize {
         self.0.iter().map(|w| w.count_ones() as usize).sum()
     }

@@ -39,6 +39,13 @@ pub struct Args {
     /// `uncertainty`: the exact search's budget, beliefs weighed (default 2000).
     #[arg(long)]
     budget: Option<usize>,
+    /// `uncertainty`: covers side by side over the core, each held by the `--screws` (default 1).
+    #[arg(long)]
+    covers: Option<usize>,
+    /// `uncertainty`: the prior that the core is glued to the tray (only its own attempt
+    /// reveals it); none by default.
+    #[arg(long)]
+    glued: Option<f64>,
     /// `planners`: also the N-screw family in a noisy cell, from these meshes
     /// (examples/meshes/lid_family), N = 1..=4.
     #[arg(long)]
@@ -108,6 +115,8 @@ impl Args {
             .or_else(|| only(self.brackets.is_some(), "`--brackets`", &[Stage::Scale]))
             .or_else(|| only(self.screws.is_some(), "`--screws`", &[Stage::Uncertainty]))
             .or_else(|| only(self.budget.is_some(), "`--budget`", &[Stage::Uncertainty]))
+            .or_else(|| only(self.covers.is_some(), "`--covers`", &[Stage::Uncertainty]))
+            .or_else(|| only(self.glued.is_some(), "`--glued`", &[Stage::Uncertainty]))
             .or_else(|| only(self.lids.is_some(), "`--lids`", &[Stage::Planners]))
             .or_else(|| {
                 (matches!(stage, Stage::Uncertainty) && !self.specs.is_empty()).then(|| {
@@ -144,7 +153,11 @@ impl Args {
                 self.plot.as_deref(),
             ),
             Stage::Uncertainty => uncertainty::uncertainty(
-                self.screws.as_deref().unwrap_or(&uncertainty::SCREWS),
+                &uncertainty::Family {
+                    covers: self.covers.unwrap_or(1),
+                    screws: self.screws.clone().unwrap_or(uncertainty::SCREWS.to_vec()),
+                    glued: self.glued,
+                },
                 self.budget.unwrap_or(uncertainty::BUDGET),
                 self.geometry.options(),
             ),

@@ -1,15 +1,16 @@
 //! `dsmc bench uncertainty`: the exact planner against the number of independent doubts.
-//! The one-cover family (`dsm_geometry::synthetic::cover`: a cover held by N screws, each
-//! with its own stuck prior, a mill as the fallback) for each N: the search within a budget
-//! (lower and upper bound on the optimal total reward, the gap, beliefs weighed and
-//! completed, time and peak heap), the search without a budget (the optimum, proven), and
-//! side by side the enumeration it replaces - the whole graph compiled, then solved exactly
-//! - up to [`FULL_GRAPH_UP_TO`] screws (beyond, about 2^N states: minutes and gigabytes).
+//! The cover family (`dsm_geometry::synthetic::covers`: K covers side by side over a core,
+//! each held by N screws, each screw with its own stuck prior, a mill as the fallback, the
+//! core possibly glued) for each N: the search within a budget (lower and upper bound on
+//! the optimal total reward, the gap, beliefs weighed and completed, time and peak heap),
+//! the search within [`LARGE`] times the budget (the optimum where its gap is 0), and side
+//! by side the enumeration it replaces - the whole graph compiled, then solved exactly - up
+//! to [`FULL_GRAPH_UP_TO`] conditions (beyond, about 2^k states: minutes and gigabytes).
 
 use super::planners::{mb_cell, measured};
 use dsm_frontend::source::MemProvider;
 use dsm_geometry::psi::Options;
-use dsm_geometry::synthetic::{cover, cover_spec, in_memory};
+use dsm_geometry::synthetic::{CoversSpec, covers, covers_spec, in_memory};
 use dsm_pipeline::{CompileOptions, SolvedOnDemand};
 use dsm_runtime::policy::Rule;
 use dsm_runtime::solve::exact;
@@ -22,15 +23,60 @@ pub const SCREWS: [usize; 8] = [4, 8, 12, 14, 16, 20, 30, 40];
 /// Beliefs weighed at most by the budgeted search.
 pub const BUDGET: usize = 2_000;
 
-/// The whole graph is compiled and solved only up to this many screws.
+/// The second search's budget, in budgets: large enough to close the gap wherever the
+/// first search nearly did, bounded so that the bench always ends.
+pub const LARGE: usize = 100;
+
+/// The whole graph is compiled and solved only up to this many conditions.
 const FULL_GRAPH_UP_TO: usize = 10;
 
-/// The N-screw cover's meshes and spec in memory, and the spec's path.
-pub fn cover_sources(n: usize) -> (MemProvider, PathBuf) {
-    let parts = cover(n);
-    let provider = in_memory(&parts, "m");
-    let path = PathBuf::from(format!("cover_{n}.dsm"));
-    (provider.with(path.clone(), cover_spec(&parts, "m")), path)
+/// At most this many covers and screws per cover: beyond, the product is no longer a
+/// benchmark of doubts but of geometry.
+const MAX_COVERS: usize = 8;
+const MAX_SCREWS: usize = 64;
+
+/// The products a run measures: `covers` covers, each held by `n` screws for each `n`.
+pub struct Family {
+    pub covers: usize,
+    pub screws: Vec<usize>,
+    /// The prior that the core is glued to the tray, if it may be.
+    pub glued: Option<f64>,
+}
+
+impl Family {
+    /// Why the family cannot be built, in words.
+    fn refused(&self) -> Option<String> {
+        if !(1..=MAX_COVERS).contains(&self.covers) {
+            return Some(format!("`--covers` must be 1..={MAX_COVERS}"));
+        }
+        if self.screws.iter().any(|n| !(1..=MAX_SCREWS).contains(n)) {
+            return Some(format!("`--screws` must each be 1..={MAX_SCREWS}"));
+        }
+        if self.glued.is_some_and(|q| !(0.0..=1.0).contains(&q)) {
+            return Some("`--glued` is a probability: 0..=1".into());
+        }
+        None
+    }
+
+    /// The product with `n` screws a cover: its meshes and spec in memory, the spec's path.
+    pub fn sources(&self, n: usize) -> (MemProvider, PathBuf) {
+        let parts = covers(self.covers, n);
+        let provider = in_memory(&parts, "m");
+        let path = PathBuf::from(format!("covers_{}x{n}.dsm", self.covers));
+        let extra = CoversSpec {
+            glued: self.glued,
+            ..CoversSpec::default()
+        };
+        (
+            provider.with(path.clone(), covers_spec(&parts, "m", &extra)),
+            path,
+        )
+    }
+
+    /// The number of uncertain conditions with `n` screws a cover.
+    fn conditions(&self, n: usize) -> usize {
+        self.covers * n + usize::from(self.glued.is_some())
+    }
 }
 
 /// One solve's figures.
@@ -101,53 +147,61 @@ fn full_graph(world: &MemProvider, path: &Path, options: &CompileOptions) -> Str
     }
 }
 
-pub fn uncertainty(screws: &[usize], budget: usize, geometry: Options) -> ExitCode {
+pub fn uncertainty(family: &Family, budget: usize, geometry: Options) -> ExitCode {
+    if let Some(why) = family.refused() {
+        eprintln!("error: {why}");
+        return ExitCode::from(2);
+    }
     let options = CompileOptions {
         geometry,
         cache_dir: None,
         ..CompileOptions::default()
     };
+    let glue = family.glued.map_or(String::new(), |q| {
+        format!(", the core glued with prior {q}")
+    });
+    let large = budget.saturating_mul(LARGE);
     println!(
-        "one cover, N screws with distinct stuck priors (0.5-8 %), mill as the fallback; exact planner on demand, budget {budget} beliefs (`--max-expansions`); bounds on the optimal expected total reward (s)\n"
+        "{} cover(s) side by side, each held by N screws with distinct stuck priors (0.5-8 %), mill as the fallback{glue}; exact planner on demand, budget {budget} beliefs (`--max-expansions`) and {large}; bounds on the optimal expected total reward (s): exact values of the model, the optimum where the gap is 0\n",
+        family.covers
     );
     println!(
-        "| N | lower (policy) | upper | gap | beliefs weighed | completed | search ms | peak MB | first action | unlimited: optimum | beliefs | search ms | peak MB | full graph: optimum | states | compile + solve ms | peak MB |"
+        "| N | conditions | lower (policy) | upper | gap | beliefs weighed | completed | search ms | peak MB | first action | budget {large}: lower | upper | beliefs | search ms | peak MB | full graph: optimum | states | compile + solve ms | peak MB |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut code = ExitCode::SUCCESS;
-    for &n in screws {
-        let (world, path) = cover_sources(n);
+    for &n in &family.screws {
+        let (world, path) = family.sources(n);
+        let k = family.conditions(n);
         let budgeted = match solve(&world, &path, &options, Some(budget)) {
             Ok(f) => f,
             Err(e) => {
-                println!("| {n} | error: {e} |");
+                println!("| {n} | {k} | error: {e} |");
                 code = ExitCode::from(1);
                 continue;
             }
         };
-        let gap = budgeted.upper - budgeted.lower;
-        let rel = gap / budgeted.lower.abs().max(budgeted.upper.abs()).max(1e-12);
-        let unlimited = match solve(&world, &path, &options, None) {
+        let large = match solve(&world, &path, &options, Some(large)) {
             Ok(f) => format!(
-                "{:.3} | {} | {:.0} | {} |",
+                "{:.3} | {:.3} | {} | {:.0} | {} |",
                 f.lower,
+                f.upper,
                 f.expansions,
                 f.search_ms,
                 mb_cell(f.mb)
             ),
-            Err(e) => format!("error: {e} | | | |"),
+            Err(e) => format!("error: {e} | | | | |"),
         };
-        let full = if n <= FULL_GRAPH_UP_TO {
+        let full = if k <= FULL_GRAPH_UP_TO {
             full_graph(&world, &path, &options)
         } else {
-            "not run (about 2^N states) | | | |".into()
+            "not run (about 2^k states) | | | |".into()
         };
         println!(
-            "| {n} | {:.3} | {:.3} | {:.3} ({:.2} %) | {} | {} | {:.0} | {} | {} | {unlimited} {full}",
+            "| {n} | {k} | {:.3} | {:.3} | {} | {} | {} | {:.0} | {} | {} | {large} {full}",
             budgeted.lower,
             budgeted.upper,
-            gap,
-            100.0 * rel,
+            gap_cell(budgeted.lower, budgeted.upper),
             budgeted.expansions,
             budgeted.completions,
             budgeted.search_ms,
@@ -156,4 +210,11 @@ pub fn uncertainty(screws: &[usize], budget: usize, geometry: Options) -> ExitCo
         );
     }
     code
+}
+
+/// The gap between the bounds, absolute and relative to the larger of them.
+fn gap_cell(lower: f64, upper: f64) -> String {
+    let gap = upper - lower;
+    let rel = gap / lower.abs().max(upper.abs()).max(1e-12);
+    format!("{gap:.3} ({:.2} %)", 100.0 * rel)
 }
