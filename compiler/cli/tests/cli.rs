@@ -917,6 +917,26 @@ fn bench_refuses_flags_of_other_stages() {
             &["bench", "uncertainty", "examples/motor_one_lid.dsm"][..],
             "takes no specs",
         ),
+        (
+            &["bench", "scale", "--covers", "3"][..],
+            "`--covers` is for `bench uncertainty`",
+        ),
+        (
+            &["bench", "psi", "--glued", "0.1"][..],
+            "`--glued` is for `bench uncertainty`",
+        ),
+        (
+            &["bench", "uncertainty", "--covers", "0"][..],
+            "`--covers` must be 1..=8",
+        ),
+        (
+            &["bench", "uncertainty", "--screws", "4,65"][..],
+            "`--screws` must each be 1..=64",
+        ),
+        (
+            &["bench", "uncertainty", "--glued", "1.5"][..],
+            "`--glued` is a probability",
+        ),
     ] {
         let out = dsmc(args, &workspace());
         assert_eq!(out.status.code(), Some(2), "{args:?}");
