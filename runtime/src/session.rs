@@ -87,6 +87,10 @@ pub enum SessionError {
 /// What went wrong with a journal file (`path`).
 #[derive(Debug, thiserror::Error)]
 pub enum JournalError {
+    /// The journal to resume is a FIFO, a device, a socket or a folder: reading it could
+    /// block for ever or never end.
+    #[error("{}: not a regular file; a journal is one that `run --journal` wrote", path.display())]
+    NotAFile { path: PathBuf },
     /// A new journal would overwrite an existing file (or cannot be created).
     #[error("{}: {source} (to continue an existing journal, use --resume)", path.display())]
     Create {
@@ -205,6 +209,20 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SessionError + '_ {
     }
 }
 
+/// Refuses a journal that is not a regular file (after links), before it is opened: opening
+/// a FIFO to read blocks until a writer comes.
+fn regular(journal: &Path) -> Result<(), SessionError> {
+    let meta = std::fs::metadata(journal).map_err(io_err(journal))?;
+    if meta.is_file() {
+        Ok(())
+    } else {
+        Err(JournalError::NotAFile {
+            path: journal.to_path_buf(),
+        }
+        .into())
+    }
+}
+
 impl<'p> Session<'p> {
     /// A fresh session; with a journal path, the journal is created (an existing file is
     /// refused: resume it instead).
@@ -264,6 +282,7 @@ impl<'p> Session<'p> {
     /// journals) taken from the journal's folder when the policy is there, else from the
     /// working directory.
     pub fn journal_policy(journal: &Path) -> Result<PathBuf, SessionError> {
+        regular(journal)?;
         let f = File::open(journal).map_err(io_err(journal))?;
         let mut first = String::new();
         BufReader::new(f)
@@ -292,6 +311,7 @@ impl<'p> Session<'p> {
         policy_text: &str,
         journal: &Path,
     ) -> Result<Session<'p>, SessionError> {
+        regular(journal)?;
         // Locked before it is read: a second session on the same journal is refused here.
         let mut f = OpenOptions::new()
             .read(true)

@@ -713,3 +713,40 @@ fn a_timeline_over_the_policy_is_refused_before_the_run() {
     assert!(out.stdout.is_empty(), "no action was shown");
     assert_eq!(std::fs::read_to_string(&policy).expect("policy"), before);
 }
+
+/// A `--listen` that is refused leaves no journal behind (the retry needs no --resume), and
+/// a journal to resume that is a FIFO is refused at once instead of blocking on its read.
+#[cfg(unix)]
+#[test]
+fn journals_are_made_after_the_listener_and_resumed_only_from_files() {
+    let policy = policy_file("journal-order.policy.json", "motor_one_lid", "B", "II");
+    let journal = scratch("refused-listen.journal");
+    let _ = std::fs::remove_file(&journal);
+    let out = dsmc()
+        .args(["run", "--listen", "0.0.0.0:0", "--journal"])
+        .arg(&journal)
+        .arg(&policy)
+        .stdin(Stdio::null())
+        .output()
+        .expect("runs");
+    assert_ne!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--allow-remote"));
+    assert!(!journal.exists(), "a refused listen made its journal");
+
+    let fifo = scratch("resume.fifo");
+    let _ = std::fs::remove_file(&fifo);
+    let made = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
+    assert!(made.success());
+    for args in [&["run", "--stdio", "--resume"][..], &["run", "--stdio"][..]] {
+        let mut cmd = dsmc();
+        cmd.args(args);
+        if args.len() == 2 {
+            cmd.arg(&policy).arg("--resume");
+        }
+        let out = cmd.arg(&fifo).stdin(Stdio::null()).output().expect("runs");
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let msg = String::from_utf8_lossy(&out.stderr);
+        assert!(msg.contains("not a regular file"), "{args:?}: {msg}");
+    }
+    let _ = std::fs::remove_file(&fifo);
+}

@@ -181,7 +181,16 @@ impl<'a> At<'a> {
             return None;
         };
         let factor = self.unit_factor(cx, unit.as_ref(), dim)?;
-        finite(cx, self, value * factor)
+        let v = finite(cx, self, value * factor)?;
+        if dim != Dimension::None && v.abs() > MAX_MAGNITUDE {
+            self.wrong(
+                cx,
+                &format!("{dim} of at most {MAX_MAGNITUDE:e} in its base unit"),
+                Some("a figure this large overflows the plan's times and rewards".into()),
+            );
+            return None;
+        }
+        Some(v)
     }
 
     fn unit_factor(&self, cx: &mut Cx, unit: Option<&UnitLit>, dim: Dimension) -> Option<f64> {
@@ -229,6 +238,15 @@ impl<'a> At<'a> {
 
     pub fn positive(&self, cx: &mut Cx, dim: Dimension, allow_zero: bool) -> Option<f64> {
         let v = self.quantity(cx, dim)?;
+        // A speed or a feed divides a distance: below this the time is no longer finite.
+        if dim != Dimension::None && v > 0.0 && v < MIN_MAGNITUDE {
+            self.wrong(
+                cx,
+                &format!("{dim} of at least {MIN_MAGNITUDE:e} in its base unit, or 0"),
+                Some("a figure this small makes the times it divides infinite".into()),
+            );
+            return None;
+        }
         if v < 0.0 || (v == 0.0 && !allow_zero) {
             cx.err(CheckError::NotPositive {
                 at: self.loc(),
@@ -504,6 +522,14 @@ impl<'a> Call<'a> {
         Some(&self.positional)
     }
 }
+
+/// The largest magnitude a quantity with a unit may have in its base unit (mm, s, mm/s):
+/// sums over a plan's steps and their products with priors stay finite.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+/// The smallest positive magnitude a quantity with a unit may have in its base unit: its
+/// inverse (a time from a speed) stays below [`MAX_MAGNITUDE`] times any distance.
+pub const MIN_MAGNITUDE: f64 = 1e-9;
 
 fn finite(cx: &mut Cx, at: &At<'_>, v: f64) -> Option<f64> {
     if v.is_finite() {

@@ -45,12 +45,25 @@ pub enum StepError {
         message: String,
     },
     NoSolids,
+    /// Parentheses nested deeper than [`MAX_NESTING`]: refused before the parser, whose
+    /// recursion would otherwise overflow the stack.
+    TooDeep {
+        line: usize,
+    },
 }
+
+/// The deepest nesting of parentheses a STEP file may have. Real exchanges nest a few
+/// levels (a list of lists of points); the parser recurses once per level.
+pub const MAX_NESTING: usize = 64;
 
 impl fmt::Display for StepError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             StepError::Syntax(e) => write!(f, "not a readable STEP file: {e}"),
+            StepError::TooDeep { line } => write!(
+                f,
+                "line {line}: parentheses nested deeper than {MAX_NESTING} levels; not a STEP exchange this reader takes"
+            ),
             StepError::Bad { id, line, what } => write!(f, "entity #{id} (line {line}): {what}"),
             StepError::Tessellation { id, line, message } => write!(
                 f,
@@ -568,7 +581,55 @@ fn names(instances: &[Instance]) -> Vec<String> {
         .collect()
 }
 
+/// Refuses parentheses nested deeper than [`MAX_NESTING`] (outside strings and comments),
+/// naming the line where the limit is passed.
+fn check_nesting(text: &str) -> Result<(), StepError> {
+    let (mut depth, mut line) = (0usize, 1usize);
+    let mut chars = text.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '\n' => line += 1,
+            // A string: '' is a quote inside it.
+            '\'' => {
+                while let Some(c) = chars.next() {
+                    match c {
+                        '\n' => line += 1,
+                        '\'' if chars.peek() == Some(&'\'') => {
+                            chars.next();
+                        }
+                        '\'' => break,
+                        _ => {}
+                    }
+                }
+            }
+            '/' if chars.peek() == Some(&'*') => {
+                chars.next();
+                let mut star = false;
+                for c in chars.by_ref() {
+                    if c == '\n' {
+                        line += 1;
+                    }
+                    if star && c == '/' {
+                        break;
+                    }
+                    star = c == '*';
+                }
+            }
+            '(' => {
+                depth += 1;
+                if depth > MAX_NESTING {
+                    return Err(StepError::TooDeep { line });
+                }
+            }
+            ')' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 fn parse(text: &str) -> Result<ruststep::ast::Exchange, StepError> {
+    check_nesting(text)?;
     ruststep::parser::parse(text).map_err(|e| {
         let s = e.to_string();
         StepError::Syntax(s.lines().next().unwrap_or("").chars().take(200).collect())
@@ -692,6 +753,26 @@ ENDSEC;\nEND-ISO-10303-21;\n";
             "{axes:?}"
         );
         assert_eq!(r.line(4), 11, "#4 is on line 11");
+    }
+
+    #[test]
+    fn nesting_past_the_limit_is_refused_with_its_line_before_the_parser() {
+        let deep = format!(
+            "ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n#1=X({}{});\nENDSEC;\nEND-ISO-10303-21;\n",
+            "(".repeat(100_000),
+            ")".repeat(100_000)
+        );
+        assert_eq!(part_names(&deep), Err(StepError::TooDeep { line: 5 }));
+        // Parentheses in strings and comments do not count.
+        let quoted = format!(
+            "ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n/* {} */\n#1=PRODUCT('{}','it''s','',());\nENDSEC;\nEND-ISO-10303-21;\n",
+            "(".repeat(200),
+            "(".repeat(200)
+        );
+        assert!(!matches!(
+            part_names(&quoted),
+            Err(StepError::TooDeep { .. })
+        ));
     }
 
     #[test]

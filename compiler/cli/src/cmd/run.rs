@@ -72,6 +72,15 @@ impl Args {
         {
             return code;
         }
+        // The address is bound before the journal is made: a refused --listen leaves
+        // nothing behind that the retry would have to --resume.
+        let listener = match self.mode() {
+            Mode::Listen { addr, allow_remote } => match bind(addr, allow_remote) {
+                Ok(l) => Some(l),
+                Err(code) => return code,
+            },
+            _ => None,
+        };
         let session = match &self.resume {
             Some(j) => Session::resume(&file, &text, j),
             None => Session::new(&file, &policy_path, &text, self.journal.as_deref()),
@@ -102,30 +111,10 @@ impl Args {
                 )
                 .map(|_| ())
             }
-            Mode::Listen { addr, allow_remote } => {
-                // A robot cell obeys whoever connects: the network needs the user's
-                // consent, asked before anything is bound.
-                let addrs = match dsm_runtime::protocol::listen_addresses(addr, allow_remote) {
-                    Ok(a) => a,
-                    Err(e) => return fail(e),
-                };
-                let listener = match std::net::TcpListener::bind(&addrs[..]) {
-                    Ok(l) => l,
-                    Err(e) => return fail(format_args!("cannot listen on {addr}: {e}")),
-                };
-                let local = listener.local_addr().ok();
-                if local.is_some_and(|a| !dsm_runtime::protocol::is_loopback(a.ip()))
-                    && !allow_remote
-                {
-                    return fail(format_args!(
-                        "{addr} is not a loopback address; a robot cell on the network needs --allow-remote"
-                    ));
-                }
-                if let Some(a) = local {
-                    eprintln!("listening on {a}");
-                }
-                dsm_runtime::protocol::listen(&mut session, &listener)
-            }
+            Mode::Listen { .. } => match &listener {
+                Some(l) => dsm_runtime::protocol::listen(&mut session, l),
+                None => return fail("no listener"),
+            },
         };
         if let Err(e) = result {
             return fail(e);
@@ -149,4 +138,22 @@ impl Args {
             ExitCode::from(3)
         }
     }
+}
+
+/// The listener of `--listen`, its address checked: a robot cell obeys whoever connects, so
+/// the network needs the user's consent, asked before anything is bound.
+fn bind(addr: &str, allow_remote: bool) -> Result<std::net::TcpListener, ExitCode> {
+    let addrs = dsm_runtime::protocol::listen_addresses(addr, allow_remote).map_err(fail)?;
+    let listener = std::net::TcpListener::bind(&addrs[..])
+        .map_err(|e| fail(format_args!("cannot listen on {addr}: {e}")))?;
+    let local = listener.local_addr().ok();
+    if local.is_some_and(|a| !dsm_runtime::protocol::is_loopback(a.ip())) && !allow_remote {
+        return Err(fail(format_args!(
+            "{addr} is not a loopback address; a robot cell on the network needs --allow-remote"
+        )));
+    }
+    if let Some(a) = local {
+        eprintln!("listening on {a}");
+    }
+    Ok(listener)
 }
