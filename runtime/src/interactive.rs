@@ -130,11 +130,23 @@ pub fn run_echoing(
         writeln!(out, "{prompt}")?;
         write!(out, "> ")?;
         out.flush()?;
-        let mut line = String::new();
-        if input.read_line(&mut line)? == 0 {
-            writeln!(out, "\n(input ended; the journal, if any, can be resumed)")?;
-            return Ok(());
-        }
+        // Memory grows with the line read, up to the protocol's cap: a stream without a
+        // newline is skipped, not held.
+        let line = match crate::protocol::read_line(input)? {
+            None => {
+                writeln!(out, "\n(input ended; the journal, if any, can be resumed)")?;
+                return Ok(());
+            }
+            Some(Ok(line)) => line,
+            Some(Err(n)) => {
+                writeln!(
+                    out,
+                    "? a line of {n} bytes; the limit is {} bytes",
+                    crate::protocol::MAX_LINE
+                )?;
+                continue;
+            }
+        };
         let answer = line.trim();
         if echo {
             writeln!(out, "{answer}")?;

@@ -9,7 +9,8 @@ use std::io::{self, BufRead, Write};
 
 pub const PROTOCOL: &str = "dsm-run/1";
 
-/// Lines longer than this are refused (and skipped to their end).
+/// Lines longer than this are refused (and skipped to their end), in the protocol and in
+/// interactive runs alike.
 pub const MAX_LINE: usize = 64 * 1024;
 
 /// How a conversation ended.
@@ -23,7 +24,7 @@ pub enum End {
 
 /// Reads one line of at most `MAX_LINE` bytes. `Ok(None)` at the end of input;
 /// `Ok(Some(Err(n)))` for a line that was too long (its `n` bytes are skipped).
-fn read_line(input: &mut impl BufRead) -> io::Result<Option<Result<String, usize>>> {
+pub(crate) fn read_line(input: &mut impl BufRead) -> io::Result<Option<Result<String, usize>>> {
     let mut buf = Vec::new();
     let mut too_long = 0usize;
     loop {

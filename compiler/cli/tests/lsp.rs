@@ -962,3 +962,30 @@ fn reach_hovers_completes_and_is_diagnosed() {
         "{d}"
     );
 }
+
+/// A frame announcing more bytes than the server reads is refused with the figure before
+/// anything is allocated for it, and the server ends cleanly instead of aborting (frames
+/// under the limit: every other test here).
+#[test]
+fn an_oversized_frame_is_refused_not_allocated() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dsmc"))
+        .arg("lsp")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("dsmc lsp starts");
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(b"Content-Length: 99999999999999\r\n\r\n{}")
+        .expect("writes");
+    let out = child.wait_with_output().expect("ends");
+    assert!(out.status.code().is_some(), "killed by a signal: {out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("a frame of 99999999999999 bytes; the limit is 67108864"),
+        "{err}"
+    );
+}

@@ -750,3 +750,30 @@ fn journals_are_made_after_the_listener_and_resumed_only_from_files() {
     }
     let _ = std::fs::remove_file(&fifo);
 }
+
+/// An interactive answer longer than the protocol's line cap is skipped with the limit in
+/// words, not held in memory; the run goes on with the next line.
+#[test]
+fn an_endless_interactive_line_is_skipped_with_the_limit() {
+    let policy = policy_file("long-line.policy.json", "motor_one_lid", "B", "II");
+    let mut child = dsmc()
+        .args(["run", "--interactive"])
+        .arg(&policy)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    let mut input = vec![b'x'; 1 << 20];
+    input.extend_from_slice(b"\nq\n");
+    let mut stdin = child.stdin.take().expect("stdin");
+    let writer = std::thread::spawn(move || stdin.write_all(&input));
+    let out = child.wait_with_output().expect("ends");
+    let _ = writer.join();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("? a line of 1048577 bytes; the limit is 65536 bytes"),
+        "{}",
+        &text[..text.len().min(2000)]
+    );
+    assert!(text.len() < 10_000, "the line was not echoed");
+}

@@ -793,8 +793,112 @@ impl Args {
     }
 }
 
+/// The largest LSP frame the server reads (64 MiB): a spec far beyond any written by hand,
+/// as JSON with its escapes. A larger frame ends the session with the figure.
+const MAX_FRAME: usize = 64 << 20;
+
+/// The longest header line of a frame (`Content-Length: ...`, `Content-Type: ...`).
+const MAX_HEADER_LINE: usize = 1024;
+
+/// Reads one frame's body, its size checked against [`MAX_FRAME`] before a byte of it is
+/// allocated (lsp-server would allocate whatever `Content-Length` announces). `Ok(None)`
+/// at the end of input.
+fn read_frame(input: &mut impl std::io::BufRead) -> std::io::Result<Option<Vec<u8>>> {
+    use std::io::{BufRead, Error, ErrorKind, Read};
+    let mut size = None;
+    loop {
+        let mut line = Vec::new();
+        let n = input
+            .by_ref()
+            .take(MAX_HEADER_LINE as u64)
+            .read_until(b'\n', &mut line)?;
+        if n == 0 {
+            return Ok(None);
+        }
+        if !line.ends_with(b"\n") {
+            return Err(Error::new(ErrorKind::InvalidData, "header line too long"));
+        }
+        let text = String::from_utf8_lossy(&line);
+        let text = text.trim_end();
+        if text.is_empty() {
+            break;
+        }
+        if let Some((name, value)) = text.split_once(':')
+            && name.trim().eq_ignore_ascii_case("Content-Length")
+        {
+            let n: usize = value.trim().parse().map_err(|_| {
+                Error::new(
+                    ErrorKind::InvalidData,
+                    format!("bad Content-Length `{value}`"),
+                )
+            })?;
+            if n > MAX_FRAME {
+                return Err(Error::new(
+                    ErrorKind::InvalidData,
+                    format!("a frame of {n} bytes; the limit is {MAX_FRAME}"),
+                ));
+            }
+            size = Some(n);
+        }
+    }
+    let n = size.ok_or_else(|| Error::new(ErrorKind::InvalidData, "no Content-Length"))?;
+    // Grows with the bytes that arrive, not with the size announced.
+    let mut body = Vec::new();
+    input.by_ref().take(n as u64).read_to_end(&mut body)?;
+    if body.len() < n {
+        return Err(Error::new(
+            ErrorKind::UnexpectedEof,
+            "the frame ended early",
+        ));
+    }
+    Ok(Some(body))
+}
+
+/// The server's stdio transport: lsp-server's, with frames read by [`read_frame`]. Returns
+/// the connection and the threads to join.
+fn stdio() -> (
+    Connection,
+    Vec<std::thread::JoinHandle<std::io::Result<()>>>,
+) {
+    let (to_writer, from_server) = crossbeam_channel::bounded::<Message>(0);
+    let writer = std::thread::spawn(move || {
+        let mut out = std::io::stdout().lock();
+        from_server.into_iter().try_for_each(|m| m.write(&mut out))
+    });
+    let (to_server, from_reader) = crossbeam_channel::bounded::<Message>(0);
+    let reader = std::thread::spawn(move || {
+        let mut input = std::io::stdin().lock();
+        let result = (|| {
+            while let Some(body) = read_frame(&mut input)? {
+                let frame = [
+                    format!("Content-Length: {}\r\n\r\n", body.len()).as_bytes(),
+                    &body,
+                ]
+                .concat();
+                let Some(msg) = Message::read(&mut std::io::Cursor::new(frame))? else {
+                    break;
+                };
+                let exit = matches!(&msg, Message::Notification(n) if n.method == "exit");
+                if to_server.send(msg).is_err() || exit {
+                    break;
+                }
+            }
+            Ok(())
+        })();
+        if let Err(e) = &result {
+            eprintln!("error: dsmc lsp: {e}");
+        }
+        result
+    });
+    let conn = Connection {
+        sender: to_writer,
+        receiver: from_reader,
+    };
+    (conn, vec![reader, writer])
+}
+
 fn serve() -> ExitCode {
-    let (conn, io) = Connection::stdio();
+    let (conn, io) = stdio();
     let caps = serde_json::to_value(capabilities()).unwrap_or_default();
     let init = match conn.initialize(caps) {
         Ok(init) => init,
@@ -828,7 +932,11 @@ fn serve() -> ExitCode {
         }
     }
     drop(conn);
-    let _ = io.join();
+    // The reader may still wait on stdin after `exit`: the writer is what must finish.
+    let mut io = io;
+    if let Some(writer) = io.pop() {
+        let _ = writer.join();
+    }
     ExitCode::SUCCESS
 }
 
