@@ -218,12 +218,78 @@ pub fn flat_label(g: &Graph, a: &Action) -> String {
     }
 }
 
+/// Which flat states a flattening writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layout {
+    /// Every (graph state, assignment of every hidden variable), node-major: flat state
+    /// `node << m | h`, the layout the point-based planners' policies are executed in.
+    Dense,
+    /// Only the (graph state, assignment) pairs the start belief reaches under the
+    /// scenario's priors: a variable at prior 0 or 1 is a constant, and a graph state an
+    /// assignment cannot lead to is not written. What `export --format pomdp` writes.
+    Reachable,
+}
+
 /// Flattens `g` under a scenario's priors: one flat state per (graph state, assignment of
 /// every hidden variable). Goal and failure absorb with reward 0; an action not available
 /// in a state loops with `invalid_reward` (well below any real plan). The initial
 /// inspection (direct-state observers) is not part of the flat model: its start belief is
 /// the prior. Observations: `moved`, `not-moved`, `absent` after an attempt, else `none`.
 pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp, ExportError> {
+    flatten_as(g, scenario, discount, Layout::Dense)
+}
+
+/// The flat states of `layout`, as (graph state, assignment as a bit mask over all hidden
+/// variables), in (state, mask) order; `None` past [`MAX_FLAT_STATES`].
+fn flat_pairs(g: &Graph, priors: &[f64], layout: Layout) -> Option<Vec<(usize, usize)>> {
+    let m = g.hidden.len();
+    let h_count = 1usize << m;
+    if layout == Layout::Dense {
+        return Some(
+            (0..g.states.len())
+                .flat_map(|n| (0..h_count).map(move |h| (n, h)))
+                .collect(),
+        );
+    }
+    let free: Vec<usize> = (0..m)
+        .filter(|&v| priors[v] > 0.0 && priors[v] < 1.0)
+        .collect();
+    let fixed: usize = (0..m).filter(|&v| priors[v] >= 1.0).map(|v| 1 << v).sum();
+    let mut seen = std::collections::BTreeSet::new();
+    let mut queue = std::collections::VecDeque::new();
+    for k in 0..1usize << free.len() {
+        let h = free
+            .iter()
+            .enumerate()
+            .filter(|(b, _)| k >> b & 1 == 1)
+            .fold(fixed, |h, (_, &v)| h | 1 << v);
+        if seen.insert((g.start, h)) {
+            queue.push_back((g.start, h));
+        }
+    }
+    while let Some((n, h)) = queue.pop_front() {
+        if seen.len() > MAX_FLAT_STATES {
+            return None;
+        }
+        let hv: Vec<bool> = (0..m).map(|v| h >> v & 1 == 1).collect();
+        for &a in &g.states[n].actions {
+            for out in &g.actions[a].outcomes {
+                if out.probability(&hv) > 0.0 && seen.insert((out.next, h)) {
+                    queue.push_back((out.next, h));
+                }
+            }
+        }
+    }
+    Some(seen.into_iter().collect())
+}
+
+/// [`flatten`] with the flat states of `layout`.
+pub fn flatten_as(
+    g: &Graph,
+    scenario: Option<&str>,
+    discount: f64,
+    layout: Layout,
+) -> Result<Pomdp, ExportError> {
     if !(discount > 0.0 && discount < 1.0) {
         return Err(ExportError::Discount(discount));
     }
@@ -234,22 +300,23 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
         .priors(scenario)
         .ok_or_else(|| ExportError::UnknownScenario(scenario.unwrap_or("").into()))?;
     let m = g.hidden.len();
+    let too_large = ExportError::TooLarge {
+        hidden: m,
+        states: g.states.len(),
+    };
     let flat = g
         .states
         .len()
         .saturating_mul(1usize.checked_shl(m as u32).unwrap_or(usize::MAX));
-    if m > MAX_FLAT_VARS || flat > MAX_FLAT_STATES {
-        return Err(ExportError::TooLarge {
-            hidden: m,
-            states: g.states.len(),
-        });
+    if m > MAX_FLAT_VARS || (layout == Layout::Dense && flat > MAX_FLAT_STATES) {
+        return Err(too_large);
     }
-    let h_count = 1usize << m;
-    let idx = |node: usize, h: usize| node * h_count + h;
+    let pairs = flat_pairs(g, &priors, layout).ok_or(too_large)?;
+    let index: BTreeMap<(usize, usize), usize> =
+        pairs.iter().enumerate().map(|(i, &p)| (p, i)).collect();
+    let idx = |node: usize, h: usize| index.get(&(node, h)).copied();
     let assignment = |h: usize| -> Vec<bool> { (0..m).map(|v| h >> v & 1 == 1).collect() };
-    let states: Vec<String> = (0..g.states.len())
-        .flat_map(|n| (0..h_count).map(move |h| format!("s{n}h{h}")))
-        .collect();
+    let states: Vec<String> = pairs.iter().map(|(n, h)| format!("s{n}h{h}")).collect();
     // Distinct action labels across states, in first-seen order.
     let mut labels: Vec<String> = vec![];
     let label = |a: &Action| flat_label(g, a);
@@ -292,14 +359,14 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
     let mut t = vec![vec![BTreeMap::new(); ns]; na];
     let mut r = vec![vec![BTreeMap::new(); ns]; na];
     let mut o = vec![vec![vec![0.0; nz]; ns]; na];
-    for (n, state) in g.states.iter().enumerate() {
+    for (s, &(n, h)) in pairs.iter().enumerate() {
+        let state = &g.states[n];
         let available: BTreeMap<String, &Action> = state
             .actions
             .iter()
             .map(|&a| (label(&g.actions[a]), &g.actions[a]))
             .collect();
-        for h in 0..h_count {
-            let s = idx(n, h);
+        {
             let hv = assignment(h);
             for (ai, l) in labels.iter().enumerate() {
                 match (state.terminal, available.get(l)) {
@@ -309,8 +376,8 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
                         let mut expected = 0.0;
                         for out in &action.outcomes {
                             let p = out.probability(&hv);
-                            if p > 0.0 {
-                                let s2 = idx(out.next, h);
+                            // Every pair an outcome reaches is a flat state (`flat_pairs`).
+                            if let Some(s2) = idx(out.next, h).filter(|_| p > 0.0) {
                                 *t[ai][s].entry(s2).or_insert(0.0) += p;
                                 expected += p * out.reward;
                             }
@@ -334,9 +401,9 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
     // report depends on the hidden assignment, which the end state holds.
     for (ai, l) in labels.iter().enumerate() {
         let sample = g.actions.iter().find(|a| &label(a) == l);
-        for (n, state) in g.states.iter().enumerate() {
-            for h in 0..h_count {
-                let s2 = idx(n, h);
+        for (s2, &(n, h)) in pairs.iter().enumerate() {
+            let state = &g.states[n];
+            {
                 let row = &mut o[ai][s2];
                 if let Some(a) = sample.filter(|a| a.kind == ActionKind::Inspect) {
                     let part = a.part.unwrap_or(0);
@@ -379,8 +446,9 @@ pub fn flatten(g: &Graph, scenario: Option<&str>, discount: f64) -> Result<Pomdp
         }
     }
     let mut start = vec![0.0; ns];
-    for h in 0..h_count {
-        start[idx(g.start, h)] = (0..m)
+    for (s, _) in pairs.iter().enumerate().filter(|(_, p)| p.0 == g.start) {
+        let h = pairs[s].1;
+        start[s] = (0..m)
             .map(|v| {
                 if h >> v & 1 == 1 {
                     priors[v]

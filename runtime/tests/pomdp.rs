@@ -167,3 +167,51 @@ fn flattening_refuses_what_solvers_cannot_take() {
     );
     assert!(dsm_runtime::pomdp::flatten(&g, Some("nope"), 0.9).is_err());
 }
+
+/// `export --format pomdp` writes only what the scenario reaches: a condition at prior 0
+/// or 1 is a constant (at most half the pairs of the cap's one variable stay, fewer where a
+/// graph state is then out of reach), and every state it
+/// keeps has the dense model's transitions, observations and rewards, under the same names
+/// (pairs no assignment leads to, such as the goal of the stuck cap, go at any prior).
+#[test]
+fn the_reachable_export_is_the_dense_model_restricted() {
+    use dsm_runtime::pomdp::{Layout, flatten_as};
+    for prior in [0.0, 0.25, 1.0] {
+        let mut g = cap_graph();
+        g.hidden[0].prior = prior;
+        let dense = flatten_as(&g, None, 0.9, Layout::Dense).expect("dense");
+        let kept = flatten_as(&g, None, 0.9, Layout::Reachable).expect("reachable");
+        let constant = prior == 0.0 || prior == 1.0;
+        assert!(
+            !kept.states.is_empty()
+                && kept.states.len() < dense.states.len()
+                && (!constant || kept.states.len() * 2 <= dense.states.len()),
+            "prior {prior}: {} of {}",
+            kept.states.len(),
+            dense.states.len()
+        );
+        let at = |name: &str| {
+            dense
+                .states
+                .iter()
+                .position(|s| s == name)
+                .expect("in dense")
+        };
+        for (s, name) in kept.states.iter().enumerate() {
+            let d = at(name);
+            assert_eq!(kept.start[s], dense.start[d], "start {name}");
+            for a in 0..kept.actions.len() {
+                let named = |m: &dsm_runtime::pomdp::Pomdp, row: usize| -> Vec<(String, f64)> {
+                    m.t[a][row]
+                        .iter()
+                        .map(|(&s2, &p)| (m.states[s2].clone(), p))
+                        .collect()
+                };
+                assert_eq!(named(&kept, s), named(&dense, d), "T {name}");
+                assert_eq!(kept.o[a][s], dense.o[a][d], "O {name}");
+                assert_eq!(kept.reward(a, s), dense.reward(a, d), "R {name}");
+            }
+        }
+        assert_eq!(parse(&kept.to_text()).expect("parses"), kept);
+    }
+}

@@ -76,8 +76,14 @@ fn fnv1a(text: &str) -> String {
 /// The case's graph and its flat export, as `.pomdp` text.
 fn model(case: &Case) -> (Graph, String) {
     let g = compile(case.product, case.system);
-    let m = dsm_runtime::pomdp::flatten(&g, Some(case.scenario), dsm_runtime::solve::DISCOUNT)
-        .expect("flattens");
+    // What `export --format pomdp` writes: only the pairs the scenario reaches.
+    let m = dsm_runtime::pomdp::flatten_as(
+        &g,
+        Some(case.scenario),
+        dsm_runtime::solve::DISCOUNT,
+        dsm_runtime::pomdp::Layout::Reachable,
+    )
+    .expect("flattens");
     (g, m.to_text())
 }
 

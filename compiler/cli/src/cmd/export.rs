@@ -54,7 +54,10 @@ impl Args {
                 if let Some(w) = dsm_runtime::export::discount_warning(&g, gamma) {
                     eprintln!("warning: {w}");
                 }
-                match dsm_runtime::pomdp::flatten(&g, self.scenario.as_deref(), gamma) {
+                // Only what the scenario can reach: a condition at prior 0 or 1 is a
+                // constant, and states no assignment leads to are left out.
+                let layout = dsm_runtime::pomdp::Layout::Reachable;
+                match dsm_runtime::pomdp::flatten_as(&g, self.scenario.as_deref(), gamma, layout) {
                     Ok(m) => m.to_text(),
                     Err(e) => return fail(e),
                 }
