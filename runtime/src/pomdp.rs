@@ -91,66 +91,120 @@ impl Pomdp {
         let _ = writeln!(out, "observations: {}", self.observations.join(" "));
         let start: Vec<String> = self.start.iter().map(|p| num(*p)).collect();
         let _ = writeln!(out, "start: {}\n", start.join(" "));
-        for (a, name) in self.actions.iter().enumerate() {
-            for (s, row) in self.t[a].iter().enumerate() {
-                for (s2, p) in row {
-                    let _ = writeln!(
-                        out,
-                        "T: {name} : {} : {} {}",
-                        self.states[s],
-                        self.states[*s2],
-                        num(*p)
-                    );
-                }
-            }
+        // Each table is written as a default and its exceptions, which the format reads in
+        // order, later entries replacing earlier ones: most (action, state) pairs of a
+        // flattened graph are actions the state does not offer, a self-loop with one
+        // reward and one observation.
+        // Entries name actions and states by their position in the lists above (the format
+        // allows either): a flattened graph has tens of thousands of entries, and names
+        // would make most of the file.
+        for a in 0..self.actions.len() {
+            self.write_t(&mut out, a);
         }
-        for (a, name) in self.actions.iter().enumerate() {
-            for (s2, row) in self.o[a].iter().enumerate() {
-                let v: Vec<String> = row.iter().map(|p| num(*p)).collect();
-                let _ = writeln!(out, "O: {name} : {} {}", self.states[s2], v.join(" "));
-            }
+        for a in 0..self.actions.len() {
+            self.write_o(&mut out, a);
         }
-        for (a, name) in self.actions.iter().enumerate() {
-            for (s, row) in self.r[a].iter().enumerate() {
-                // The same reward for every next state and observation: written once, as
-                // `R: a : s : * : * r`, which solvers store per (a, s) (SARSOP's stock parser
-                // builds a dense row for each `R: a : s : s' : *` line).
-                let mut all = row.values().flatten();
-                if let Some(&v) = all.next()
-                    && all.all(|&x| x == v)
-                    && self.states.len() > 1
-                {
-                    if v != 0.0 {
-                        let _ = writeln!(out, "R: {name} : {} : * : * {}", self.states[s], num(v));
-                    }
-                    continue;
-                }
-                for (s2, rs) in row {
-                    if rs.iter().all(|x| *x == rs[0]) {
-                        if rs[0] != 0.0 {
-                            let _ = writeln!(
-                                out,
-                                "R: {name} : {} : {} : * {}",
-                                self.states[s],
-                                self.states[*s2],
-                                num(rs[0])
-                            );
-                        }
-                    } else {
-                        let v: Vec<String> = rs.iter().map(|x| num(*x)).collect();
-                        let _ = writeln!(
-                            out,
-                            "R: {name} : {} : {} {}",
-                            self.states[s],
-                            self.states[*s2],
-                            v.join(" ")
-                        );
-                    }
-                }
-            }
+        for a in 0..self.actions.len() {
+            self.write_r(&mut out, a);
         }
         out
     }
+
+    /// `T` of action `a`: `identity` first where most states loop, then each other row
+    /// (a loop's 1 replaced by 0 where the row leaves the state).
+    fn write_t(&self, out: &mut String, a: usize) {
+        let looping =
+            |s: usize, row: &BTreeMap<usize, f64>| row.len() == 1 && row.get(&s) == Some(&1.0);
+        let loops = self.t[a]
+            .iter()
+            .enumerate()
+            .filter(|(s, r)| looping(*s, r))
+            .count();
+        let identity = loops * 2 > self.states.len();
+        if identity {
+            let _ = writeln!(out, "T: {a}\nidentity");
+        }
+        for (s, row) in self.t[a].iter().enumerate() {
+            if identity && looping(s, row) {
+                continue;
+            }
+            if identity && !row.contains_key(&s) {
+                let _ = writeln!(out, "T: {a} : {} : {} 0", s, s);
+            }
+            for (s2, p) in row {
+                let _ = writeln!(out, "T: {a} : {} : {} {}", s, s2, num(*p));
+            }
+        }
+    }
+
+    /// `O` of action `a`: its most common row for every end state, then the others.
+    fn write_o(&self, out: &mut String, a: usize) {
+        let text = |row: &[f64]| row.iter().map(|p| num(*p)).collect::<Vec<_>>().join(" ");
+        let rows: Vec<String> = self.o[a].iter().map(|r| text(r)).collect();
+        let default = most_common(&rows);
+        if let Some(d) = &default {
+            let _ = writeln!(out, "O: {a} : * {d}");
+        }
+        for (s2, row) in rows.iter().enumerate() {
+            if Some(row) != default.as_ref() {
+                let _ = writeln!(out, "O: {a} : {} {row}", s2);
+            }
+        }
+    }
+
+    /// `R` of action `a`. The same reward for every next state and observation is written
+    /// once, as `R: a : s : * : * r`, which solvers store per (a, s) (SARSOP's stock parser
+    /// builds a dense row for each `R: a : s : s' : *` line); the most common such reward
+    /// first for every state (`R: a : * : * : * r`) where it is not 0.
+    fn write_r(&self, out: &mut String, a: usize) {
+        let uniform = |row: &BTreeMap<usize, Vec<f64>>| -> Option<f64> {
+            let mut all = row.values().flatten();
+            match all.next() {
+                None => Some(0.0),
+                Some(&v) => all.all(|&x| x == v).then_some(v),
+            }
+        };
+        let single = self.states.len() > 1;
+        let values: Vec<Option<f64>> = self.r[a]
+            .iter()
+            .map(|row| uniform(row).filter(|_| single))
+            .collect();
+        let texts: Vec<String> = values.iter().flatten().map(|v| num(*v)).collect();
+        let default = most_common(&texts).filter(|d| d != "0");
+        if let Some(d) = &default {
+            let _ = writeln!(out, "R: {a} : * : * : * {d}");
+        }
+        let base = default.as_deref().unwrap_or("0");
+        for (s, row) in self.r[a].iter().enumerate() {
+            if let Some(v) = values[s] {
+                let v = num(v);
+                if v != base {
+                    let _ = writeln!(out, "R: {a} : {} : * : * {v}", s);
+                }
+                continue;
+            }
+            for (s2, rs) in row {
+                if rs.iter().all(|x| *x == rs[0]) {
+                    let _ = writeln!(out, "R: {a} : {} : {} : * {}", s, s2, num(rs[0]));
+                } else {
+                    let v: Vec<String> = rs.iter().map(|x| num(*x)).collect();
+                    let _ = writeln!(out, "R: {a} : {} : {} {}", s, s2, v.join(" "));
+                }
+            }
+        }
+    }
+}
+
+/// The most frequent of `items` (the first of equally frequent ones); `None` when empty.
+fn most_common(items: &[String]) -> Option<String> {
+    let mut count: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    for (i, x) in items.iter().enumerate() {
+        count.entry(x).or_insert((0, i)).0 += 1;
+    }
+    count
+        .into_iter()
+        .max_by(|a, b| a.1.0.cmp(&b.1.0).then(b.1.1.cmp(&a.1.1)))
+        .map(|(x, _)| x.to_string())
 }
 
 /// Why a flat model is not a POMDP ([`Pomdp::validate`]).
@@ -1017,6 +1071,11 @@ pub fn parse_with(text: &str, limits: PomdpLimits) -> Result<Pomdp, ParseError> 
     }
     for (&(a, s), &v) in &expected {
         let width = no.max(1);
+        // A zero reward is no entry (what a writer leaves out); one written over a default
+        // puts the default back to zero.
+        if v == 0.0 {
+            continue;
+        }
         for &s2 in m.t[a][s].keys() {
             m.r[a][s].entry(s2).or_insert_with(|| vec![v; width]);
         }

@@ -130,11 +130,13 @@ fn rewards_are_written_as_expected_values_and_read_back() {
         assert_eq!(fields.len(), 5, "{l}");
         assert!(fields[3] == "*" && fields[4].starts_with("* "), "{l}");
     }
-    // One number per state: the attempt on the cap in s2 when it is free (h0).
-    assert!(
-        text.contains("R: remove-cap-gripper : s2h0 : * : * -12\n"),
-        "{text}"
-    );
+    // One number per state: the attempt on the cap (action 0) in s2 when it is free (h0,
+    // state 4 of the list): entries name actions and states by position.
+    assert!(text.contains("R: 0 : 4 : * : * -12\n"), "{text}");
+    // Defaults, then exceptions: the loops of actions a state does not offer are one
+    // `identity`, the most common observation row one `*` line.
+    assert!(text.contains("T: 1\nidentity\n") || text.contains("T: 0\nidentity\n"), "{text}");
+    assert!(text.lines().any(|l| l.starts_with("O: 0 : * ")), "{text}");
     let back = parse(&text).expect("parses");
     assert_eq!(back, flat);
     for a in 0..flat.actions.len() {

@@ -24,13 +24,28 @@ except ImportError:
 
 
 def parse(path):
-    """The subset of the format dsm writes: explicit T, O (rows) and R, per next state or as
-    the expected reward of (action, state) (`R: a : s : * : * r`, next state `*`)."""
+    """The subset of the format dsm writes: T entries (after an optional `identity` default),
+    O rows (after an optional default for every end state `*`) and R, per next state or as
+    the expected reward of (action, state) (`R: a : s : * : * r`, next state `*`; `s` may be
+    `*`, a default). Later entries replace earlier ones, as the format says; the result is
+    explicit per (state, action), rows in the order written."""
     m = {"T": {}, "O": {}, "R": {}}
+    identity, o_default, r_default = set(), {}, {}
+    explicit = set()
+    pending_identity = None
+
+    def named(kind, tok):
+        """A state or action by name, or by its position in the header's list (`*` kept)."""
+        return m[kind][int(tok)] if tok.isdigit() else tok
+
     with open(path, encoding="utf-8") as f:
         for line in f:
             line = line.split("#")[0].strip()
             if not line:
+                continue
+            if line == "identity" and pending_identity is not None:
+                identity.add(pending_identity)
+                pending_identity = None
                 continue
             key, _, rest = line.partition(":")
             rest = rest.strip()
@@ -41,18 +56,48 @@ def parse(path):
             elif key == "start":
                 m["start"] = [float(x) for x in rest.split()]
             elif key == "T":
-                a, s, tail = [x.strip() for x in rest.split(":")]
+                fields = [x.strip() for x in rest.split(":")]
+                if len(fields) == 1:
+                    pending_identity = named("actions", fields[0])
+                    continue
+                a, s, tail = fields
                 s2, p = tail.split()
-                m["T"].setdefault((s, a), []).append((s2, float(p)))
+                a, s, s2 = named("actions", a), named("states", s), named("states", s2)
+                row = m["T"].setdefault((s, a), {})
+                # The first entry of a row replaces the identity's loop as a whole.
+                if (s, a) not in explicit:
+                    explicit.add((s, a))
+                    row.clear()
+                if float(p) == 0.0:
+                    row.pop(s2, None)
+                else:
+                    row[s2] = float(p)
             elif key == "O":
                 a, tail = [x.strip() for x in rest.split(":", 1)]
                 s2, *ps = tail.split()
-                m["O"][(a, s2)] = [float(p) for p in ps]
+                a, s2 = named("actions", a), named("states", s2)
+                if s2 == "*":
+                    o_default[a] = [float(p) for p in ps]
+                else:
+                    m["O"][(a, s2)] = [float(p) for p in ps]
             elif key == "R":
                 parts = [x.strip() for x in rest.split(":")]
-                a, s, s2 = parts[0], parts[1], parts[2]
-                r = float(parts[3].split()[-1])
-                m["R"][(a, s, s2)] = r
+                a, s, s2 = parts[0], parts[1], parts[2].split()[0]
+                a, s, s2 = named("actions", a), named("states", s), named("states", s2)
+                r = float(parts[-1].split()[-1])
+                if s == "*":
+                    r_default[a] = r
+                else:
+                    m["R"][(a, s, s2)] = r
+    for a in m["actions"]:
+        for s in m["states"]:
+            if a in identity and (s, a) not in explicit:
+                m["T"][(s, a)] = {s: 1.0}
+            if a in o_default:
+                m["O"].setdefault((a, s), o_default[a])
+            if a in r_default:
+                m["R"].setdefault((a, s, "*"), r_default[a])
+    m["T"] = {k: list(v.items()) for k, v in m["T"].items()}
     return m
 
 
