@@ -7,8 +7,8 @@ use crate::model::graph::{Action, ActionKind, ActionResult, Graph};
 use crate::model::input::FileError;
 use crate::model::key::ActionKey;
 use crate::model::limits::{
-    MAX_FLAT_STATES, MAX_FLAT_VARS, MAX_POMDP_ACTIONS, MAX_POMDP_ENTRIES, MAX_POMDP_OBSERVATIONS,
-    MAX_POMDP_STATES,
+    MAX_FLAT_STATES, MAX_FLAT_VARS, MAX_MAGNITUDE, MAX_POMDP_ACTIONS, MAX_POMDP_ENTRIES,
+    MAX_POMDP_OBSERVATIONS, MAX_POMDP_STATES,
 };
 use crate::model::observation::Observation;
 use std::collections::BTreeMap;
@@ -540,6 +540,17 @@ pub enum ParseErrorKind {
     UnexpectedEnd,
     #[error("expected `{expected}`, found `{found}`")]
     Expected { expected: String, found: String },
+    #[error("`{0}` is beyond +-{MAX_MAGNITUDE:e}: sums of rewards would not stay finite")]
+    TooLargeNumber(String),
+    #[error(
+        "{states} states x {actions} actions would take about {mib} MiB to read and solve, above the limit of {limit_mib} MiB (`dsmc solve --memory`)"
+    )]
+    TooMuchMemory {
+        states: usize,
+        actions: usize,
+        mib: usize,
+        limit_mib: usize,
+    },
     #[error("`{0}` is not a number")]
     NotANumber(String),
     #[error("expected a number, found `{0}`")]
@@ -659,7 +670,13 @@ impl Parser {
         let t = self.next()?;
         if Self::is_number(&t) {
             match t.parse::<f64>() {
-                Ok(x) if x.is_finite() => Ok(x),
+                Ok(x) if x.abs() <= MAX_MAGNITUDE => Ok(x),
+                // Past this a reward summed over a plan, or times a probability, is no
+                // longer a finite number: values would print as null.
+                Ok(x) if x.is_finite() => Err(ParseError {
+                    line: self.toks[self.pos - 1].line,
+                    kind: ParseErrorKind::TooLargeNumber(t),
+                }),
                 _ => Err(ParseError {
                     line: self.toks[self.pos - 1].line,
                     kind: ParseErrorKind::NotANumber(t),
@@ -760,6 +777,24 @@ pub struct PomdpLimits {
     pub observations: usize,
     /// Entries of the tables per (action, state) and per (action, state, observation).
     pub entries: usize,
+    /// The memory the tables may take, estimated from the declared sizes
+    /// ([`table_bytes`]) before any is allocated.
+    pub memory_bytes: usize,
+}
+
+/// The default of [`PomdpLimits::memory_bytes`]: 2 GiB.
+pub const DEFAULT_POMDP_MEMORY: usize = 2 << 30;
+
+/// What a model with these sizes takes to read and solve, about, per (action, state): its
+/// transition row (a tree node: every row has an entry, it sums to 1), its reward and
+/// observation rows, and the rows the point-based solvers build from them. Calibrated on a
+/// 400,000 x 50 x 2 model with identity transitions and uniform observations: SARSOP peaked
+/// at 8.5 GB (10 backups), this says 8.9 GiB. More entries per row take more.
+pub fn table_bytes(states: usize, actions: usize, observations: usize) -> usize {
+    const PER_PAIR: usize = 448;
+    actions
+        .saturating_mul(states)
+        .saturating_mul(PER_PAIR.saturating_add(observations.max(1).saturating_mul(16)))
 }
 
 impl Default for PomdpLimits {
@@ -769,6 +804,7 @@ impl Default for PomdpLimits {
             actions: MAX_POMDP_ACTIONS,
             observations: MAX_POMDP_OBSERVATIONS,
             entries: MAX_POMDP_ENTRIES,
+            memory_bytes: DEFAULT_POMDP_MEMORY,
         }
     }
 }
@@ -846,6 +882,15 @@ pub fn parse_with(text: &str, limits: PomdpLimits) -> Result<Pomdp, ParseError> 
             what: "table entries (actions x states x observations)",
             declared: cells,
             limit: limits.entries,
+        });
+    }
+    let bytes = table_bytes(ns, na, no);
+    if bytes > limits.memory_bytes {
+        return p.err(ParseErrorKind::TooMuchMemory {
+            states: ns,
+            actions: na,
+            mib: bytes >> 20,
+            limit_mib: limits.memory_bytes >> 20,
         });
     }
     // Expected rewards R(s, a) given as `R: a : s : * : * r`, by (action, state).

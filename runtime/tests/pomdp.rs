@@ -135,7 +135,10 @@ fn rewards_are_written_as_expected_values_and_read_back() {
     assert!(text.contains("R: 0 : 4 : * : * -12\n"), "{text}");
     // Defaults, then exceptions: the loops of actions a state does not offer are one
     // `identity`, the most common observation row one `*` line.
-    assert!(text.contains("T: 1\nidentity\n") || text.contains("T: 0\nidentity\n"), "{text}");
+    assert!(
+        text.contains("T: 1\nidentity\n") || text.contains("T: 0\nidentity\n"),
+        "{text}"
+    );
     assert!(text.lines().any(|l| l.starts_with("O: 0 : * ")), "{text}");
     let back = parse(&text).expect("parses");
     assert_eq!(back, flat);

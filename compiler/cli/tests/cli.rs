@@ -1079,3 +1079,71 @@ fn outputs_never_replace_inputs_links_or_special_files() {
         std::fs::symlink_metadata(dir.join("alias.dsm")).is_ok_and(|m| m.file_type().is_symlink())
     );
 }
+
+/// A .pomdp file is paid for only once its sizes are: a 103-byte model declaring 400,000
+/// states x 50 actions is refused with the memory it would take before any table is made
+/// (it took 8.5 GB to solve), `--memory` moves the limit both ways, and is refused where it
+/// cannot act; a reward no sum over a plan could keep finite is refused with its line.
+#[test]
+fn pomdp_files_are_sized_before_they_are_read() {
+    let dir = scratch("pomdp-sizes");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let big = dir.join("big.pomdp");
+    std::fs::write(
+        &big,
+        "discount: 0.9\nvalues: reward\nstates: 400000\nactions: 50\nobservations: 2\nT: * identity\nO: * : * uniform\n",
+    )
+    .expect("write");
+    let out = dsmc(
+        &["solve", big.to_str().expect("utf-8"), "--planner", "sarsop"],
+        &workspace(),
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("400000 states x 50 actions would take about 9155 MiB to read and solve, above the limit of 2048 MiB"),
+        "{err}"
+    );
+    let tiger = workspace().join("tests/fixtures/pomdp/tiger.95.pomdp");
+    let tiger = tiger.to_str().expect("utf-8");
+    let small = dsmc(
+        &["solve", tiger, "--planner", "pbvi", "--memory", "0"],
+        &workspace(),
+    );
+    assert_eq!(small.status.code(), Some(1));
+    assert!(
+        text(&small.stderr).contains("above the limit of 0 MiB"),
+        "{}",
+        text(&small.stderr)
+    );
+    let ok = dsmc(
+        &["solve", tiger, "--planner", "pbvi", "--memory", "1"],
+        &workspace(),
+    );
+    assert!(ok.status.success(), "{}", text(&ok.stderr));
+    let product = dsmc(
+        &["solve", "examples/motor_one_lid.dsm", "--memory", "100"],
+        &workspace(),
+    );
+    assert_eq!(product.status.code(), Some(2));
+    assert!(text(&product.stderr).contains("`--memory` bounds a .pomdp file"));
+    let huge = dir.join("huge-reward.pomdp");
+    std::fs::write(
+        &huge,
+        "discount: 0.9\nvalues: reward\nstates: 1\nactions: 1\nobservations: 1\nT: 0 : 0 : 0 1\nO: 0 : 0 : 0 1\nR: 0 : 0 : 0 : 0 1e308\n",
+    )
+    .expect("write");
+    let out = dsmc(
+        &[
+            "solve",
+            huge.to_str().expect("utf-8"),
+            "--planner",
+            "sarsop",
+        ],
+        &workspace(),
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    assert!(err.contains("line 8: `1e308` is beyond"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

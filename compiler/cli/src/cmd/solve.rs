@@ -63,6 +63,11 @@ pub struct Args {
     /// the same policy on any machine).
     #[arg(long)]
     max_expansions: Option<usize>,
+    /// A .pomdp file: the most memory (MiB) its tables may take, estimated from the sizes
+    /// it declares before any is allocated (default 2048). Refused with a product, whose
+    /// flat model `--max-states` bounds.
+    #[arg(long)]
+    memory: Option<usize>,
     #[command(flatten)]
     geometry: GeometryArgs,
 }
@@ -104,6 +109,11 @@ impl Args {
             .is_some_and(|e| e.eq_ignore_ascii_case("pomdp"));
         if let Some(why) = self.gamma.and_then(|_| self.gamma_refused(pomdp_file)) {
             return usage(why);
+        }
+        if self.memory.is_some() && !pomdp_file {
+            return usage(
+                "`--memory` bounds a .pomdp file's tables; a product's flat model is bounded by `--max-states`",
+            );
         }
         if pomdp_file {
             return self.solve_pomdp_file();
@@ -294,7 +304,11 @@ impl Args {
             Ok(t) => t,
             Err(e) => return fail(e),
         };
-        let model = match dsm_runtime::pomdp::parse(&text) {
+        let mut limits = dsm_runtime::pomdp::PomdpLimits::default();
+        if let Some(mb) = self.memory {
+            limits.memory_bytes = mb.saturating_mul(1 << 20);
+        }
+        let model = match dsm_runtime::pomdp::parse_with(&text, limits) {
             Ok(m) => m,
             Err(e) => return fail(format_args!("{}: {e}", self.input.display())),
         };
