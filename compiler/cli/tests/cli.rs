@@ -1147,3 +1147,33 @@ fn pomdp_files_are_sized_before_they_are_read() {
     assert!(err.contains("line 8: `1e308` is beyond"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `check` says ok only where `compile` would compile: a spec that checks but whose mesh
+/// does not read gets compile's error, not "ok".
+#[test]
+fn check_reports_what_compile_would_refuse() {
+    let dir = scratch("check-compile");
+    std::fs::write(
+        dir.join("broken.stl"),
+        "solid nothing\nthis is not an STL facet\n",
+    )
+    .expect("mesh");
+    std::fs::write(
+        dir.join("box.dsm"),
+        "product box {\n  targets: [lid]\n  fixed: [base]\n  system: cell\n}\n\n\
+         part base {\n  mesh: \"broken.stl\"\n}\n\n\
+         part lid {\n  mesh: \"broken.stl\"\n}\n\n\
+         tool gripper {\n  motion: pull\n  separates: any\n  time: 4 s\n}\n\n\
+         system cell {\n  tools: [gripper]\n  t_change: 5 s\n  t_place: 2 s\n}\n",
+    )
+    .expect("spec");
+    let spec = dir.join("box.dsm");
+    let spec = spec.to_str().expect("utf-8");
+    let compile = dsmc(&["compile", spec], &workspace());
+    assert_eq!(compile.status.code(), Some(1), "{}", text(&compile.stderr));
+    let check = dsmc(&["check", spec], &workspace());
+    let said = text(&check.stdout) + &text(&check.stderr);
+    assert_ne!(check.status.code(), Some(0), "check said ok: {said}");
+    assert!(!said.contains("ok ("), "{said}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

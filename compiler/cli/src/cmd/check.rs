@@ -16,8 +16,8 @@ pub struct Args {
 
 /// The targets no plan removes on the product's own system, as warnings: the check
 /// proper cannot tell (it has no geometry), so a spec that checks clean is compiled too,
-/// psi from the cache beside it. A spec that does not compile is left to `dsmc compile`,
-/// which says why.
+/// psi from the cache beside it. A spec that does not compile gets the errors `dsmc
+/// compile` would give it (meshes that do not read, a graph past a limit).
 fn never_removed(
     file: &std::path::Path,
     checked: &dsm_frontend::Checked,
@@ -48,7 +48,11 @@ fn never_removed(
             })
             .map(dsm_frontend::error::CheckError::diagnostic)
             .collect(),
-        Err(_) => vec![],
+        // What `compile` would refuse, `check` says: an ok here is an ok there.
+        Err(errors) => errors
+            .iter()
+            .map(dsm_frontend::error::CheckError::diagnostic)
+            .collect(),
     }
 }
 

@@ -331,6 +331,17 @@ pub fn check_destination(path: &Path) -> Result<(), ExitCode> {
 /// (`graph.json.gz`, docs/model.md).
 pub fn write_output(path: &Path, contents: &str) -> Result<(), ExitCode> {
     check_destination(path)?;
+    // Every file dsmc writes is one it reads back: nothing past its reader's limit (which
+    // holds for compressed files too, decompressed).
+    let limit = dsm_runtime::model::limits::MAX_INPUT_BYTES;
+    if contents.len() as u64 > limit {
+        return Err(fail(format_args!(
+            "{}: {} MiB, more than dsmc reads back ({} MiB); nothing written (a smaller product or fewer conditions, --max-states, or the exact planner on the spec itself, which makes only the states it needs)",
+            path.display(),
+            contents.len() >> 20,
+            limit >> 20
+        )));
+    }
     write_atomic(path, &dsm_runtime::model::encoding::encode(path, contents))
         .map_err(|e| fail(format_args!("cannot write {}: {e}", path.display())))
 }
@@ -438,4 +449,26 @@ pub fn pairs_progress(pairs: usize) -> indicatif::ProgressBar {
         bar.set_style(style);
     }
     bar
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A document past what dsmc reads back is refused and nothing is written; one at the
+    /// limit is written.
+    #[test]
+    fn outputs_past_the_readers_limit_are_not_written() {
+        let dir = std::env::temp_dir().join(format!("dsmc-write-limit-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let limit = dsm_runtime::model::limits::MAX_INPUT_BYTES as usize;
+        let big = dir.join("big.graph.json");
+        assert!(write_output(&big, &"x".repeat(limit + 1)).is_err());
+        assert!(!big.exists(), "nothing written");
+        let ok = dir.join("ok.txt");
+        assert!(write_output(&ok, &"x".repeat(limit)).is_ok());
+        assert_eq!(std::fs::metadata(&ok).expect("written").len(), limit as u64);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
