@@ -1177,3 +1177,23 @@ fn check_reports_what_compile_would_refuse() {
     assert!(!said.contains("ok ("), "{said}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// psi's heading names what it counts and claims nothing: a part blocked every way reads
+/// "free in 0 of N directions" under it, never "free against all other parts".
+#[test]
+fn psi_headings_do_not_contradict_their_counts() {
+    let out = dsmc(
+        &["psi", "examples/motor_one_lid.dsm", "rotor"],
+        &workspace(),
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let said = text(&out.stdout);
+    assert!(said.contains("free in 0 of "), "{said}");
+    assert!(
+        said.contains(
+            "removability of rotor: the directions in which it is free of every other part at once"
+        ),
+        "{said}"
+    );
+    assert!(!said.contains("free against"), "{said}");
+}

@@ -777,3 +777,99 @@ fn an_endless_interactive_line_is_skipped_with_the_limit() {
     );
     assert!(text.len() < 10_000, "the line was not echoed");
 }
+
+/// The examples with some files' text replaced: variants of a product for a claim's
+/// condition.
+struct Variant {
+    root: common::Rooted,
+    replaced: std::collections::BTreeMap<PathBuf, String>,
+}
+
+impl dsm_frontend::source::Provider for Variant {
+    fn read(&self, path: &Path) -> std::io::Result<String> {
+        match self.replaced.get(path) {
+            Some(text) => Ok(text.clone()),
+            None => self.root.read(path),
+        }
+    }
+    fn exists(&self, path: &Path) -> bool {
+        self.replaced.contains_key(path) || self.root.exists(path)
+    }
+    fn is_folder(&self, path: &Path) -> bool {
+        self.root.is_folder(path)
+    }
+    fn read_bytes(&self, path: &Path) -> std::io::Result<Vec<u8>> {
+        match self.replaced.get(path) {
+            Some(text) => Ok(text.clone().into_bytes()),
+            None => self.root.read_bytes(path),
+        }
+    }
+}
+
+/// The single-lid motor on B, scenario II, with `file`'s `from` replaced by `to`: the
+/// exact policy's rollout with screw1 stuck.
+fn motor_variant_rollout(file: &str, from: &str, to: &str) -> Vec<String> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let path = Path::new("examples").join(file);
+    let text = std::fs::read_to_string(root.join(&path)).expect("example");
+    assert!(text.contains(from), "{file} has `{from}`");
+    let world = Variant {
+        root: common::Rooted::new(root),
+        replaced: [(path, text.replacen(from, to, 1))].into(),
+    };
+    let spec = Path::new("examples/motor_one_lid.dsm");
+    let checked = dsm_frontend::check(spec, &world);
+    let model = checked.model.expect("the variant checks");
+    let options = dsm_pipeline::CompileOptions {
+        geometry: common::GEOMETRY,
+        cache_dir: None,
+        ..Default::default()
+    };
+    let (g, _, _) = dsm_pipeline::compile(&model, &checked.db, &world, Some("B"), &options)
+        .map_err(|e| format!("{e:?}"))
+        .expect("the variant compiles");
+    let file = planner::solve(&Exact, &g, Some("II")).expect("solves");
+    rollout(&file, &["screw1_stuck"])
+}
+
+/// README, "Rollout 1": the paper's agent mills the lid after the stuck screw; ours mills
+/// the screw, because milling may take the screw (its outline costs 7 s and 1 s of value
+/// against the lid's 44 s and 120 s). The claim's condition, measured: with a mill that
+/// takes only the lid, the policy tries the screw and mills the lid as the paper's does. A
+/// cheaper lid does not bring the paper's rollout back: worth 80 s or less, the lid is
+/// milled at once, before any screw is tried; worth 100 s, the screw is still milled.
+#[test]
+fn rollout_1_mills_the_lid_when_only_the_lid_may_be_milled() {
+    let steps = motor_variant_rollout(
+        "cells.dsm",
+        "separates: any\n  feed",
+        "separates: [lid]\n  feed",
+    );
+    let tried = steps
+        .iter()
+        .position(|s| s == "remove screw1 (screwdriver) -> not_moved")
+        .unwrap_or_else(|| panic!("{steps:?}"));
+    assert!(
+        steps[tried..]
+            .iter()
+            .any(|s| s == "destroy lid (mill) -> destroyed"),
+        "{steps:?}"
+    );
+    assert!(
+        steps.iter().all(|s| !s.contains("destroy screw")),
+        "{steps:?}"
+    );
+    let at_80 = motor_variant_rollout("motor_one_lid.dsm", "value: 120 s", "value: 80 s");
+    assert_eq!(at_80[0], "destroy lid (mill) -> destroyed", "{at_80:?}");
+    let at_100 = motor_variant_rollout("motor_one_lid.dsm", "value: 120 s", "value: 100 s");
+    assert!(
+        at_100
+            .iter()
+            .any(|s| s == "destroy screw1 (mill) -> destroyed"),
+        "{at_100:?}"
+    );
+    assert!(
+        at_100.iter().all(|s| !s.contains("destroy lid")),
+        "{at_100:?}"
+    );
+}

@@ -82,7 +82,7 @@ impl Args {
             Some(j) => (
                 a.pair(i, j).clone(),
                 format!(
-                    "psi({}, {}): {} free against {}",
+                    "psi({}, {}): the directions in which {} is free of {}",
                     part_i,
                     part_j.unwrap_or(""),
                     part_i,
@@ -91,7 +91,10 @@ impl Args {
             ),
             None => (
                 a.removable(i, &vec![true; n]),
-                format!("removability of {part_i}: free against all other parts together"),
+                // A label of what is counted below, not a verdict: the count may be 0.
+                format!(
+                    "removability of {part_i}: the directions in which it is free of every other part at once"
+                ),
             ),
         };
         let axes: Vec<&str> = (0..6)

@@ -7,7 +7,7 @@ use dsm_geometry::psi::Options;
 use dsm_runtime::model::graph::Graph;
 use std::path::Path;
 
-const GEOMETRY: Options = Options {
+pub const GEOMETRY: Options = Options {
     sampled: 512,
     tolerance_mm: 0.1,
 };
