@@ -806,30 +806,99 @@ impl dsm_frontend::source::Provider for Variant {
     }
 }
 
-/// The single-lid motor on B, scenario II, with `file`'s `from` replaced by `to`: the
-/// exact policy's rollout with screw1 stuck.
-fn motor_variant_rollout(file: &str, from: &str, to: &str) -> Vec<String> {
+/// Example `product` on `system` with `file`'s text replaced by `edit` of it.
+fn variant_graph(
+    product: &str,
+    system: &str,
+    file: &str,
+    edit: impl Fn(&str) -> String,
+) -> dsm_runtime::model::graph::Graph {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let path = Path::new("examples").join(file);
     let text = std::fs::read_to_string(root.join(&path)).expect("example");
-    assert!(text.contains(from), "{file} has `{from}`");
     let world = Variant {
         root: common::Rooted::new(root),
-        replaced: [(path, text.replacen(from, to, 1))].into(),
+        replaced: [(path, edit(&text))].into(),
     };
-    let spec = Path::new("examples/motor_one_lid.dsm");
-    let checked = dsm_frontend::check(spec, &world);
+    let spec = Path::new("examples").join(format!("{product}.dsm"));
+    let checked = dsm_frontend::check(&spec, &world);
     let model = checked.model.expect("the variant checks");
     let options = dsm_pipeline::CompileOptions {
         geometry: common::GEOMETRY,
         cache_dir: None,
         ..Default::default()
     };
-    let (g, _, _) = dsm_pipeline::compile(&model, &checked.db, &world, Some("B"), &options)
+    dsm_pipeline::compile(&model, &checked.db, &world, Some(system), &options)
+        .map(|(g, _, _)| g)
         .map_err(|e| format!("{e:?}"))
-        .expect("the variant compiles");
+        .expect("the variant compiles")
+}
+
+/// The single-lid motor on B, scenario II, with `file`'s `from` replaced by `to`: the
+/// exact policy's rollout with screw1 stuck.
+fn motor_variant_rollout(file: &str, from: &str, to: &str) -> Vec<String> {
+    let g = variant_graph("motor_one_lid", "B", file, |text| {
+        assert!(text.contains(from), "{file} has `{from}`");
+        text.replacen(from, to, 1)
+    });
     let file = planner::solve(&Exact, &g, Some("II")).expect("solves");
     rollout(&file, &["screw1_stuck"])
+}
+
+/// The text with the blocks `part a { ... }` and `part b { ... }` swapped in place (and
+/// their conditions' blocks likewise).
+fn swap_blocks(text: &str, kind: &str, a: &str, b: &str) -> String {
+    let block = |name: &str| {
+        let start = text
+            .find(&format!("{kind} {name} {{"))
+            .unwrap_or_else(|| panic!("no {kind} {name}"));
+        let end = start + text[start..].find("\n}\n").expect("block end") + 3;
+        (start, end)
+    };
+    let (x, y) = (block(a), block(b));
+    let (first, second) = if x.0 < y.0 { (x, y) } else { (y, x) };
+    format!(
+        "{}{}{}{}{}",
+        &text[..first.0],
+        &text[second.0..second.1],
+        &text[first.1..second.0],
+        &text[first.0..first.1],
+        &text[second.1..]
+    )
+}
+
+/// Declaration order decides nothing a user sees in the values: swapping the two large-lid
+/// screws of the two-lid motor (and their conditions) in the spec leaves every scenario's
+/// exact optimum and success probability where it was, on both systems. Only which of two
+/// equally good actions is named first may change (README, "The two-lid motor first tries
+/// the screw that might be rusted": screw2's own prior makes it first, not its place).
+#[test]
+fn declaring_screws_in_another_order_changes_no_value() {
+    for system in ["A", "B"] {
+        let plain = common::compile("motor_two_lids", system);
+        let swapped = variant_graph("motor_two_lids", system, "motor_two_lids.dsm", |t| {
+            let t = swap_blocks(t, "part", "screw1", "screw2");
+            swap_blocks(&t, "condition", "screw1_stuck", "screw2_stuck")
+        });
+        assert_ne!(
+            plain.parts.iter().position(|p| p.name == "screw1"),
+            swapped.parts.iter().position(|p| p.name == "screw1"),
+            "the swap took place"
+        );
+        for scenario in ["I", "II", "III", "IV", "V"] {
+            let value = |g: &dsm_runtime::model::graph::Graph| {
+                let e = planner::solve(&Exact, g, Some(scenario))
+                    .expect("solves")
+                    .evaluation;
+                (e.total_reward, e.success_probability)
+            };
+            let (a, b) = (value(&plain), value(&swapped));
+            assert!(
+                (a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-12,
+                "{system} {scenario}: {a:?} against {b:?}"
+            );
+        }
+    }
 }
 
 /// README, "Rollout 1": the paper's agent mills the lid after the stuck screw; ours mills
