@@ -27,7 +27,16 @@ pub enum MeshError {
     Empty,
     /// A coordinate that is not a number, or too large for the geometry kernel.
     OutOfRange,
+    /// An OBJ face with more corners than [`MAX_POLYGON_VERTICES`], at a 1-based line.
+    PolygonTooLarge {
+        line: usize,
+        vertices: usize,
+    },
 }
+
+/// The most corners an OBJ face may have. CAD exports write triangles and quads, and
+/// n-gons of a few hundred at most; the triangulation's memory grows with the corners.
+pub const MAX_POLYGON_VERTICES: usize = 4096;
 
 impl fmt::Display for MeshError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -43,6 +52,10 @@ impl fmt::Display for MeshError {
             MeshError::OutOfRange => write!(
                 f,
                 "a coordinate is not a finite number or exceeds {MAX_COORD_MM} mm"
+            ),
+            MeshError::PolygonTooLarge { line, vertices } => write!(
+                f,
+                "line {line}: a face of {vertices} corners, more than {MAX_POLYGON_VERTICES}; triangulate it on export"
             ),
         }
     }
@@ -479,6 +492,19 @@ fn extrude_annulus(inner: Option<f64>, outer: f64, length: f64, n: usize) -> Mes
 }
 
 fn load_obj(text: &str) -> Result<Vec<tobj::Model>, MeshError> {
+    // Sized before the loader triangulates (and copies) each face.
+    for (i, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        if words.next() == Some("f") {
+            let vertices = words.take(MAX_POLYGON_VERTICES + 1).count();
+            if vertices > MAX_POLYGON_VERTICES {
+                return Err(MeshError::PolygonTooLarge {
+                    line: i + 1,
+                    vertices: line.split_whitespace().count() - 1,
+                });
+            }
+        }
+    }
     let opts = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
@@ -495,6 +521,28 @@ fn load_obj(text: &str) -> Result<Vec<tobj::Model>, MeshError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_obj_face_with_too_many_corners_is_refused_with_its_line() {
+        let n = 1_000_000;
+        let mut obj = String::from("o big\n");
+        for k in 0..n {
+            let a = k as f64 * std::f64::consts::TAU / n as f64;
+            obj += &format!("v {} {} 0\n", a.cos(), a.sin());
+        }
+        obj += "f";
+        for k in 1..=n {
+            obj += &format!(" {k}");
+        }
+        obj += "\n";
+        assert_eq!(
+            Mesh::from_obj(&obj, None).err(),
+            Some(MeshError::PolygonTooLarge {
+                line: n + 2,
+                vertices: n
+            })
+        );
+    }
 
     #[test]
     fn primitives_are_closed_and_outward() {
