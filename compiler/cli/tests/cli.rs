@@ -286,9 +286,29 @@ fn psi_draws_the_map_and_caches_the_analysis() {
     );
     // A damaged cache entry is recomputed, not trusted.
     let entry = cached[0].as_ref().expect("entry").path();
+    let good = std::fs::read(&entry).expect("entry");
     std::fs::write(&entry, "{ not json").expect("damage");
     let third = dsmc(&args, &dir);
     assert_eq!(text(&first.stdout), text(&third.stdout));
+    // One that still parses but was altered (a psi bit flipped) fails its checksum: psi is
+    // computed again, the user is told once, and the rewritten entry is trusted again.
+    let mut altered = good.clone();
+    let at = altered
+        .windows(3)
+        .rposition(|w| w == b"[1,")
+        .expect("a bit set to flip");
+    altered[at + 1] = b'3';
+    std::fs::write(&entry, &altered).expect("alter");
+    let fourth = dsmc(&args, &dir);
+    assert_eq!(text(&first.stdout), text(&fourth.stdout));
+    assert!(
+        text(&fourth.stderr).contains("does not match its checksum"),
+        "{}",
+        text(&fourth.stderr)
+    );
+    assert_eq!(std::fs::read(&entry).expect("rewritten"), good);
+    let fifth = dsmc(&args, &dir);
+    assert!(!text(&fifth.stderr).contains("checksum"), "told once");
     let unknown = dsmc(&["psi", "every_feature.dsm", "peg", "nothing"], &dir);
     assert_eq!(unknown.status.code(), Some(2));
     assert!(text(&unknown.stderr).contains("no part `nothing`"));

@@ -173,6 +173,11 @@ pub enum CheckError {
         likely: Option<String>,
         by_contacts: bool,
     },
+    /// Warning: a psi cache entry did not match its checksum (altered or damaged): the
+    /// analysis was computed again and the entry rewritten.
+    CacheDamaged {
+        path: std::path::PathBuf,
+    },
     /// Warning: in this product, a tool's tool matrix matches no part.
     ToolSeparatesNothing {
         at: Loc,
@@ -262,6 +267,7 @@ impl CheckError {
         !matches!(
             self,
             CheckError::ToolSeparatesNothing { .. }
+                | CheckError::CacheDamaged { .. }
                 | CheckError::NoFixedPart { .. }
                 | CheckError::TargetNeverRemoved { .. }
                 | CheckError::MeshNotClosed { .. }
@@ -539,6 +545,13 @@ impl CheckError {
                     None => d,
                 }
             }
+            CacheDamaged { path } => Diagnostic::warning(
+                "cache-damaged",
+                format!(
+                    "the psi cache entry {} does not match its checksum (altered or damaged); psi was computed again and the entry rewritten",
+                    path.display()
+                ),
+            ),
             ToolSeparatesNothing { at, tool } => Diagnostic::warning(
                 "tool-separates-nothing",
                 format!("tool `{tool}` separates no part of this product"),

@@ -41,9 +41,14 @@ pub fn analyze_model(
     let locs: Vec<_> = model.parts.iter().map(|p| Some(p.geometry_at)).collect();
     problems.extend(assemble::thin_parts(&solids, &locs, opts.tolerance_mm));
     let key = cache::key(&solids, &opts);
-    let cached = cache_dir
-        .and_then(|d| cache::load(d, key))
-        .filter(|a| a.is_consistent(&solids));
+    let cached = match cache_dir.map(|d| cache::load(d, key)) {
+        Some(cache::Loaded::Hit(a)) => Some(a).filter(|a| a.is_consistent(&solids)),
+        Some(cache::Loaded::Damaged(path)) => {
+            problems.push(CheckError::CacheDamaged { path });
+            None
+        }
+        Some(cache::Loaded::Miss) | None => None,
+    };
     let analysis = match cached {
         Some(a) => a,
         None => {
