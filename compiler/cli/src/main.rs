@@ -24,6 +24,10 @@ static ALLOCATOR: cmd::bench::alloc::Counting = cmd::bench::alloc::Counting;
     about = "From CAD to POMDP: the dsm disassembly planner's compiler"
 )]
 struct Cli {
+    /// Worker threads for psi and the solvers, 1 to 256 (default: RAYON_NUM_THREADS, else
+    /// one per core). Outputs are the same whatever the count.
+    #[arg(long, global = true, value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS as i64))]
+    threads: Option<u16>,
     #[command(subcommand)]
     command: Command,
 }
@@ -117,5 +121,40 @@ fn main() -> ExitCode {
         eprintln!("error: {why}");
         return ExitCode::from(2);
     }
-    Cli::parse().command.run()
+    let cli = Cli::parse();
+    if let Err(code) = start_threads(cli.threads.map(usize::from)) {
+        return code;
+    }
+    cli.command.run()
+}
+
+/// Starts the worker pool with `asked` threads (else the environment's count, else one per
+/// core). Where the system cannot start that many, fewer are started (halving, down to
+/// one) with a note, rather than the pool's first use panicking.
+fn start_threads(asked: Option<usize>) -> Result<(), ExitCode> {
+    let env = std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .filter(|&n| n > 0);
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
+    let wanted = asked.or(env).unwrap_or(cores).clamp(1, MAX_THREADS);
+    let mut n = wanted;
+    loop {
+        match rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+        {
+            Ok(()) => {
+                if n < wanted {
+                    eprintln!("note: started {n} worker threads of the {wanted} asked for");
+                }
+                return Ok(());
+            }
+            Err(e) if n == 1 => {
+                eprintln!("error: cannot start a worker thread: {e}");
+                return Err(ExitCode::from(1));
+            }
+            Err(_) => n /= 2,
+        }
+    }
 }

@@ -1031,6 +1031,40 @@ fn an_absurd_thread_count_is_refused() {
         .output()
         .expect("dsmc runs");
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    // `--threads` the same way, before or after the command; and the same graph, byte for
+    // byte, on one thread and on two.
+    for bad in ["0", "257"] {
+        let out = dsmc(
+            &["--threads", bad, "check", "examples/motor_one_lid.dsm"],
+            &workspace(),
+        );
+        assert_eq!(out.status.code(), Some(2), "{bad}");
+        assert!(
+            text(&out.stderr).contains("1..=256"),
+            "{}",
+            text(&out.stderr)
+        );
+    }
+    let dir = scratch("threads");
+    let graph = |n: &str| {
+        let out = dir.join(format!("g{n}.graph.json"));
+        let run = dsmc(
+            &[
+                "compile",
+                "examples/motor_two_lids.dsm",
+                "--no-cache",
+                "--threads",
+                n,
+                "-o",
+                out.to_str().expect("utf-8"),
+            ],
+            &workspace(),
+        );
+        assert!(run.status.success(), "{}", text(&run.stderr));
+        std::fs::read(&out).expect("graph")
+    };
+    assert_eq!(graph("1"), graph("2"), "the thread count changed the graph");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// An output never replaces an input, a link or a special file: `compile spec -o spec`,
