@@ -43,6 +43,31 @@ pub struct Eol<'a> {
     contacts: Vec<Vec<bool>>,
     /// `on[j] = Some(p)`: part j is threaded on part p.
     on: Vec<Option<usize>>,
+    /// Per hidden variable: its value where every scenario (and the default) gives it prior
+    /// 0 or 1 alike - a constant that never enters a freedom table - else `None`. A
+    /// `missing` variable is a constant only when false (a part always absent stays a
+    /// variable, as it is found by its attempt).
+    constant: Vec<Option<bool>>,
+}
+
+/// Per hidden variable, its value where every scenario's prior (and the default) is 0, or
+/// every one is 1.
+fn constants(model: &Model) -> Vec<Option<bool>> {
+    let mut tables = vec![model.priors(None)];
+    tables.extend(model.scenarios.iter().map(|s| model.priors(Some(s))));
+    (0..model.conditions.len())
+        .map(|v| {
+            let all = |x: f64| tables.iter().all(|t| t.get(v) == Some(&x));
+            let missing = matches!(model.conditions[v].effect, Effect::Missing { .. });
+            if all(0.0) {
+                Some(false)
+            } else if all(1.0) && !missing {
+                Some(true)
+            } else {
+                None
+            }
+        })
+        .collect()
 }
 
 /// A part's freedom as a function of the hidden variables that matter for it.
@@ -161,6 +186,7 @@ impl<'a> Eol<'a> {
             rules,
             contacts,
             on,
+            constant: constants(model),
         }
     }
 
@@ -181,12 +207,19 @@ impl<'a> Eol<'a> {
         self.threaded_on(j) == Some(i)
     }
 
-    /// The hidden variable saying `part` is missing, if one is declared.
+    /// The hidden variable saying `part` is missing, if one is declared that some scenario
+    /// allows.
     pub fn missing_var(&self, part: usize) -> Option<usize> {
         self.rules
             .iter()
             .find(|r| r.missing && r.part == part)
             .map(|r| r.var)
+            .filter(|&v| self.constant[v].is_none())
+    }
+
+    /// The assignment every evaluation starts from: constants at their value, the rest false.
+    fn fixed_active(&self) -> Vec<bool> {
+        self.constant.iter().map(|c| *c == Some(true)).collect()
     }
 
     /// The parts whose freedom hidden variable `v` can change: the part its condition is on
@@ -220,6 +253,49 @@ impl<'a> Eol<'a> {
         self.rules
             .iter()
             .any(|r| possible.get(r.var).copied().unwrap_or(true) && self.acts_on(r, i, j))
+    }
+
+    /// Whether a rule that some scenario allows, other than a block, can change psi_ik.
+    fn may_widen(&self, i: usize, k: usize) -> bool {
+        self.rules.iter().any(|r| {
+            self.constant[r.var] != Some(false)
+                && !r.missing
+                && !matches!(r.op, Op::Block)
+                && self.acts_on(r, i, k)
+        })
+    }
+
+    /// The most of psi_ik any assignment can leave with k present (a block only takes
+    /// directions away): all where another condition may widen it, else the nominal
+    /// relation (none under a nut).
+    fn widest_present(&self, i: usize, k: usize) -> Bits {
+        if self.may_widen(i, k) {
+            Bits::new(self.analysis.directions.len(), true)
+        } else if self.holds(k, i) {
+            Bits::new(self.analysis.directions.len(), false)
+        } else {
+            self.analysis.pair(i, k).clone()
+        }
+    }
+
+    /// Whether rule `r`, acting on psi_ij, can change whether i is free with `others`
+    /// present: a block of psi_ij cannot where, in every assignment, j present already
+    /// blocks every direction the others may leave open (a stuck screw under its own head
+    /// does not hold the cover more than the screw does); other rules always can.
+    fn can_matter(&self, r: &Rule, i: usize, j: usize, others: &[usize]) -> bool {
+        if !matches!(r.op, Op::Block) {
+            return true;
+        }
+        let mut open = self.widest_present(i, j);
+        for &k in others.iter().filter(|&&k| k != j) {
+            if !open.any() {
+                break;
+            }
+            if self.missing_var(k).is_none() {
+                open.and(&self.widest_present(i, k));
+            }
+        }
+        open.any()
     }
 
     /// Whether rule r changes psi_ij.
@@ -283,14 +359,17 @@ impl<'a> Eol<'a> {
                         && present[r.part]
                         && (*self.analysis.pair(i, r.part) != full || self.holds(r.part, i))
                 } else {
-                    others.iter().any(|&j| self.acts_on(r, i, j))
+                    others
+                        .iter()
+                        .any(|&j| self.acts_on(r, i, j) && self.can_matter(r, i, j, &others))
                 }
             })
             .map(|r| r.var)
+            .filter(|&v| self.constant[v].is_none())
             .collect();
         vars.sort_unstable();
         vars.dedup();
-        let mut active = vec![false; self.rules.len()];
+        let mut active = self.fixed_active();
         let free_under = |active: &[bool]| {
             let mut free = full.clone();
             for &j in &others {
@@ -332,11 +411,13 @@ impl<'a> Eol<'a> {
     /// A free direction of `i` for pulling: under the nominal model when it is free there,
     /// otherwise under the first assignment that frees it.
     pub fn pull_direction(&self, i: usize, present: &[bool], t: &FreeTable) -> Option<usize> {
-        if let Some(k) = self.analysis.best_pull(i, present) {
+        // The nominal way, unless a condition that always holds may have closed it.
+        let always = self.constant.contains(&Some(true));
+        if let Some(k) = self.analysis.best_pull(i, present).filter(|_| !always) {
             return Some(k);
         }
         let k = t.table.iter().position(|&f| f)?;
-        let mut active = vec![false; self.rules.len()];
+        let mut active = self.fixed_active();
         for (b, &v) in t.vars.iter().enumerate() {
             active[v] = k >> b & 1 == 1;
         }

@@ -1,5 +1,6 @@
 //! Each EOL operator of the paper's Table I, on a psi written by hand: two parts, the six
-//! axis directions, `a` free against `b` along +z only (a peg in a blind hole).
+//! axis directions, `a` free against `b` along +z only (a peg in a blind hole). Conditions
+//! have prior 0.5 (at prior 0 or 1 in every scenario they are constants, not variables).
 
 use dsm_builder::eol::Eol;
 use dsm_frontend::source::MemProvider;
@@ -54,7 +55,7 @@ fn table(conditions: &str, part: usize) -> (Vec<usize>, Vec<bool>) {
 
 #[test]
 fn stuck_blocks_every_direction_and_holds_its_neighbour() {
-    let c = "condition s { effect: stuck(a) }";
+    let c = "condition s { effect: stuck(a) prior: 0.5 }";
     assert_eq!(
         table(c, 0),
         (vec![0], vec![true, false]),
@@ -67,7 +68,7 @@ fn stuck_blocks_every_direction_and_holds_its_neighbour() {
 #[test]
 fn loosened_adds_free_directions() {
     // b free along -z only; loosened it may also leave along +x.
-    let m = model("condition l { effect: loosened(b, with: a, add: [+x]) }");
+    let m = model("condition l { effect: loosened(b, with: a, add: [+x]) prior: 0.5 }");
     let a = analysis();
     let eol = Eol::new(&m, &a);
     let t = eol.free_table(1, &[true, true]).expect("table");
@@ -76,8 +77,9 @@ fn loosened_adds_free_directions() {
         (vec![0], vec![true, true])
     );
     // With the condition true, +x is among the pull directions now found free.
-    let stuck_nominal =
-        model("condition s { effect: stuck(b) }\ncondition l { effect: loosened(b, add: [+x]) }");
+    let stuck_nominal = model(
+        "condition s { effect: stuck(b) prior: 0.5 }\ncondition l { effect: loosened(b, add: [+x]) prior: 0.5 }",
+    );
     let t = Eol::new(&stuck_nominal, &a)
         .free_table(1, &[true, true])
         .expect("table");
@@ -88,16 +90,23 @@ fn loosened_adds_free_directions() {
 #[test]
 fn deformed_rotates_the_free_directions() {
     // Rotating psi by 180 degrees in theta turns {+z} into {-z}: still free, other way.
-    let (vars, t) = table("condition d { effect: deformed(a, d_theta: 180 deg) }", 0);
+    let (vars, t) = table(
+        "condition d { effect: deformed(a, d_theta: 180 deg) prior: 0.5 }",
+        0,
+    );
     assert_eq!((vars, t), (vec![0], vec![true, true]));
     // psi(theta + 90, phi): no axis direction lands on +z (theta would be -90), so a bent
     // part that was free along +z only is stuck on this direction set...
     assert_eq!(
-        table("condition d { effect: deformed(a, d_theta: 90 deg) }", 0).1,
+        table(
+            "condition d { effect: deformed(a, d_theta: 90 deg) prior: 0.5 }",
+            0
+        )
+        .1,
         vec![true, false]
     );
     // ...while theta - 90 maps the horizontal axes onto +z: free again, sideways.
-    let m = model("condition d { effect: deformed(a, d_theta: -90 deg) }");
+    let m = model("condition d { effect: deformed(a, d_theta: -90 deg) prior: 0.5 }");
     let a = analysis();
     let eol = Eol::new(&m, &a);
     let t = eol.free_table(0, &[true, true]).expect("table");
@@ -106,14 +115,17 @@ fn deformed_rotates_the_free_directions() {
 
 #[test]
 fn damaged_replaces_the_relation() {
-    let (_, t) = table("condition x { effect: damaged(a, with: b, free: []) }", 0);
+    let (_, t) = table(
+        "condition x { effect: damaged(a, with: b, free: []) prior: 0.5 }",
+        0,
+    );
     assert_eq!(t, vec![true, false], "an empty free set blocks");
 }
 
 #[test]
 fn missing_parts_block_nothing() {
     // b is stuck in place... but if b is missing, a is free in every direction.
-    let m = model("condition gone { effect: missing(b) }");
+    let m = model("condition gone { effect: missing(b) prior: 0.5 }");
     let mut an = analysis();
     an.psi[1] = bits(&[]); // a blocked by b everywhere
     let t = Eol::new(&m, &an)

@@ -108,3 +108,87 @@ fn a_glued_target_is_cut_free_when_the_glue_holds() {
         );
     }
 }
+
+/// Conditions at prior 0 (or 1) in every scenario are constants: they enter no freedom
+/// table and no action's cases, so they count against no limit; and a screw's `stuck`
+/// cannot hold the cover more than the screw's head does, so it bears on the cover only
+/// where the screw may be missing. A cover of 20 screws that may each be missing has 20
+/// variables bearing on the cover, past the 16 a part may have; with 17 of them at prior 0
+/// everywhere it solves, and no case names those 17.
+#[test]
+fn conditions_certain_in_every_scenario_are_constants() {
+    use dsm_geometry::synthetic::{cover, cover_spec};
+    let parts = cover(20);
+    let with = |doubtful: usize| {
+        // The screws' own stuck doubts at prior 0 too: constants, like the missing ones.
+        let mut spec = cover_spec(&parts, "m");
+        for k in 1..=20 {
+            spec = spec.replacen(
+                &format!("prior: {}\n", dsm_geometry::synthetic::cover_prior(k)),
+                "prior: 0\n",
+                1,
+            );
+        }
+        for k in 1..=20 {
+            let prior = if k <= doubtful { 0.1 } else { 0.0 };
+            spec += &format!(
+                "\ncondition screw{k}_missing {{\n  effect: missing(screw{k})\n  prior: {prior}\n}}\n"
+            );
+        }
+        let path = PathBuf::from("cover.dsm");
+        (in_memory(&parts, "m").with(path.clone(), spec), path)
+    };
+    let (world, path) = with(20);
+    let checked = dsm_frontend::check(&path, &world);
+    let model = checked.model.expect("checks");
+    let refused = dsm_pipeline::compile(&model, &checked.db, &world, None, &options())
+        .map(|_| ())
+        .expect_err("20 doubtful screws are past the limit");
+    let said = format!("{refused:?}");
+    assert!(said.contains("at most 16"), "{said}");
+    let (world, path) = with(3);
+    // On demand, within a budget: the full graph of 20 screws is about 2^20 states, and
+    // the search weighs their orders (they tie); what is checked here is the model.
+    let budget = dsm_runtime::solve::exact::Options {
+        max_expansions: Some(40),
+    };
+    let solved = dsm_pipeline::solve_spec_on_demand_with(
+        &world,
+        &path,
+        None,
+        None,
+        None,
+        &options(),
+        budget,
+    )
+    .unwrap_or_else(|e| {
+        panic!(
+            "3 doubtful screws of 20: {}",
+            match e {
+                dsm_pipeline::SolveSpecError::Solve(e) => e.to_string(),
+                _ => "does not check or compile".into(),
+            }
+        )
+    });
+    let g = &solved.file.graph;
+    let constant: Vec<usize> = g
+        .hidden
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| h.prior == 0.0)
+        .map(|(v, _)| v)
+        .collect();
+    assert_eq!(constant.len(), 37, "17 missing and 20 stuck at prior 0");
+    for a in &g.actions {
+        for o in &a.outcomes {
+            for c in &o.cases {
+                assert!(
+                    c.vars.iter().all(|v| !constant.contains(v)),
+                    "{}: a case over a constant",
+                    g.action_label(a)
+                );
+            }
+        }
+    }
+    assert!((solved.file.evaluation.success_probability - 1.0).abs() < 1e-12);
+}
