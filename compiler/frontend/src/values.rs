@@ -170,6 +170,16 @@ impl<'a> At<'a> {
         });
     }
 
+    /// A number out of its range: says which figure, in the canonical unit.
+    fn out_of_range(&self, cx: &mut Cx, expected: &str, v: f64, dim: Dimension, hint: &str) {
+        cx.err(CheckError::WrongValue {
+            at: self.loc(),
+            expected: expected.to_string(),
+            found: format!("{v:e} in the base unit of {dim}"),
+            hint: Some(hint.into()),
+        });
+    }
+
     /// A number in the canonical unit of `dim`, with the unit checked.
     pub fn quantity(&self, cx: &mut Cx, dim: Dimension) -> Option<f64> {
         let ValueKind::Number { value, unit, .. } = &self.value.kind else {
@@ -183,10 +193,12 @@ impl<'a> At<'a> {
         let factor = self.unit_factor(cx, unit.as_ref(), dim)?;
         let v = finite(cx, self, value * factor)?;
         if dim != Dimension::None && v.abs() > MAX_MAGNITUDE {
-            self.wrong(
+            self.out_of_range(
                 cx,
                 &format!("{dim} of at most {MAX_MAGNITUDE:e} in its base unit"),
-                Some("a figure this large overflows the plan's times and rewards".into()),
+                v,
+                dim,
+                "a figure this large overflows the plan's times and rewards",
             );
             return None;
         }
@@ -240,10 +252,12 @@ impl<'a> At<'a> {
         let v = self.quantity(cx, dim)?;
         // A speed or a feed divides a distance: below this the time is no longer finite.
         if dim != Dimension::None && v > 0.0 && v < MIN_MAGNITUDE {
-            self.wrong(
+            self.out_of_range(
                 cx,
                 &format!("{dim} of at least {MIN_MAGNITUDE:e} in its base unit, or 0"),
-                Some("a figure this small makes the times it divides infinite".into()),
+                v,
+                dim,
+                "a figure this small makes the times it divides infinite",
             );
             return None;
         }
