@@ -1300,6 +1300,8 @@ fn every_file_a_command_writes_reads_back() {
         );
         assert!(lower <= upper + 1e-9, "{flat}");
         assert!(solved["value"].as_f64().is_some(), "{solved}");
+        // Every figure says its discount: `value` at 0.99 whatever the planner.
+        assert_eq!(solved["discount"], 0.99, "{solved}");
     }
     let spec = dir.join("spec.dsm");
     std::fs::copy(workspace().join("tests/good/every_feature.dsm"), &spec).expect("copy");

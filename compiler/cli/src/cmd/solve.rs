@@ -455,6 +455,9 @@ pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
         "system": g.system,
         "scenario": file.scenario,
         "value": file.evaluation.value,
+        // The discount of `value`, whatever the planner (the flat planners' own bounds are
+        // at `model_discount`).
+        "discount": dsm_runtime::solve::DISCOUNT,
         "total_reward": file.evaluation.total_reward,
         "expected_time": file.evaluation.expected_time,
         "std_time": file.evaluation.std_time,
@@ -508,6 +511,9 @@ pub fn policy_summary(file: &PolicyFile) -> serde_json::Value {
     if let (Some(l), Some(u)) = (file.lower, file.upper) {
         v["gap"] = serde_json::json!(u - l);
         v["bounds_on"] = serde_json::json!("value");
+    }
+    if let Rule::Pbvi { discount, .. } | Rule::Sarsop { discount, .. } = &file.rule {
+        v["model_discount"] = serde_json::json!(discount);
     }
     if let Rule::Sarsop {
         backups,
