@@ -164,10 +164,11 @@ impl Pomdp {
                 Some(&v) => all.all(|&x| x == v).then_some(v),
             }
         };
-        let single = self.states.len() > 1;
+        // With one state the reader takes `R: a : s : * : *` per next state, not as R(s, a).
+        let several = self.states.len() > 1;
         let values: Vec<Option<f64>> = self.r[a]
             .iter()
-            .map(|row| uniform(row).filter(|_| single))
+            .map(|row| uniform(row).filter(|_| several))
             .collect();
         let texts: Vec<String> = values.iter().flatten().map(|v| num(*v)).collect();
         let default = most_common(&texts).filter(|d| d != "0");
@@ -366,9 +367,15 @@ pub fn flatten_as(
         return Err(too_large);
     }
     let pairs = flat_pairs(g, &priors, layout).ok_or(too_large)?;
-    let index: BTreeMap<(usize, usize), usize> =
-        pairs.iter().enumerate().map(|(i, &p)| (p, i)).collect();
-    let idx = |node: usize, h: usize| index.get(&(node, h)).copied();
+    // Dense pairs are node-major over every assignment: their index is arithmetic.
+    let index: BTreeMap<(usize, usize), usize> = match layout {
+        Layout::Dense => BTreeMap::new(),
+        Layout::Reachable => pairs.iter().enumerate().map(|(i, &p)| (p, i)).collect(),
+    };
+    let idx = |node: usize, h: usize| match layout {
+        Layout::Dense => Some(node << m | h),
+        Layout::Reachable => index.get(&(node, h)).copied(),
+    };
     let assignment = |h: usize| -> Vec<bool> { (0..m).map(|v| h >> v & 1 == 1).collect() };
     let states: Vec<String> = pairs.iter().map(|(n, h)| format!("s{n}h{h}")).collect();
     // Distinct action labels across states, in first-seen order.
@@ -420,33 +427,31 @@ pub fn flatten_as(
             .iter()
             .map(|&a| (label(&g.actions[a]), &g.actions[a]))
             .collect();
-        {
-            let hv = assignment(h);
-            for (ai, l) in labels.iter().enumerate() {
-                match (state.terminal, available.get(l)) {
-                    (None, Some(action)) => {
-                        // Rewards never depend on the observation: the expected reward
-                        // R(s, a) is what a solver needs, the same for every next state.
-                        let mut expected = 0.0;
-                        for out in &action.outcomes {
-                            let p = out.probability(&hv);
-                            // Every pair an outcome reaches is a flat state (`flat_pairs`).
-                            if let Some(s2) = idx(out.next, h).filter(|_| p > 0.0) {
-                                *t[ai][s].entry(s2).or_insert(0.0) += p;
-                                expected += p * out.reward;
-                            }
-                        }
-                        for &s2 in t[ai][s].keys() {
-                            r[ai][s].insert(s2, vec![expected; nz]);
+        let hv = assignment(h);
+        for (ai, l) in labels.iter().enumerate() {
+            match (state.terminal, available.get(l)) {
+                (None, Some(action)) => {
+                    // Rewards never depend on the observation: the expected reward
+                    // R(s, a) is what a solver needs, the same for every next state.
+                    let mut expected = 0.0;
+                    for out in &action.outcomes {
+                        let p = out.probability(&hv);
+                        // Every pair an outcome reaches is a flat state (`flat_pairs`).
+                        if let Some(s2) = idx(out.next, h).filter(|_| p > 0.0) {
+                            *t[ai][s].entry(s2).or_insert(0.0) += p;
+                            expected += p * out.reward;
                         }
                     }
-                    (None, None) => {
-                        t[ai][s].insert(s, 1.0);
-                        r[ai][s].insert(s, vec![attempt_reward(l); nz]);
+                    for &s2 in t[ai][s].keys() {
+                        r[ai][s].insert(s2, vec![expected; nz]);
                     }
-                    (Some(_), _) => {
-                        t[ai][s].insert(s, 1.0);
-                    }
+                }
+                (None, None) => {
+                    t[ai][s].insert(s, 1.0);
+                    r[ai][s].insert(s, vec![attempt_reward(l); nz]);
+                }
+                (Some(_), _) => {
+                    t[ai][s].insert(s, 1.0);
                 }
             }
         }
@@ -457,51 +462,51 @@ pub fn flatten_as(
         let sample = g.actions.iter().find(|a| &label(a) == l);
         for (s2, &(n, h)) in pairs.iter().enumerate() {
             let state = &g.states[n];
-            {
-                let row = &mut o[ai][s2];
-                if let Some(a) = sample.filter(|a| a.kind == ActionKind::Inspect) {
-                    let part = a.part.unwrap_or(0);
-                    let gone = state.terminal.is_some() || state.removed.contains(&part);
-                    for out in a.outcomes.iter().filter(|_| !gone) {
-                        let z = out.result;
-                        let at = flat_observations
-                            .iter()
-                            .position(|&x| x.likelihood(g, a.kind, z) > 0.0);
-                        if let Some(at) = at {
-                            row[at] += out.probability(&assignment(h));
-                        }
-                    }
-                    if gone || row.iter().sum::<f64>() <= 0.0 {
-                        row.iter_mut().for_each(|x| *x = 0.0);
-                        row[2] = 1.0;
-                    }
-                    continue;
-                }
-                let Some(a) = sample.filter(|a| a.kind == ActionKind::Remove) else {
-                    row[3] = 1.0;
-                    continue;
-                };
+            let row = &mut o[ai][s2];
+            if let Some(a) = sample.filter(|a| a.kind == ActionKind::Inspect) {
                 let part = a.part.unwrap_or(0);
                 let gone = state.terminal.is_some() || state.removed.contains(&part);
-                let absent = g
-                    .hidden
-                    .iter()
-                    .enumerate()
-                    .any(|(v, x)| x.kind == "missing" && x.part == part && h >> v & 1 == 1);
-                let result = match (gone, absent) {
-                    (true, true) => ActionResult::Absent,
-                    (true, false) => ActionResult::Moved,
-                    (false, _) => ActionResult::NotMoved,
-                };
-                for (x, z) in row.iter_mut().zip(flat_observations.iter().copied()) {
-                    *x = z.likelihood(g, a.kind, result);
+                for out in a.outcomes.iter().filter(|_| !gone) {
+                    let z = out.result;
+                    let at = flat_observations
+                        .iter()
+                        .position(|&x| x.likelihood(g, a.kind, z) > 0.0);
+                    if let Some(at) = at {
+                        row[at] += out.probability(&assignment(h));
+                    }
                 }
+                if gone || row.iter().sum::<f64>() <= 0.0 {
+                    row.iter_mut().for_each(|x| *x = 0.0);
+                    row[2] = 1.0;
+                }
+                continue;
+            }
+            let Some(a) = sample.filter(|a| a.kind == ActionKind::Remove) else {
+                row[3] = 1.0;
+                continue;
+            };
+            let part = a.part.unwrap_or(0);
+            let gone = state.terminal.is_some() || state.removed.contains(&part);
+            let absent = g
+                .hidden
+                .iter()
+                .enumerate()
+                .any(|(v, x)| x.kind == "missing" && x.part == part && h >> v & 1 == 1);
+            let result = match (gone, absent) {
+                (true, true) => ActionResult::Absent,
+                (true, false) => ActionResult::Moved,
+                (false, _) => ActionResult::NotMoved,
+            };
+            for (x, z) in row.iter_mut().zip(flat_observations.iter().copied()) {
+                *x = z.likelihood(g, a.kind, result);
             }
         }
     }
     let mut start = vec![0.0; ns];
-    for (s, _) in pairs.iter().enumerate().filter(|(_, p)| p.0 == g.start) {
-        let h = pairs[s].1;
+    for (s, &(n, h)) in pairs.iter().enumerate() {
+        if n != g.start {
+            continue;
+        }
         start[s] = (0..m)
             .map(|v| {
                 if h >> v & 1 == 1 {

@@ -108,9 +108,9 @@ pub(crate) struct Builder<'a> {
     /// Per part, once asked: the mill's approach directions grouped by the parts in their
     /// way (`approaches`).
     approaches: Vec<Option<Vec<Approach>>>,
-    /// Per hidden variable: whether some scenario (or the default) gives it a prior above
-    /// 0, so that the cuts offered cover every assignment a scenario allows.
-    possible: Vec<bool>,
+    /// Per part: whether it may be cut out of the way ([`Builder::cuttable`]), fixed with
+    /// the selection.
+    cuttable: Vec<bool>,
 }
 
 /// Directions a cut of one part may come from that the same parts block: the parts, and
@@ -331,7 +331,7 @@ impl<'a> Builder<'a> {
             actions: vec![],
             symmetry: vec![],
         };
-        Builder {
+        let mut b = Builder {
             model,
             system,
             eol: Eol::new(model, analysis),
@@ -348,8 +348,10 @@ impl<'a> Builder<'a> {
             fixed,
             clearance: Clearance::new(solids),
             approaches: vec![None; model.parts.len()],
-            possible: possible_conditions(model),
-        }
+            cuttable: vec![],
+        };
+        b.cuttable = (0..n).map(|k| b.cuttable(k)).collect();
+        b
     }
 
     /// Part i's cut approaches grouped by what is in their way (computed once per part:
@@ -1100,8 +1102,7 @@ impl Builder<'_> {
     /// present, or a condition some scenario allows may change its relation to one of them.
     fn may_be_held(&self, j: usize, present: &[bool]) -> bool {
         !self.eol.nominally_free(j, present)
-            || (0..present.len())
-                .any(|k| k != j && present[k] && self.eol.may_change(j, k, &self.possible))
+            || (0..present.len()).any(|k| k != j && present[k] && self.eol.may_change(j, k))
     }
 
     /// Whether part `i` surely comes out whole now: free in the nominal model, no condition
@@ -1116,15 +1117,18 @@ impl Builder<'_> {
             })
     }
 
+    /// Whether part `k` is a target or a `keep` part: never cut.
+    fn protected(&self, k: usize) -> bool {
+        let product = self.model.product.as_ref();
+        product.is_some_and(|p| p.targets.iter().chain(&p.keep).any(|r| r.index == k))
+    }
+
     /// Whether part `k` may be cut out of the way: in the plan, not clamped, not a target
     /// or `keep` part, and taken by a cutting tool of the system.
     fn cuttable(&self, k: usize) -> bool {
-        let product = self.model.product.as_ref();
-        let protected =
-            product.is_some_and(|p| p.targets.iter().chain(&p.keep).any(|r| r.index == k));
         self.relevant[k]
             && !self.fixed[k]
-            && !protected
+            && !self.protected(k)
             && self.system.tools.iter().any(|t| {
                 let tool = &self.model.tools[t.index];
                 tool.motion.is_destructive() && tool.separates_part(k, &self.model.parts[k])
@@ -1152,10 +1156,10 @@ impl Builder<'_> {
             .filter(|&j| j != i && present[j] && held[j] && self.targets.contains(&j))
             .filter(|&j| {
                 let mut way = Bits::new(a.directions.len(), true);
-                for k in (0..n).filter(|&k| k != j && present[k] && !self.cuttable(k)) {
+                for k in (0..n).filter(|&k| k != j && present[k] && !self.cuttable[k]) {
                     way.and(a.pair(j, k));
                 }
-                if self.eol.may_change(j, i, &self.possible) || self.eol.threaded_on(i) == Some(j) {
+                if self.eol.may_change(j, i) || self.eol.threaded_on(i) == Some(j) {
                     way.any()
                 } else {
                     way.any_outside(a.pair(j, i))
@@ -1172,10 +1176,7 @@ impl Builder<'_> {
         i: usize,
         tool_index: usize,
     ) -> Option<Spec> {
-        let product = self.model.product.as_ref();
-        let protected =
-            product.is_some_and(|p| p.targets.iter().chain(&p.keep).any(|r| r.index == i));
-        if protected {
+        if self.protected(i) {
             return None;
         }
         let a = self.eol.analysis;
@@ -1276,17 +1277,6 @@ impl Builder<'_> {
             )],
         })
     }
-}
-
-/// Per hidden variable: whether the default prior or some scenario's is above 0.
-fn possible_conditions(model: &Model) -> Vec<bool> {
-    let mut possible: Vec<bool> = model.priors(None).iter().map(|&p| p > 0.0).collect();
-    for s in &model.scenarios {
-        for (v, p) in model.priors(Some(s)).into_iter().enumerate() {
-            possible[v] |= p > 0.0;
-        }
-    }
-    possible
 }
 
 /// The parts of `outside` that block `j` along the free direction (with `present`) the

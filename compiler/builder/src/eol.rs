@@ -247,18 +247,23 @@ impl<'a> Eol<'a> {
         Some(out)
     }
 
-    /// Whether a condition that `possible` allows can change psi_ij (block it, or change
-    /// its directions); a `missing` condition only ever frees, so it does not count.
-    pub fn may_change(&self, i: usize, j: usize, possible: &[bool]) -> bool {
+    /// Whether some scenario allows variable `v` (a prior above 0 in one of them).
+    fn possible(&self, v: usize) -> bool {
+        self.constant[v] != Some(false)
+    }
+
+    /// Whether a condition some scenario allows can change psi_ij (block it, or change its
+    /// directions); a `missing` condition only ever frees, so it does not count.
+    pub fn may_change(&self, i: usize, j: usize) -> bool {
         self.rules
             .iter()
-            .any(|r| possible.get(r.var).copied().unwrap_or(true) && self.acts_on(r, i, j))
+            .any(|r| self.possible(r.var) && self.acts_on(r, i, j))
     }
 
     /// Whether a rule that some scenario allows, other than a block, can change psi_ik.
     fn may_widen(&self, i: usize, k: usize) -> bool {
         self.rules.iter().any(|r| {
-            self.constant[r.var] != Some(false)
+            self.possible(r.var)
                 && !r.missing
                 && !matches!(r.op, Op::Block)
                 && self.acts_on(r, i, k)
@@ -411,8 +416,11 @@ impl<'a> Eol<'a> {
     /// A free direction of `i` for pulling: under the nominal model when it is free there,
     /// otherwise under the first assignment that frees it.
     pub fn pull_direction(&self, i: usize, present: &[bool], t: &FreeTable) -> Option<usize> {
-        // The nominal way, unless a condition that always holds may have closed it.
-        let always = self.constant.contains(&Some(true));
+        // The nominal way, unless a condition that always holds acts on i's relations.
+        let always = self.rules.iter().any(|r| {
+            self.constant[r.var] == Some(true)
+                && (0..present.len()).any(|j| j != i && present[j] && self.acts_on(r, i, j))
+        });
         if let Some(k) = self.analysis.best_pull(i, present).filter(|_| !always) {
             return Some(k);
         }

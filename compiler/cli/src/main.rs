@@ -96,14 +96,16 @@ pub(crate) fn world() -> &'static dsm_frontend::source::World {
 /// work does not split finer, while thousands stall the machine (or abort the pool's start).
 const MAX_THREADS: usize = 256;
 
-/// Why the thread count the environment asks for is refused, if it is: a number from 0
-/// (one per core) to [`MAX_THREADS`], as the thread pool reads it.
-fn threads_refused() -> Option<String> {
-    let value = std::env::var_os("RAYON_NUM_THREADS")?;
+/// The thread count the environment asks for (`None`: unset or 0, one per core), or why
+/// it is refused: a number from 0 to [`MAX_THREADS`], as the thread pool reads it.
+fn env_threads() -> Result<Option<usize>, String> {
+    let Some(value) = std::env::var_os("RAYON_NUM_THREADS") else {
+        return Ok(None);
+    };
     let text = value.to_string_lossy();
     match text.trim().parse::<usize>() {
-        Ok(n) if n <= MAX_THREADS => None,
-        _ => Some(format!(
+        Ok(n) if n <= MAX_THREADS => Ok(Some(n).filter(|&n| n > 0)),
+        _ => Err(format!(
             "RAYON_NUM_THREADS=`{text}`: expected a thread count from 1 to {MAX_THREADS} (0 or unset: one per core)"
         )),
     }
@@ -117,27 +119,26 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    if let Some(why) = threads_refused() {
-        eprintln!("error: {why}");
-        return ExitCode::from(2);
-    }
+    let env = match env_threads() {
+        Ok(n) => n,
+        Err(why) => {
+            eprintln!("error: {why}");
+            return ExitCode::from(2);
+        }
+    };
     let cli = Cli::parse();
-    if let Err(code) = start_threads(cli.threads.map(usize::from)) {
+    if let Err(code) = start_threads(cli.threads.map(usize::from).or(env)) {
         return code;
     }
     cli.command.run()
 }
 
-/// Starts the worker pool with `asked` threads (else the environment's count, else one per
-/// core). Where the system cannot start that many, fewer are started (halving, down to
-/// one) with a note, rather than the pool's first use panicking.
+/// Starts the worker pool with `asked` threads (`--threads`, else the environment's count),
+/// else one per core. Where the system cannot start that many, fewer are started (halving,
+/// down to one) with a note, rather than the pool's first use panicking.
 fn start_threads(asked: Option<usize>) -> Result<(), ExitCode> {
-    let env = std::env::var("RAYON_NUM_THREADS")
-        .ok()
-        .and_then(|v| v.trim().parse::<usize>().ok())
-        .filter(|&n| n > 0);
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
-    let wanted = asked.or(env).unwrap_or(cores).clamp(1, MAX_THREADS);
+    let wanted = asked.unwrap_or(cores).clamp(1, MAX_THREADS);
     let mut n = wanted;
     loop {
         match rayon::ThreadPoolBuilder::new()

@@ -538,7 +538,9 @@ impl<'a> Call<'a> {
 }
 
 /// The largest magnitude a quantity with a unit may have in its base unit (mm, s, mm/s):
-/// sums over a plan's steps and their products with priors stay finite.
+/// sums over a plan's steps and their products with priors stay finite. The same figure
+/// as the runtime's limit on the numbers of the files it reads
+/// (`dsm_runtime::model::limits::MAX_MAGNITUDE`; the front end does not depend on it).
 pub const MAX_MAGNITUDE: f64 = 1e12;
 
 /// The smallest positive magnitude a quantity with a unit may have in its base unit: its

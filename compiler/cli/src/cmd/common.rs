@@ -211,11 +211,11 @@ pub fn fail(message: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(1)
 }
 
-/// Says `error: MESSAGE` and gives exit code 2 (the command line asked for the impossible).
 /// The most episodes `simulate` (or `experiment`, per cell) runs: each is kept, its steps
 /// too, until the quantiles are taken - a few hundred bytes apiece.
 pub const MAX_EPISODES: usize = 1_000_000;
 
+/// Says `error: MESSAGE` and gives exit code 2 (the command line asked for the impossible).
 pub fn usage(message: impl std::fmt::Display) -> ExitCode {
     eprintln!("error: {message}");
     ExitCode::from(2)
@@ -233,10 +233,6 @@ pub fn read(path: &Path) -> Result<String, String> {
         .map_err(|e| format!("cannot read {}: {e}", path.display()))
 }
 
-/// Writes through a temporary file in the same folder and renames it over the target, so
-/// an interrupted write never leaves a half-written file. The temporary name is unique
-/// (process, time, a counter; created exclusively), so concurrent writers of one path
-/// never share one: the last rename wins with a whole file.
 /// Files this process read that are not read through the World (graphs, policies).
 static INPUTS: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
 
@@ -274,6 +270,10 @@ fn destination_refused(path: &Path) -> Option<String> {
     None
 }
 
+/// Writes through a temporary file in the same folder and renames it over the target, so
+/// an interrupted write never leaves a half-written file. The temporary name is unique
+/// (process, time, a counter; created exclusively), so concurrent writers of one path
+/// never share one: the last rename wins with a whole file.
 pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);

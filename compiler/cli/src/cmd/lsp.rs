@@ -855,11 +855,9 @@ fn read_frame(input: &mut impl std::io::BufRead) -> std::io::Result<Option<Vec<u
 }
 
 /// The server's stdio transport: lsp-server's, with frames read by [`read_frame`]. Returns
-/// the connection and the threads to join.
-fn stdio() -> (
-    Connection,
-    Vec<std::thread::JoinHandle<std::io::Result<()>>>,
-) {
+/// the connection and the writer thread, which must finish before the process does; the
+/// reader may still wait on stdin after `exit` and is left to end with the process.
+fn stdio() -> (Connection, std::thread::JoinHandle<std::io::Result<()>>) {
     let (to_writer, from_server) = crossbeam_channel::bounded::<Message>(0);
     let writer = std::thread::spawn(move || {
         let mut out = std::io::stdout().lock();
@@ -868,7 +866,7 @@ fn stdio() -> (
     let (to_server, from_reader) = crossbeam_channel::bounded::<Message>(0);
     let reader = std::thread::spawn(move || {
         let mut input = std::io::stdin().lock();
-        let result = (|| {
+        let result: std::io::Result<()> = (|| {
             while let Some(body) = read_frame(&mut input)? {
                 let frame = [
                     format!("Content-Length: {}\r\n\r\n", body.len()).as_bytes(),
@@ -894,11 +892,12 @@ fn stdio() -> (
         sender: to_writer,
         receiver: from_reader,
     };
-    (conn, vec![reader, writer])
+    drop(reader);
+    (conn, writer)
 }
 
 fn serve() -> ExitCode {
-    let (conn, io) = stdio();
+    let (conn, writer) = stdio();
     let caps = serde_json::to_value(capabilities()).unwrap_or_default();
     let init = match conn.initialize(caps) {
         Ok(init) => init,
@@ -932,11 +931,7 @@ fn serve() -> ExitCode {
         }
     }
     drop(conn);
-    // The reader may still wait on stdin after `exit`: the writer is what must finish.
-    let mut io = io;
-    if let Some(writer) = io.pop() {
-        let _ = writer.join();
-    }
+    let _ = writer.join();
     ExitCode::SUCCESS
 }
 

@@ -41,6 +41,13 @@ enum Mode<'a> {
     Listen { addr: &'a str, allow_remote: bool },
 }
 
+/// [`Mode`] made ready before the session starts: the cell's listener bound.
+enum Answerer {
+    Person,
+    Stdio,
+    Cell(std::net::TcpListener),
+}
+
 impl Args {
     fn mode(&self) -> Mode<'_> {
         match (self.stdio, self.listen.as_deref()) {
@@ -74,12 +81,13 @@ impl Args {
         }
         // The address is bound before the journal is made: a refused --listen leaves
         // nothing behind that the retry would have to --resume.
-        let listener = match self.mode() {
+        let answerer = match self.mode() {
+            Mode::Interactive => Answerer::Person,
+            Mode::Stdio => Answerer::Stdio,
             Mode::Listen { addr, allow_remote } => match bind(addr, allow_remote) {
-                Ok(l) => Some(l),
+                Ok(l) => Answerer::Cell(l),
                 Err(code) => return code,
             },
-            _ => None,
         };
         let session = match &self.resume {
             Some(j) => Session::resume(&file, &text, j),
@@ -89,9 +97,8 @@ impl Args {
             Ok(s) => s,
             Err(e) => return fail(e),
         };
-        let mode = self.mode();
-        let result = match mode {
-            Mode::Interactive => {
+        let result = match &answerer {
+            Answerer::Person => {
                 let stdin = std::io::stdin();
                 // Piped answers are not seen as typed: echo them after their prompts.
                 let echo = !std::io::IsTerminal::is_terminal(&stdin);
@@ -102,7 +109,7 @@ impl Args {
                     echo,
                 )
             }
-            Mode::Stdio => {
+            Answerer::Stdio => {
                 let stdin = std::io::stdin();
                 dsm_runtime::protocol::serve(
                     &mut session,
@@ -111,10 +118,7 @@ impl Args {
                 )
                 .map(|_| ())
             }
-            Mode::Listen { .. } => match &listener {
-                Some(l) => dsm_runtime::protocol::listen(&mut session, l),
-                None => return fail("no listener"),
-            },
+            Answerer::Cell(l) => dsm_runtime::protocol::listen(&mut session, l),
         };
         if let Err(e) = result {
             return fail(e);
@@ -129,7 +133,7 @@ impl Args {
         }
         let line = serde_json::to_string(&report).unwrap_or_default();
         // On stdio, stdout is the protocol's; the report goes to stderr.
-        if matches!(mode, Mode::Stdio) {
+        if matches!(answerer, Answerer::Stdio) {
             eprintln!("{line}");
         }
         if report.finished {
