@@ -48,7 +48,14 @@ pub struct Eol<'a> {
     /// `missing` variable is a constant only when false (a part always absent stays a
     /// variable, as it is found by its attempt).
     constant: Vec<Option<bool>>,
+    /// The pull direction by a part's free directions (`Analysis::best_pull_among`): a
+    /// search meets the same free sets in many states, and the choice costs a pass over
+    /// every pair of free and blocked directions.
+    pulls: std::sync::Mutex<std::collections::HashMap<Bits, Option<usize>>>,
 }
+
+/// At most this many free sets keep their pull direction (about 300 bytes each).
+const MAX_PULLS_KEPT: usize = 1 << 16;
 
 /// Per hidden variable, its value where every scenario's prior (and the default) is 0, or
 /// every one is 1.
@@ -187,6 +194,7 @@ impl<'a> Eol<'a> {
             contacts,
             on,
             constant: constants(model),
+            pulls: Default::default(),
         }
     }
 
@@ -413,6 +421,22 @@ impl<'a> Eol<'a> {
         Ok(FreeTable { vars, table })
     }
 
+    /// `Analysis::best_pull`, kept by the part's free directions.
+    fn best_pull(&self, i: usize, present: &[bool]) -> Option<usize> {
+        let free = self.analysis.removable(i, present);
+        let kept = self.pulls.lock().ok().and_then(|m| m.get(&free).copied());
+        if let Some(k) = kept {
+            return k;
+        }
+        let k = self.analysis.best_pull_among(&free);
+        if let Ok(mut m) = self.pulls.lock()
+            && m.len() < MAX_PULLS_KEPT
+        {
+            m.insert(free, k);
+        }
+        k
+    }
+
     /// A free direction of `i` for pulling: under the nominal model when it is free there,
     /// otherwise under the first assignment that frees it.
     pub fn pull_direction(&self, i: usize, present: &[bool], t: &FreeTable) -> Option<usize> {
@@ -421,7 +445,7 @@ impl<'a> Eol<'a> {
             self.constant[r.var] == Some(true)
                 && (0..present.len()).any(|j| j != i && present[j] && self.acts_on(r, i, j))
         });
-        if let Some(k) = self.analysis.best_pull(i, present).filter(|_| !always) {
+        if let Some(k) = self.best_pull(i, present).filter(|_| !always) {
             return Some(k);
         }
         let k = t.table.iter().position(|&f| f)?;

@@ -231,6 +231,8 @@ struct Bound {
     touched: BTreeMap<usize, Option<Vec<usize>>>,
     /// Per bit of `tools`: the tool's index in the model.
     tool_index: Vec<usize>,
+    /// The tools that remove some target (bits of `tools`): one of them is the last.
+    last: u32,
     t_change: f64,
     targets: Vec<usize>,
     /// Targets that may be missing.
@@ -381,6 +383,7 @@ impl Bound {
             .observers
             .iter()
             .any(|o| model.observers[o.index].mode == ObserverMode::Inspection);
+        let last = targets.iter().fold(0, |m, &t| m | tools[t]);
         Bound {
             failure_penalty: b.graph.failure_penalty,
             cut_tools,
@@ -395,6 +398,7 @@ impl Bound {
             holds,
             actable,
             tools,
+            last,
             tool_index,
             t_change: system.t_change_s,
             cut,
@@ -428,8 +432,14 @@ impl Bound {
     /// system's tools per part), with `mounted` on: the smallest set of tools meeting every
     /// part's, less the mounted one if it is in it.
     fn changes(&self, needed: &[usize], mounted: Option<usize>) -> usize {
+        self.changes_with(needed, &[], mounted)
+    }
+
+    /// [`Bound::changes`] where the set of tools must also meet each of `required` (bit sets
+    /// over the system's tools: a cut that is certain to be needed, a test to be made).
+    fn changes_with(&self, needed: &[usize], required: &[u32], mounted: Option<usize>) -> usize {
         let k = self.tool_index.len();
-        if needed.iter().any(|&j| self.tools[j] == u32::MAX) {
+        if needed.iter().any(|&j| self.tools[j] == u32::MAX) || required.contains(&u32::MAX) {
             return 0;
         }
         let on = mounted
@@ -437,7 +447,14 @@ impl Bound {
             .map_or(0u32, |b| 1 << b);
         (0u32..1 << k)
             .filter(|set| needed.iter().all(|&j| self.tools[j] & set != 0))
-            .map(|set| set.count_ones() as usize - usize::from(set & on != 0))
+            .filter(|set| required.iter().all(|&r| r & set != 0))
+            .map(|set| {
+                let changes = set.count_ones() as usize;
+                // The last action removes a target: where only the mounted tool of the set
+                // can, it is mounted again after the others.
+                let again = set != on && set & self.last & !on == 0;
+                changes - usize::from(set & on != 0 && !again)
+            })
             .min()
             .unwrap_or(0)
     }
@@ -607,6 +624,30 @@ struct Seq {
     expected: f64,
     /// The most completing the relaxed part can cost from any point.
     worst: f64,
+    /// Its cut (with the change [`Walk::extra_change`] counts), what it costs when no test
+    /// is made anywhere, and whether it has a test (without one it may leave whole).
+    cut: f64,
+    tested: bool,
+    /// The tools that remove its tests whole: one of them is mounted if a test is made.
+    test_tools: u32,
+    /// The tools of which one must cut where the conditions leave no way whole (its own
+    /// condition or a test's is true), with the probability of that; `(0, 0.0)` where
+    /// [`Walk::extra_change`] already prices the cut's change.
+    forced: (u32, f64),
+}
+
+impl Seq {
+    /// A part that can only be cut, for `cut`.
+    fn cut_only(cut: f64, forced: u32) -> Seq {
+        Seq {
+            expected: cut,
+            worst: cut,
+            cut,
+            tested: false,
+            test_tools: 0,
+            forced: (forced, 1.0),
+        }
+    }
 }
 
 /// How the sequential bound prices one needed part.
@@ -623,6 +664,9 @@ struct Test {
     attempt: f64,
     q: f64,
     rest: f64,
+    /// The tools that remove it whole, and those that cut it.
+    tools: u32,
+    cut_tools: u32,
 }
 
 impl<P: Fn(usize) -> bool> Walk<'_, P> {
@@ -635,6 +679,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         let (mut expected, mut worst) = (0.0, 0.0);
         let mut revealed = Dist::point(changes);
         let alone = list.iter().filter(|&&(i, parent)| i == parent).count() == 1;
+        let mut priced = vec![];
         for &(i, parent) in list {
             if let Some(cost) = self.doomed(i, parent, alone, give_up) {
                 expected += cost;
@@ -642,13 +687,13 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                 continue;
             }
             match self.seq(i, parent) {
-                Priced::Sequential(part) => {
-                    expected += part.expected;
-                    worst += part.worst;
-                }
+                Priced::Sequential(part) => priced.push(part),
                 Priced::Revealed(d) => revealed = revealed.add(&d),
             }
         }
+        let (parts, more) = self.with_changes(&priced, changes);
+        expected += parts;
+        worst += priced.iter().map(|p| p.worst).sum::<f64>() + more;
         revealed
             .0
             .iter()
@@ -660,6 +705,80 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                 }
             })
             .sum()
+    }
+
+    /// The sequentially priced parts' expected cost with the tool changes the change count
+    /// `base` leaves out, and the most those changes add. Every tool a plan mounts takes a
+    /// change (less the mounted one): a cutting tool where some part is forced to a cut,
+    /// and a tool of the tests where any test is made; no test made anywhere leaves every
+    /// part with a test only its cut. That is either relaxed problem's optimum: nothing
+    /// is learnt before the first test, and after it the parts are independent again.
+    fn with_changes(&self, priced: &[Seq], base: f64) -> (f64, f64) {
+        let b = self.bound;
+        let expected: f64 = priced.iter().map(|p| p.expected).sum();
+        if b.t_change <= 0.0 || b.tools.contains(&u32::MAX) {
+            return (expected, 0.0);
+        }
+        // A cut forced with each of these tool sets, with the probability of any such.
+        let mut forced: Vec<(u32, f64)> = vec![];
+        for &(mask, p) in priced.iter().map(|p| &p.forced) {
+            if mask == 0 || p <= 0.0 {
+                continue;
+            }
+            match forced.iter_mut().find(|f| f.0 == mask) {
+                Some(f) => f.1 = 1.0 - (1.0 - f.1) * (1.0 - p),
+                None => forced.push((mask, p)),
+            }
+        }
+        // Beyond a few distinct sets, the rarest are left out (fewer changes: a bound).
+        forced.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+        forced.truncate(4);
+        let tested = priced.iter().fold(0, |m, p| m | p.test_tools);
+        let changes = |required: &[u32]| {
+            b.t_change * b.changes_with(self.parts, required, self.mounted) as f64 - base
+        };
+        // E[changes] over which forced sets come true, with `always` required besides.
+        let expected_changes = |always: &[u32]| -> (f64, f64) {
+            let (mut mean, mut most) = (0.0, 0.0f64);
+            for combo in 0u32..1 << forced.len() {
+                let mut p = 1.0;
+                let mut required = always.to_vec();
+                for (bit, &(mask, q)) in forced.iter().enumerate() {
+                    if combo >> bit & 1 == 1 {
+                        p *= q;
+                        required.push(mask);
+                    } else {
+                        p *= 1.0 - q;
+                    }
+                }
+                let c = changes(&required).max(0.0);
+                most = most.max(c);
+                mean += p * c;
+            }
+            (mean, most)
+        };
+        let (with_tests, most) = if tested == 0 {
+            expected_changes(&[])
+        } else {
+            expected_changes(&[tested])
+        };
+        let testing = expected + with_tests;
+        if tested == 0 {
+            return (testing, most);
+        }
+        // No test anywhere: every part with a test is cut, with its tool.
+        let cuts: Vec<u32> = priced
+            .iter()
+            .filter(|p| p.tested && p.forced.0 != 0)
+            .map(|p| p.forced.0)
+            .collect();
+        let (without, most_without) = expected_changes(&cuts);
+        let untested: f64 = priced
+            .iter()
+            .map(|p| if p.tested { p.cut } else { p.expected })
+            .sum::<f64>()
+            + without;
+        (testing.min(untested), most.max(most_without))
     }
 
     /// The holders of `i` present and counted nowhere yet, now counted here.
@@ -720,16 +839,16 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         if !cuttable || matches!(leaves, Some(Leaves::Never)) {
             return Priced::Revealed(self.cost(i, parent));
         }
-        let cut = b.cut[i] + self.extra_change(i);
+        let extra = self.extra_change(i);
+        let cut = b.cut[i] + extra;
+        // Where the cut's own change is priced in `cut`, its tool is not required again.
+        let knife = if extra > 0.0 { 0 } else { b.cut_tools[i] };
         // The part's own condition: stuck, it can only be cut.
         let mut own_q = 0.0;
         if let Some(Leaves::UnlessTrue(v)) = leaves {
             match settled(self.k, v) {
                 Some(true) => {
-                    return Priced::Sequential(Seq {
-                        expected: cut,
-                        worst: cut,
-                    });
+                    return Priced::Sequential(Seq::cut_only(cut, knife));
                 }
                 Some(false) => {}
                 None if self.k.vars.contains(&v) || self.seen.contains(&v) => {}
@@ -770,9 +889,33 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             .iter()
             .map(|&(d, p)| p * cut.min(before + through * (d + later)))
             .sum();
+        // Forced to the cut: its own condition true, or a test's (whose own cut is no
+        // cheaper, so the way on is a cut, of it or of a test: one of their tools).
+        let whole_possible: f64 = deferred
+            .0
+            .iter()
+            .filter(|d| d.0.is_finite())
+            .map(|d| d.1)
+            .sum();
+        let free: f64 = whole_possible * tests.iter().map(|t| 1.0 - t.q).product::<f64>();
+        let forced_tools = if knife == 0 || b.may_be_missing[i] {
+            0
+        } else {
+            tests.iter().fold(knife, |m, t| m | t.cut_tools)
+        };
+        let forced_p = if forced_tools == 0 {
+            0.0
+        } else {
+            1.0 - (1.0 - own_q) * free
+        };
         Priced::Sequential(Seq {
             expected: own_q * cut + (1.0 - own_q) * whole,
             worst: cut,
+            cut,
+            // A part that may be missing may leave without its tests' tool (or a cut).
+            tested: !tests.is_empty() && !b.may_be_missing[i],
+            test_tools: tests.iter().fold(0, |m, t| m | t.tools),
+            forced: (forced_tools, forced_p),
         })
     }
 
@@ -810,6 +953,8 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             attempt,
             q,
             rest: removal - attempt,
+            tools: b.tools[j] & !b.cut_tools[j],
+            cut_tools: b.cut_tools[j],
         })
     }
 

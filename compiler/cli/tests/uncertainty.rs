@@ -445,3 +445,107 @@ fn two_covers_sharing_a_mill_keep_the_bound_admissible() {
     }
     let _ = std::fs::remove_dir_all(&cache);
 }
+
+/// Several covers drawn at random - their number and screws, priors (some 0, 1 or shared),
+/// the tools' times, the change's, the covers' values (from "giving up never pays" to
+/// "two cuts cost more than the core"), now and then a glued core or a mill that also cuts
+/// screws: the tool changes a plan cannot avoid (a cut forced by a stuck screw, the
+/// screwdriver for any test, the gripper again for the core) and giving up are where the
+/// bound is closest to the optimum. On demand the search must find the full graph's
+/// optimum, and at every budget's frontier its upper bound must not be below it.
+#[test]
+fn the_bound_never_cuts_the_optimum_on_several_covers() {
+    use dsm_geometry::synthetic::{CoversSpec, covers, covers_spec};
+    let mut draw = Draw(0x5eed_c0de_d15c_0002);
+    let cache = std::env::temp_dir().join(format!("dsm-covers-variants-{}", std::process::id()));
+    let options = CompileOptions {
+        cache_dir: Some(cache.clone()),
+        ..CompileOptions::default()
+    };
+    for round in 0..10 {
+        let (k, n) = draw.pick(&[(2, 1), (2, 2), (3, 1), (3, 2), (2, 3)]);
+        let parts = covers(k, n);
+        let glued = (draw.next() < 0.4).then(|| 0.02 + (draw.next() * 0.2 * 1e3).round() / 1e3);
+        let extra = CoversSpec {
+            cover_value_s: draw.pick(&[0.0, 100.0, 300.0, 600.0]),
+            glued,
+            ..CoversSpec::default()
+        };
+        let mut spec = covers_spec(&parts, "m", &extra);
+        let shared = draw.pick(&[0.02, 0.3, 0.5]);
+        for s in 1..=k * n {
+            let p = match draw.pick(&[0, 1, 2, 3, 3, 3]) {
+                0 => 0.0,
+                1 => 1.0,
+                2 => shared,
+                _ => (draw.next() * 0.6 * 1e4).round() / 1e4,
+            };
+            spec = spec.replacen(
+                &format!("prior: {}\n", cover_prior(s)),
+                &format!("prior: {p}\n"),
+                1,
+            );
+        }
+        let time = |d: &mut Draw, lo: f64, hi: f64| (lo + d.next() * (hi - lo)).round();
+        spec = spec
+            .replace(
+                "time: 8 s",
+                &format!("time: {} s", time(&mut draw, 1.0, 40.0)),
+            )
+            .replace(
+                "time: 60 s",
+                &format!("time: {} s", time(&mut draw, 5.0, 200.0)),
+            )
+            .replace(
+                "t_change: 5 s",
+                &format!("t_change: {} s", time(&mut draw, 0.0, 30.0)),
+            );
+        if draw.next() < 0.25 {
+            spec = spec.replace(
+                "separates: [kind(cover)]\n",
+                "separates: [kind(cover), kind(screw)]\n",
+            );
+        }
+        let path = PathBuf::from("covers.dsm");
+        let world = in_memory(&parts, "m").with(path.clone(), spec.clone());
+        let g = compile(&world, &path);
+        let optimum = planner::solve(&Exact, &g, None)
+            .expect("solves")
+            .evaluation
+            .total_reward;
+        let tol = 1e-9 * optimum.abs().max(1.0);
+        let start = dsm_pipeline::start_bound(&world, &path, None, &options).expect("bound");
+        assert!(
+            start >= optimum - tol,
+            "{round}: the start's bound {start} is below the optimum {optimum}\n{spec}"
+        );
+        for budget in [None, Some(0), Some(1), Some(3), Some(8), Some(21), Some(55)] {
+            let search = exact::Options {
+                max_expansions: budget,
+            };
+            let lazy = dsm_pipeline::solve_spec_on_demand_with(
+                &world, &path, None, None, None, &options, search,
+            )
+            .unwrap_or_else(|_| panic!("{round}: does not solve on demand:\n{spec}"));
+            let Rule::Exact {
+                search: Some(s), ..
+            } = &lazy.file.rule
+            else {
+                panic!("an exact rule with its search");
+            };
+            let lower = lazy.file.evaluation.total_reward;
+            assert!(
+                lower <= optimum + tol && optimum <= s.upper + tol,
+                "{round} {budget:?}: {lower} <= {optimum} <= {}\n{spec}",
+                s.upper
+            );
+            if budget.is_none() {
+                assert!(
+                    (lower - optimum).abs() < tol,
+                    "{round}: on demand {lower}, full graph {optimum}\n{spec}"
+                );
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&cache);
+}

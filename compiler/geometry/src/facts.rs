@@ -51,7 +51,12 @@ impl Analysis {
     /// that best clearance an axis or geometry-derived direction is preferred, so a thin
     /// free band around a peg's axis pulls along the axis itself. `None`: it cannot leave.
     pub fn best_pull(&self, i: usize, present: &[bool]) -> Option<usize> {
-        let free = self.removable(i, present);
+        self.best_pull_among(&self.removable(i, present))
+    }
+
+    /// [`Analysis::best_pull`] of a part whose free directions are `free`: the choice
+    /// depends on nothing else, so callers may keep it by `free`.
+    pub fn best_pull_among(&self, free: &Bits) -> Option<usize> {
         let blocked: Vec<V3> = (0..self.directions.len())
             .filter(|&k| !free.get(k))
             .map(|k| self.directions.get(k))

@@ -46,6 +46,11 @@ pub struct Args {
     /// reveals it); none by default.
     #[arg(long)]
     glued: Option<f64>,
+    /// `uncertainty`: each cover's value in seconds, what cutting one loses (default 600: a
+    /// few cuts cost more than the core is worth, so that giving up competes; at 100 it never
+    /// does).
+    #[arg(long)]
+    cover_value: Option<f64>,
     /// `planners`: also the N-screw family in a noisy cell, from these meshes
     /// (examples/meshes/lid_family), N = 1..=4.
     #[arg(long)]
@@ -117,6 +122,13 @@ impl Args {
             .or_else(|| only(self.budget.is_some(), "`--budget`", &[Stage::Uncertainty]))
             .or_else(|| only(self.covers.is_some(), "`--covers`", &[Stage::Uncertainty]))
             .or_else(|| only(self.glued.is_some(), "`--glued`", &[Stage::Uncertainty]))
+            .or_else(|| {
+                only(
+                    self.cover_value.is_some(),
+                    "`--cover-value`",
+                    &[Stage::Uncertainty],
+                )
+            })
             .or_else(|| only(self.lids.is_some(), "`--lids`", &[Stage::Planners]))
             .or_else(|| {
                 (matches!(stage, Stage::Uncertainty) && !self.specs.is_empty()).then(|| {
@@ -157,6 +169,7 @@ impl Args {
                     covers: self.covers.unwrap_or(1),
                     screws: self.screws.clone().unwrap_or(uncertainty::SCREWS.to_vec()),
                     glued: self.glued,
+                    cover_value_s: self.cover_value.unwrap_or(uncertainty::COVER_VALUE_S),
                 },
                 self.budget.unwrap_or(uncertainty::BUDGET),
                 self.geometry.options(),

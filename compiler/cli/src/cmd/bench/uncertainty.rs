@@ -41,7 +41,13 @@ pub struct Family {
     pub screws: Vec<usize>,
     /// The prior that the core is glued to the tray, if it may be.
     pub glued: Option<f64>,
+    /// Each cover's value (what cutting it loses), seconds.
+    pub cover_value_s: f64,
 }
+
+/// The covers' value by default: three cuts (1,986 s) cost more than the core is worth
+/// (1,000 s), so that giving up competes with cutting.
+pub const COVER_VALUE_S: f64 = 600.0;
 
 impl Family {
     /// Why the family cannot be built, in words.
@@ -55,6 +61,9 @@ impl Family {
         if self.glued.is_some_and(|q| !(0.0..=1.0).contains(&q)) {
             return Some("`--glued` is a probability: 0..=1".into());
         }
+        if !(0.0..=1e6).contains(&self.cover_value_s) {
+            return Some("`--cover-value` is in seconds: 0..=1000000".into());
+        }
         None
     }
 
@@ -65,6 +74,7 @@ impl Family {
         let path = PathBuf::from(format!("covers_{}x{n}.dsm", self.covers));
         let extra = CoversSpec {
             glued: self.glued,
+            cover_value_s: self.cover_value_s,
             ..CoversSpec::default()
         };
         (
@@ -162,8 +172,8 @@ pub fn uncertainty(family: &Family, budget: usize, geometry: Options) -> ExitCod
     });
     let large = budget.saturating_mul(LARGE);
     println!(
-        "{} cover(s) side by side, each held by N screws with distinct stuck priors (0.5-8 %), mill as the fallback{glue}; exact planner on demand, budget {budget} beliefs (`--max-expansions`) and {large}; bounds on the optimal expected total reward (s): exact values of the model, the optimum where the gap is 0\n",
-        family.covers
+        "{} cover(s) side by side, each worth {} s, each held by N screws with distinct stuck priors (0.5-8 %), mill as the fallback{glue}; exact planner on demand, budget {budget} beliefs (`--max-expansions`) and {large}; bounds on the optimal expected total reward (s): exact values of the model, the optimum where the gap is 0\n",
+        family.covers, family.cover_value_s
     );
     println!(
         "| N | conditions | lower (policy) | upper | gap | beliefs weighed | completed | search ms | peak MB | first action | budget {large}: lower | upper | beliefs | search ms | peak MB | full graph: optimum | states | compile + solve ms | peak MB |"
