@@ -634,6 +634,9 @@ struct Seq {
     /// condition or a test's is true), with the probability of that; `(0, 0.0)` where
     /// [`Walk::extra_change`] already prices the cut's change.
     forced: (u32, f64),
+    /// The part as a chain of tests for [`Walk::give_up_chains`], where it is one: no
+    /// condition of its own and a single cost for the rest of its removal whole.
+    chain: Option<Chain>,
 }
 
 impl Seq {
@@ -646,9 +649,47 @@ impl Seq {
             tested: false,
             test_tools: 0,
             forced: (forced, 1.0),
+            chain: Some(Chain {
+                tests: vec![],
+                end: f64::INFINITY,
+                stuck: true,
+            }),
         }
     }
 }
+
+/// A part's tests in an order that dominates every other - each at least as likely to be
+/// stuck as the next and no dearer - with what is left once all came out.
+struct Chain {
+    /// (prior of being stuck, expected cost of the attempt: its attempt and, when it comes
+    /// out, its rest).
+    tests: Vec<(f64, f64)>,
+    /// The removal whole once every test came out.
+    end: f64,
+    /// A test is known stuck already: only the cut is left.
+    stuck: bool,
+}
+
+impl Chain {
+    /// The tests by prior, decreasing, each priced at the least of its own cost and the
+    /// later ones' (cheaper tests: a relaxation), which makes every test dominate the next.
+    fn dominant(mut tests: Vec<(f64, f64)>, end: f64) -> Chain {
+        tests.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.total_cmp(&y.1)));
+        let mut least = f64::INFINITY;
+        for t in tests.iter_mut().rev() {
+            least = least.min(t.1);
+            t.1 = least;
+        }
+        Chain {
+            tests,
+            end,
+            stuck: false,
+        }
+    }
+}
+
+/// Beyond this many states the chains' program is not run (the bound falls back).
+const MAX_CHAIN_STATES: usize = 1 << 16;
 
 /// How the sequential bound prices one needed part.
 enum Priced {
@@ -676,7 +717,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
     /// up (`give_up`) cannot undercut what is left, and otherwise the outcome's cost, or
     /// giving up where cheaper, bounds it alone.
     fn sequential(&mut self, list: &[(usize, usize)], changes: f64, give_up: f64) -> f64 {
-        let (mut expected, mut worst) = (0.0, 0.0);
+        let (mut expected, mut worst, mut fixed) = (0.0, 0.0, 0.0);
         let mut revealed = Dist::point(changes);
         let alone = list.iter().filter(|&&(i, parent)| i == parent).count() == 1;
         let mut priced = vec![];
@@ -684,6 +725,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             if let Some(cost) = self.doomed(i, parent, alone, give_up) {
                 expected += cost;
                 worst += cost;
+                fixed += cost;
                 continue;
             }
             match self.seq(i, parent) {
@@ -694,6 +736,8 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         let (parts, more) = self.with_changes(&priced, changes);
         expected += parts;
         worst += priced.iter().map(|p| p.worst).sum::<f64>() + more;
+        // Where giving up may pay, the chains' program prices it (for a few outcomes).
+        let chains = revealed.0.len() <= 8;
         revealed
             .0
             .iter()
@@ -701,10 +745,100 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                 p * if x + worst <= give_up {
                     x + expected
                 } else {
-                    x.min(give_up)
+                    let chained = chains
+                        .then(|| self.give_up_chains(&priced, x + fixed, changes, give_up))
+                        .flatten();
+                    x.min(give_up).max(chained.unwrap_or(f64::NEG_INFINITY))
                 }
             })
             .sum()
+    }
+
+    /// The relaxed problem of [`Walk::sequential`] where giving up may pay, solved exactly:
+    /// each part a [`Chain`] of tests, `rest` paid on completing (the revealed outcome and
+    /// the lone target's attempt), giving up for `give_up` at any point. Within a part, an
+    /// optimal plan tests along the chain: taking the dominating test first never costs
+    /// more, whatever follows, since either failing leaves the same belief (the part can
+    /// only be cut) and a plan that would fail the later one can be followed as if it had.
+    /// Cuts teach nothing and wait until the end, where the plan completes - every part
+    /// left open or stuck cut, every tested one lifted, with the tool changes the tools it
+    /// then needs take (a cut's, the tests') - or gives up. A dynamic program over the
+    /// chains' positions; `None` where a part is no chain or the positions are too many.
+    fn give_up_chains(&self, priced: &[Seq], rest: f64, base: f64, give_up: f64) -> Option<f64> {
+        let chains: Vec<&Chain> = priced
+            .iter()
+            .map(|p| p.chain.as_ref())
+            .collect::<Option<_>>()?;
+        if chains.is_empty() || chains.len() > 16 {
+            return None;
+        }
+        // Positions per part: 0..=n tests out, or n + 1: stuck.
+        let mut stride = Vec::with_capacity(chains.len());
+        let mut total = 1usize;
+        for c in &chains {
+            stride.push(total);
+            total = total.checked_mul(c.tests.len() + 2)?;
+            if total > MAX_CHAIN_STATES {
+                return None;
+            }
+        }
+        let b = self.bound;
+        let tested_tools = priced.iter().fold(0, |m, p| m | p.test_tools);
+        // The changes a completion adds, by the parts it cuts and whether it tested.
+        let mut increments: BTreeMap<(u32, bool), f64> = BTreeMap::new();
+        let mut increment = |cut: u32, tested: bool| -> f64 {
+            if b.t_change <= 0.0 || b.tools.contains(&u32::MAX) {
+                return 0.0;
+            }
+            *increments.entry((cut, tested)).or_insert_with(|| {
+                let mut required: Vec<u32> = (0..priced.len())
+                    .filter(|&j| cut >> j & 1 == 1 && priced[j].forced.0 != 0)
+                    .map(|j| priced[j].forced.0)
+                    .collect();
+                if tested && tested_tools != 0 {
+                    required.push(tested_tools);
+                }
+                let c = b.t_change * b.changes_with(self.parts, &required, self.mounted) as f64;
+                (c - base).max(0.0)
+            })
+        };
+        let mut value = vec![0.0; total];
+        for idx in (0..total).rev() {
+            let (mut done, mut cut, mut tested) = (rest, 0u32, false);
+            let mut best = f64::INFINITY;
+            for (j, c) in chains.iter().enumerate() {
+                let n = c.tests.len();
+                let at = idx / stride[j] % (n + 2);
+                // A test made before this belief is paid: it needs no tool now.
+                tested |= at > 0 && !c.stuck;
+                if at == n + 1 || c.stuck {
+                    done += priced[j].cut;
+                    cut |= 1 << j;
+                    continue;
+                }
+                if at == n && c.end <= priced[j].cut {
+                    done += c.end;
+                } else {
+                    done += priced[j].cut;
+                    cut |= 1 << j;
+                }
+                if at < n {
+                    let (q, s) = c.tests[at];
+                    let stuck = value[idx + (n + 1 - at) * stride[j]];
+                    let out = value[idx + stride[j]];
+                    best = best.min(s + q * stuck + (1.0 - q) * out);
+                }
+            }
+            let complete = done + increment(cut, tested);
+            value[idx] = best.min(complete).min(give_up);
+        }
+        let start: usize = chains
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.stuck)
+            .map(|(j, c)| (c.tests.len() + 1) * stride[j])
+            .sum();
+        Some(value[start])
     }
 
     /// The sequentially priced parts' expected cost with the tool changes the change count
@@ -908,6 +1042,13 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         } else {
             1.0 - (1.0 - own_q) * free
         };
+        let chain = match deferred.0.as_slice() {
+            [(d, _)] if own_q == 0.0 => Some(Chain::dominant(
+                tests.iter().map(|t| (t.q, spent(t))).collect(),
+                d + later,
+            )),
+            _ => None,
+        };
         Priced::Sequential(Seq {
             expected: own_q * cut + (1.0 - own_q) * whole,
             worst: cut,
@@ -916,6 +1057,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             tested: !tests.is_empty() && !b.may_be_missing[i],
             test_tools: tests.iter().fold(0, |m, t| m | t.tools),
             forced: (forced_tools, forced_p),
+            chain,
         })
     }
 

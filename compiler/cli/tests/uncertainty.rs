@@ -450,8 +450,9 @@ fn two_covers_sharing_a_mill_keep_the_bound_admissible() {
 /// the tools' times, the change's, the covers' values (from "giving up never pays" to
 /// "two cuts cost more than the core"), now and then a glued core or a mill that also cuts
 /// screws: the tool changes a plan cannot avoid (a cut forced by a stuck screw, the
-/// screwdriver for any test, the gripper again for the core) and giving up are where the
-/// bound is closest to the optimum. On demand the search must find the full graph's
+/// screwdriver for any test, the gripper again for the core) and giving up (priced by the
+/// chains' program) are where the bound is closest to the optimum; fasteners of a second
+/// kind with a tool of their own make tests that no order dominates. On demand the search must find the full graph's
 /// optimum, and at every budget's frontier its upper bound must not be below it.
 #[test]
 fn the_bound_never_cuts_the_optimum_on_several_covers() {
@@ -462,7 +463,7 @@ fn the_bound_never_cuts_the_optimum_on_several_covers() {
         cache_dir: Some(cache.clone()),
         ..CompileOptions::default()
     };
-    for round in 0..10 {
+    for round in 0..16 {
         let (k, n) = draw.pick(&[(2, 1), (2, 2), (3, 1), (3, 2), (2, 3)]);
         let parts = covers(k, n);
         let glued = (draw.next() < 0.4).then(|| 0.02 + (draw.next() * 0.2 * 1e3).round() / 1e3);
@@ -504,6 +505,29 @@ fn the_bound_never_cuts_the_optimum_on_several_covers() {
             spec = spec.replace(
                 "separates: [kind(cover)]\n",
                 "separates: [kind(cover), kind(screw)]\n",
+            );
+        }
+        // Fasteners of two kinds, taken by tools of their own times: within a cover the
+        // tests differ in cost as well as in prior, and no order dominates every other.
+        if draw.next() < 0.4 {
+            for c in 1..=k {
+                for j in (2..=n).step_by(2) {
+                    spec = spec.replace(
+                        &format!(
+                            "part screw{c}_{j} {{\n  mesh: \"m/screw{c}_{j}.stl\"\n  kind: screw\n"
+                        ),
+                        &format!(
+                            "part screw{c}_{j} {{\n  mesh: \"m/screw{c}_{j}.stl\"\n  kind: bolt\n"
+                        ),
+                    );
+                }
+            }
+            spec = spec.replace(
+                "tools: [gripper, screwdriver, mill]",
+                "tools: [gripper, screwdriver, mill, wrench]",
+            ) + &format!(
+                "\ntool wrench {{\n  motion: unscrew\n  separates: kind(bolt)\n  time: {} s\n}}\n",
+                time(&mut draw, 1.0, 40.0)
             );
         }
         let path = PathBuf::from("covers.dsm");

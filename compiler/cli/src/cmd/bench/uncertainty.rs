@@ -97,6 +97,8 @@ struct Figures {
     completions: usize,
     first: String,
     search_ms: f64,
+    /// psi of the product (computed afresh, no cache), before the search.
+    psi_ms: f64,
     mb: Option<f64>,
 }
 
@@ -135,6 +137,7 @@ fn solve(
         completions: s.completions,
         first,
         search_ms: solved.timings.graph.as_secs_f64() * 1e3,
+        psi_ms: solved.timings.geometry.as_secs_f64() * 1e3,
         mb,
     })
 }
@@ -176,9 +179,9 @@ pub fn uncertainty(family: &Family, budget: usize, geometry: Options) -> ExitCod
         family.covers, family.cover_value_s
     );
     println!(
-        "| N | conditions | lower (policy) | upper | gap | beliefs weighed | completed | search ms | peak MB | first action | budget {large}: lower | upper | beliefs | search ms | peak MB | full graph: optimum | states | compile + solve ms | peak MB |"
+        "| N | conditions | lower (policy) | upper | gap | beliefs weighed | completed | psi ms | search ms | peak MB | first action | budget {large}: lower | upper | beliefs | search ms | peak MB | full graph: optimum | states | compile + solve ms | peak MB |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut code = ExitCode::SUCCESS;
     for &n in &family.screws {
         let (world, path) = family.sources(n);
@@ -208,12 +211,13 @@ pub fn uncertainty(family: &Family, budget: usize, geometry: Options) -> ExitCod
             "not run (about 2^k states) | | | |".into()
         };
         println!(
-            "| {n} | {k} | {:.3} | {:.3} | {} | {} | {} | {:.0} | {} | {} | {large} {full}",
+            "| {n} | {k} | {:.3} | {:.3} | {} | {} | {} | {:.0} | {:.0} | {} | {} | {large} {full}",
             budgeted.lower,
             budgeted.upper,
             gap_cell(budgeted.lower, budgeted.upper),
             budgeted.expansions,
             budgeted.completions,
+            budgeted.psi_ms,
             budgeted.search_ms,
             mb_cell(budgeted.mb),
             budgeted.first,
