@@ -588,7 +588,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             Some(false) => return either,
             None => {}
         }
-        if self.k.vars.contains(&v) || self.seen.contains(&v) {
+        if self.tabled(v) || self.seen.contains(&v) {
             // Tabulated with others, or weighed already: the cheaper value.
             return either;
         }
@@ -915,6 +915,14 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         (testing.min(untested), most.max(most_without))
     }
 
+    /// Whether variable `v` is weighed jointly with others by the belief's table. A table
+    /// whose every entry is still possible (a slipping tool's failure rules nothing out, it
+    /// only moves the prior) is the product of the priors: its variables are independent
+    /// again and are weighed like untouched ones.
+    fn tabled(&self, v: usize) -> bool {
+        self.k.vars.contains(&v) && !self.k.feasible.iter().all(|&f| f)
+    }
+
     /// The holders of `i` present and counted nowhere yet, now counted here.
     fn claim_holders(&mut self, i: usize) -> Vec<usize> {
         let holders: Vec<usize> = self.bound.holds[i]
@@ -932,7 +940,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
     /// tabulated with others nor weighed already, and neither impossible nor certain.
     fn open(&self, v: usize, q: f64) -> bool {
         settled(self.k, v).is_none()
-            && !self.k.vars.contains(&v)
+            && !self.tabled(v)
             && !self.seen.contains(&v)
             && q > 0.0
             && q < 1.0
@@ -985,7 +993,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                     return Priced::Sequential(Seq::cut_only(cut, knife));
                 }
                 Some(false) => {}
-                None if self.k.vars.contains(&v) || self.seen.contains(&v) => {}
+                None if self.tabled(v) || self.seen.contains(&v) => {}
                 None => {
                     self.seen.push(v);
                     own_q = self.priors.get(v).copied().unwrap_or(0.0);

@@ -51,6 +51,10 @@ pub struct Args {
     /// does).
     #[arg(long)]
     cover_value: Option<f64>,
+    /// `uncertainty`: how often the screwdriver slips on a free screw (0 by default): a
+    /// failed attempt then teaches by degrees, and the search follows the retries.
+    #[arg(long)]
+    slip: Option<f64>,
     /// `planners`: also the N-screw family in a noisy cell, from these meshes
     /// (examples/meshes/lid_family), N = 1..=4.
     #[arg(long)]
@@ -122,6 +126,7 @@ impl Args {
             .or_else(|| only(self.budget.is_some(), "`--budget`", &[Stage::Uncertainty]))
             .or_else(|| only(self.covers.is_some(), "`--covers`", &[Stage::Uncertainty]))
             .or_else(|| only(self.glued.is_some(), "`--glued`", &[Stage::Uncertainty]))
+            .or_else(|| only(self.slip.is_some(), "`--slip`", &[Stage::Uncertainty]))
             .or_else(|| {
                 only(
                     self.cover_value.is_some(),
@@ -170,6 +175,7 @@ impl Args {
                     screws: self.screws.clone().unwrap_or(uncertainty::SCREWS.to_vec()),
                     glued: self.glued,
                     cover_value_s: self.cover_value.unwrap_or(uncertainty::COVER_VALUE_S),
+                    slip: self.slip.unwrap_or(0.0),
                 },
                 self.budget.unwrap_or(uncertainty::BUDGET),
                 self.geometry.options(),

@@ -43,6 +43,8 @@ pub struct Family {
     pub glued: Option<f64>,
     /// Each cover's value (what cutting it loses), seconds.
     pub cover_value_s: f64,
+    /// How often the screwdriver slips on a free screw.
+    pub slip: f64,
 }
 
 /// The covers' value by default: three cuts (1,986 s) cost more than the core is worth
@@ -61,6 +63,9 @@ impl Family {
         if self.glued.is_some_and(|q| !(0.0..=1.0).contains(&q)) {
             return Some("`--glued` is a probability: 0..=1".into());
         }
+        if !(0.0..1.0).contains(&self.slip) {
+            return Some("`--slip` is a probability: 0 to below 1".into());
+        }
         if !(0.0..=1e6).contains(&self.cover_value_s) {
             return Some("`--cover-value` is in seconds: 0..=1000000".into());
         }
@@ -75,6 +80,7 @@ impl Family {
         let extra = CoversSpec {
             glued: self.glued,
             cover_value_s: self.cover_value_s,
+            screwdriver_success: 1.0 - self.slip,
             ..CoversSpec::default()
         };
         (
@@ -170,9 +176,15 @@ pub fn uncertainty(family: &Family, budget: usize, geometry: Options) -> ExitCod
         cache_dir: None,
         ..CompileOptions::default()
     };
-    let glue = family.glued.map_or(String::new(), |q| {
+    let mut glue = family.glued.map_or(String::new(), |q| {
         format!(", the core glued with prior {q}")
     });
+    if family.slip > 0.0 {
+        glue += &format!(
+            ", a screwdriver that slips {} % of the time",
+            100.0 * family.slip
+        );
+    }
     let large = budget.saturating_mul(LARGE);
     println!(
         "{} cover(s) side by side, each worth {} s, each held by N screws with distinct stuck priors (0.5-8 %), mill as the fallback{glue}; exact planner on demand, budget {budget} beliefs (`--max-expansions`) and {large}; bounds on the optimal expected total reward (s): exact values of the model, the optimum where the gap is 0\n",
