@@ -235,18 +235,18 @@ impl Draw {
     fn pick<T: Copy>(&mut self, from: &[T]) -> T {
         from[((self.next() * from.len() as f64) as usize).min(from.len() - 1)]
     }
+
+    /// A whole number of seconds in `lo..hi`.
+    fn time(&mut self, lo: f64, hi: f64) -> f64 {
+        (lo + self.next() * (hi - lo)).round()
+    }
 }
 
-/// The cover spec with its figures redrawn: priors (some 0, 1 or shared), the
-/// screwdriver's, the mill's and the change's times, the cover's value, and now and then
-/// an inspection that reads a screw's state, a mill that may also cut the screws, no
-/// gripper for the cover (only the cut takes it off), a core glued to the tray, or a
-/// screwdriver and a gripper that slip.
-fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf) {
-    let parts = cover(n);
-    let mut spec = cover_spec(&parts, "m");
+/// The spec's `screws` priors ([`cover_prior`]) redrawn: some 0, some 1, some one shared
+/// value, the rest below 0.6.
+fn redraw_priors(mut spec: String, screws: usize, draw: &mut Draw) -> String {
     let shared = draw.pick(&[0.02, 0.3, 0.5]);
-    for k in 1..=n {
+    for k in 1..=screws {
         let p = match draw.pick(&[0, 1, 2, 3, 3, 3]) {
             0 => 0.0,
             1 => 1.0,
@@ -259,20 +259,31 @@ fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf
             1,
         );
     }
-    let time = |d: &mut Draw, lo: f64, hi: f64| (lo + d.next() * (hi - lo)).round();
+    spec
+}
+
+/// The cover spec with its figures redrawn: priors (some 0, 1 or shared), the
+/// screwdriver's, the mill's and the change's times, the cover's value, and now and then
+/// an inspection that reads a screw's state, a mill that may also cut the screws, no
+/// gripper for the cover (only the cut takes it off), a core glued to the tray, or a
+/// screwdriver and a gripper that slip.
+fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf) {
+    let parts = cover(n);
+    let mut spec = cover_spec(&parts, "m");
+    spec = redraw_priors(spec, n, draw);
     // A glued core makes failing likelier: a cheaper cover keeps finishing worth it.
     let glued = draw.next() < 0.5;
     let value = if glued { 300.0 } else { 900.0 };
     spec = spec
-        .replace("time: 8 s", &format!("time: {} s", time(draw, 1.0, 40.0)))
-        .replace("time: 60 s", &format!("time: {} s", time(draw, 5.0, 200.0)))
+        .replace("time: 8 s", &format!("time: {} s", draw.time(1.0, 40.0)))
+        .replace("time: 60 s", &format!("time: {} s", draw.time(5.0, 200.0)))
         .replace(
             "t_change: 5 s",
-            &format!("t_change: {} s", time(draw, 0.0, 30.0)),
+            &format!("t_change: {} s", draw.time(0.0, 30.0)),
         )
         .replace(
             "value: 600 s",
-            &format!("value: {} s", time(draw, 0.0, value)),
+            &format!("value: {} s", draw.time(0.0, value)),
         );
     if draw.next() < 0.25 {
         spec = spec.replace("separates: [cover]\n", "separates: [cover, kind(screw)]\n");
@@ -297,7 +308,7 @@ fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf
             "separates: kind(screw)\n",
             &format!("separates: kind(screw)\n  p_success: {p:.2}\n"),
         );
-        let place = time(draw, 2.0, 60.0);
+        let place = draw.time(2.0, 60.0);
         spec = spec.replace("t_place: 2 s", &format!("t_place: {place} s"));
     }
     if n <= 3 && draw.next() < 0.5 {
@@ -317,10 +328,8 @@ fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf
 }
 
 /// The on-demand search prunes with the structure's bound, which prices what learning a
-/// condition costs (an attempt on the screw): on variants of the cover family it must find
-/// the full graph's optimum to 1e-9, and with no budget at all its upper bound must not be
-/// below that optimum - a bound that overreached would cut the optimal branch or claim a
-/// certificate it does not have.
+/// condition costs (an attempt on the screw): on variants of the cover family it must hold
+/// against the full graph's optimum ([`holds_against_the_full_graph`]).
 #[test]
 fn the_on_demand_bound_never_cuts_the_optimum_on_cover_variants() {
     let mut draw = Draw(0x5eed_c0de_d15c_0001);
@@ -335,48 +344,8 @@ fn the_on_demand_bound_never_cuts_the_optimum_on_cover_variants() {
         // The last rounds inspect for sure: an inspection can make learning cheaper than
         // an attempt, which the bound must allow for.
         let (world, path) = variant(n, &mut draw, round >= 14);
-        let spec = world.read(&path).expect("spec");
-        let g = compile(&world, &path);
-        let optimum = planner::solve(&Exact, &g, None)
-            .expect("solves")
-            .evaluation
-            .total_reward;
-        let start = dsm_pipeline::start_bound(&world, &path, None, &options).expect("bound");
-        assert!(
-            start >= optimum - 1e-9 * optimum.abs().max(1.0),
-            "{round}: the start's bound {start} is below the optimum {optimum}\n{spec}"
-        );
-        // Each budget stops the search at another frontier, whose states' bounds make the
-        // upper bound: together they check the bound at many beliefs.
         let budgets = [0, 1, 2, 3, 5, 8, 13, 21].map(Some);
-        for budget in std::iter::once(None).chain(budgets) {
-            let search = exact::Options {
-                max_expansions: budget,
-            };
-            let lazy = dsm_pipeline::solve_spec_on_demand_with(
-                &world, &path, None, None, None, &options, search,
-            )
-            .unwrap_or_else(|_| panic!("{round}: does not solve on demand:\n{spec}"));
-            let Rule::Exact {
-                search: Some(s), ..
-            } = &lazy.file.rule
-            else {
-                panic!("an exact rule with its search");
-            };
-            let lower = lazy.file.evaluation.total_reward;
-            let tol = 1e-9 * optimum.abs().max(1.0);
-            assert!(
-                lower <= optimum + tol && optimum <= s.upper + tol,
-                "{round} {budget:?}: {lower} <= {optimum} <= {}\n{spec}",
-                s.upper
-            );
-            if budget.is_none() {
-                assert!(
-                    (lower - optimum).abs() < tol,
-                    "{round}: on demand {lower}, full graph {optimum}\n{spec}"
-                );
-            }
-        }
+        holds_against_the_full_graph(&round.to_string(), &world, &path, &options, &budgets);
     }
     let _ = std::fs::remove_dir_all(&cache);
 }
@@ -452,8 +421,8 @@ fn two_covers_sharing_a_mill_keep_the_bound_admissible() {
 /// screws: the tool changes a plan cannot avoid (a cut forced by a stuck screw, the
 /// screwdriver for any test, the gripper again for the core) and giving up (priced by the
 /// chains' program) are where the bound is closest to the optimum; fasteners of a second
-/// kind with a tool of their own make tests that no order dominates. On demand the search must find the full graph's
-/// optimum, and at every budget's frontier its upper bound must not be below it.
+/// kind with a tool of their own make tests that no order dominates. The search must hold
+/// against the full graph's optimum ([`holds_against_the_full_graph`]).
 #[test]
 fn the_bound_never_cuts_the_optimum_on_several_covers() {
     use dsm_geometry::synthetic::{CoversSpec, covers, covers_spec};
@@ -473,33 +442,13 @@ fn the_bound_never_cuts_the_optimum_on_several_covers() {
             ..CoversSpec::default()
         };
         let mut spec = covers_spec(&parts, "m", &extra);
-        let shared = draw.pick(&[0.02, 0.3, 0.5]);
-        for s in 1..=k * n {
-            let p = match draw.pick(&[0, 1, 2, 3, 3, 3]) {
-                0 => 0.0,
-                1 => 1.0,
-                2 => shared,
-                _ => (draw.next() * 0.6 * 1e4).round() / 1e4,
-            };
-            spec = spec.replacen(
-                &format!("prior: {}\n", cover_prior(s)),
-                &format!("prior: {p}\n"),
-                1,
-            );
-        }
-        let time = |d: &mut Draw, lo: f64, hi: f64| (lo + d.next() * (hi - lo)).round();
+        spec = redraw_priors(spec, k * n, &mut draw);
         spec = spec
-            .replace(
-                "time: 8 s",
-                &format!("time: {} s", time(&mut draw, 1.0, 40.0)),
-            )
-            .replace(
-                "time: 60 s",
-                &format!("time: {} s", time(&mut draw, 5.0, 200.0)),
-            )
+            .replace("time: 8 s", &format!("time: {} s", draw.time(1.0, 40.0)))
+            .replace("time: 60 s", &format!("time: {} s", draw.time(5.0, 200.0)))
             .replace(
                 "t_change: 5 s",
-                &format!("t_change: {} s", time(&mut draw, 0.0, 30.0)),
+                &format!("t_change: {} s", draw.time(0.0, 30.0)),
             );
         if draw.next() < 0.25 {
             spec = spec.replace(
@@ -527,49 +476,65 @@ fn the_bound_never_cuts_the_optimum_on_several_covers() {
                 "tools: [gripper, screwdriver, mill, wrench]",
             ) + &format!(
                 "\ntool wrench {{\n  motion: unscrew\n  separates: kind(bolt)\n  time: {} s\n}}\n",
-                time(&mut draw, 1.0, 40.0)
+                draw.time(1.0, 40.0)
             );
         }
         let path = PathBuf::from("covers.dsm");
-        let world = in_memory(&parts, "m").with(path.clone(), spec.clone());
-        let g = compile(&world, &path);
-        let optimum = planner::solve(&Exact, &g, None)
-            .expect("solves")
-            .evaluation
-            .total_reward;
-        let tol = 1e-9 * optimum.abs().max(1.0);
-        let start = dsm_pipeline::start_bound(&world, &path, None, &options).expect("bound");
-        assert!(
-            start >= optimum - tol,
-            "{round}: the start's bound {start} is below the optimum {optimum}\n{spec}"
-        );
-        for budget in [None, Some(0), Some(1), Some(3), Some(8), Some(21), Some(55)] {
-            let search = exact::Options {
-                max_expansions: budget,
-            };
-            let lazy = dsm_pipeline::solve_spec_on_demand_with(
-                &world, &path, None, None, None, &options, search,
-            )
-            .unwrap_or_else(|_| panic!("{round}: does not solve on demand:\n{spec}"));
-            let Rule::Exact {
-                search: Some(s), ..
-            } = &lazy.file.rule
-            else {
-                panic!("an exact rule with its search");
-            };
-            let lower = lazy.file.evaluation.total_reward;
-            assert!(
-                lower <= optimum + tol && optimum <= s.upper + tol,
-                "{round} {budget:?}: {lower} <= {optimum} <= {}\n{spec}",
-                s.upper
-            );
-            if budget.is_none() {
-                assert!(
-                    (lower - optimum).abs() < tol,
-                    "{round}: on demand {lower}, full graph {optimum}\n{spec}"
-                );
-            }
-        }
+        let world = in_memory(&parts, "m").with(path.clone(), spec);
+        let budgets = [Some(0), Some(1), Some(3), Some(8), Some(21), Some(55)];
+        holds_against_the_full_graph(&round.to_string(), &world, &path, &options, &budgets);
     }
     let _ = std::fs::remove_dir_all(&cache);
+}
+
+/// The on-demand search against the full graph's optimum: the start's bound is not below
+/// it, with no budget the search finds it to 1e-9, and at each budget's frontier (whose
+/// states' bounds make the upper bound, so together they check the bound at many beliefs)
+/// the policy is not above it nor the upper bound below it - a bound that overreached would
+/// cut the optimal branch or claim a certificate it does not have.
+fn holds_against_the_full_graph(
+    label: &str,
+    world: &MemProvider,
+    path: &Path,
+    options: &CompileOptions,
+    budgets: &[Option<usize>],
+) {
+    let spec = world.read(path).expect("spec");
+    let g = compile(world, path);
+    let optimum = planner::solve(&Exact, &g, None)
+        .expect("solves")
+        .evaluation
+        .total_reward;
+    let tol = 1e-9 * optimum.abs().max(1.0);
+    let start = dsm_pipeline::start_bound(world, path, None, options).expect("bound");
+    assert!(
+        start >= optimum - tol,
+        "{label}: the start's bound {start} is below the optimum {optimum}\n{spec}"
+    );
+    for &budget in std::iter::once(&None).chain(budgets) {
+        let search = exact::Options {
+            max_expansions: budget,
+        };
+        let lazy =
+            dsm_pipeline::solve_spec_on_demand_with(world, path, None, None, None, options, search)
+                .unwrap_or_else(|_| panic!("{label}: does not solve on demand:\n{spec}"));
+        let Rule::Exact {
+            search: Some(s), ..
+        } = &lazy.file.rule
+        else {
+            panic!("an exact rule with its search");
+        };
+        let lower = lazy.file.evaluation.total_reward;
+        assert!(
+            lower <= optimum + tol && optimum <= s.upper + tol,
+            "{label} {budget:?}: {lower} <= {optimum} <= {}\n{spec}",
+            s.upper
+        );
+        if budget.is_none() {
+            assert!(
+                (lower - optimum).abs() < tol,
+                "{label}: on demand {lower}, full graph {optimum}\n{spec}"
+            );
+        }
+    }
 }
