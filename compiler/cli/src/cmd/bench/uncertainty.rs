@@ -105,6 +105,8 @@ struct Figures {
     search_ms: f64,
     /// psi of the product (computed afresh, no cache), before the search.
     psi_ms: f64,
+    /// States the search made (expanded, or reached as an outcome of an expanded one).
+    states: usize,
     mb: Option<f64>,
 }
 
@@ -144,6 +146,7 @@ fn solve(
         first,
         search_ms: solved.timings.graph.as_secs_f64() * 1e3,
         psi_ms: solved.timings.geometry.as_secs_f64() * 1e3,
+        states: solved.states_made,
         mb,
     })
 }
@@ -191,9 +194,11 @@ pub fn uncertainty(family: &Family, budget: usize, geometry: Options) -> ExitCod
         family.covers, family.cover_value_s
     );
     println!(
-        "| N | conditions | lower (policy) | upper | gap | beliefs weighed | completed | psi ms | search ms | peak MB | first action | budget {large}: lower | upper | beliefs | search ms | peak MB | full graph: optimum | states | compile + solve ms | peak MB |"
+        "| N | conditions | lower (policy) | upper | gap | beliefs weighed | completed | psi ms | search ms | peak MB | first action | budget {large}: lower | upper | beliefs | states made | search ms | peak MB | full graph: optimum | states | compile + solve ms | peak MB |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!(
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     let mut code = ExitCode::SUCCESS;
     for &n in &family.screws {
         let (world, path) = family.sources(n);
@@ -208,14 +213,15 @@ pub fn uncertainty(family: &Family, budget: usize, geometry: Options) -> ExitCod
         };
         let large = match solve(&world, &path, &options, Some(large)) {
             Ok(f) => format!(
-                "{:.3} | {:.3} | {} | {:.0} | {} |",
+                "{:.3} | {:.3} | {} | {} | {:.0} | {} |",
                 f.lower,
                 f.upper,
                 f.expansions,
+                f.states,
                 f.search_ms,
                 mb_cell(f.mb)
             ),
-            Err(e) => format!("error: {e} | | | | |"),
+            Err(e) => format!("error: {e} | | | | | |"),
         };
         let full = if k <= FULL_GRAPH_UP_TO {
             full_graph(&world, &path, &options)
