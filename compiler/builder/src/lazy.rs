@@ -795,7 +795,8 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                     .filter(|&j| cut >> j & 1 == 1 && priced[j].forced.0 != 0)
                     .map(|j| priced[j].forced.0)
                     .collect();
-                if tested && tested_tools != 0 {
+                // An inspection may read what an attempt would: no tool is then owed.
+                if tested && tested_tools != 0 && !b.inspects {
                     required.push(tested_tools);
                 }
                 let c = b.t_change * b.changes_with(self.parts, &required, self.mounted) as f64;
@@ -816,9 +817,12 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                     cut |= 1 << j;
                     continue;
                 }
-                if at == n && c.end <= priced[j].cut {
-                    done += c.end;
+                if at == n && c.end.is_finite() {
+                    // Every test out: lifted whole or cut, whichever is cheaper, and no
+                    // tool required for it (either way's tools are at least none).
+                    done += c.end.min(priced[j].cut);
                 } else {
+                    // Tests left, or no way whole (a holder that never leaves): the cut.
                     done += priced[j].cut;
                     cut |= 1 << j;
                 }
@@ -867,7 +871,17 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         // Beyond a few distinct sets, the rarest are left out (fewer changes: a bound).
         forced.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
         forced.truncate(4);
-        let tested = priced.iter().fold(0, |m, p| m | p.test_tools);
+        // A test is owed a tool only where whether a part is tested cannot hang on what the
+        // relaxation reveals for free (its own condition, its other holders, a reading).
+        let clean = !b.inspects
+            && priced
+                .iter()
+                .all(|p| p.test_tools == 0 || p.chain.is_some());
+        let tested = if clean {
+            priced.iter().fold(0, |m, p| m | p.test_tools)
+        } else {
+            0
+        };
         let changes = |required: &[u32]| {
             b.t_change * b.changes_with(self.parts, required, self.mounted) as f64 - base
         };
@@ -990,7 +1004,8 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         if let Some(Leaves::UnlessTrue(v)) = leaves {
             match settled(self.k, v) {
                 Some(true) => {
-                    return Priced::Sequential(Seq::cut_only(cut, knife));
+                    let forced = if b.may_be_missing[i] { 0 } else { knife };
+                    return Priced::Sequential(Seq::cut_only(cut, forced));
                 }
                 Some(false) => {}
                 None if self.tabled(v) || self.seen.contains(&v) => {}

@@ -456,6 +456,10 @@ fn the_bound_never_cuts_the_optimum_on_several_covers() {
                 "separates: [kind(cover), kind(screw)]\n",
             );
         }
+        // A slow gripper: lifting a cover may cost more than cutting it.
+        if draw.next() < 0.3 {
+            spec = spec.replace("time: 4 s", &format!("time: {} s", draw.time(5.0, 120.0)));
+        }
         // Fasteners of two kinds, taken by tools of their own times: within a cover the
         // tests differ in cost as well as in prior, and no order dominates every other.
         if draw.next() < 0.4 {
