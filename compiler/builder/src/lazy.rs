@@ -233,6 +233,9 @@ struct Bound {
     tool_index: Vec<usize>,
     /// The tools that remove some target (bits of `tools`): one of them is the last.
     last: u32,
+    /// Whether changes are counted beyond the fewest tools: they cost something and every
+    /// part's tools fit in the bits.
+    counts_changes: bool,
     t_change: f64,
     targets: Vec<usize>,
     /// Targets that may be missing.
@@ -384,6 +387,7 @@ impl Bound {
             .iter()
             .any(|o| model.observers[o.index].mode == ObserverMode::Inspection);
         let last = targets.iter().fold(0, |m, &t| m | tools[t]);
+        let counts_changes = system.t_change_s > 0.0 && !tools.contains(&u32::MAX);
         Bound {
             failure_penalty: b.graph.failure_penalty,
             cut_tools,
@@ -399,6 +403,7 @@ impl Bound {
             actable,
             tools,
             last,
+            counts_changes,
             tool_index,
             t_change: system.t_change_s,
             cut,
@@ -787,7 +792,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         // The changes a completion adds, by the parts it cuts and whether it tested.
         let mut increments: BTreeMap<(u32, bool), f64> = BTreeMap::new();
         let mut increment = |cut: u32, tested: bool| -> f64 {
-            if b.t_change <= 0.0 || b.tools.contains(&u32::MAX) {
+            if !b.counts_changes {
                 return 0.0;
             }
             *increments.entry((cut, tested)).or_insert_with(|| {
@@ -799,8 +804,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                 if tested && tested_tools != 0 && !b.inspects {
                     required.push(tested_tools);
                 }
-                let c = b.t_change * b.changes_with(self.parts, &required, self.mounted) as f64;
-                (c - base).max(0.0)
+                self.added_changes(&required, base)
             })
         };
         let mut value = vec![0.0; total];
@@ -854,7 +858,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
     fn with_changes(&self, priced: &[Seq], base: f64) -> (f64, f64) {
         let b = self.bound;
         let expected: f64 = priced.iter().map(|p| p.expected).sum();
-        if b.t_change <= 0.0 || b.tools.contains(&u32::MAX) {
+        if !b.counts_changes {
             return (expected, 0.0);
         }
         // A cut forced with each of these tool sets, with the probability of any such.
@@ -882,9 +886,6 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
         } else {
             0
         };
-        let changes = |required: &[u32]| {
-            b.t_change * b.changes_with(self.parts, required, self.mounted) as f64 - base
-        };
         // E[changes] over which forced sets come true, with `always` required besides.
         let expected_changes = |always: &[u32]| -> (f64, f64) {
             let (mut mean, mut most) = (0.0, 0.0f64);
@@ -899,7 +900,7 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
                         p *= 1.0 - q;
                     }
                 }
-                let c = changes(&required).max(0.0);
+                let c = self.added_changes(&required, base);
                 most = most.max(c);
                 mean += p * c;
             }
@@ -927,6 +928,14 @@ impl<P: Fn(usize) -> bool> Walk<'_, P> {
             .sum::<f64>()
             + without;
         (testing.min(untested), most.max(most_without))
+    }
+
+    /// The time of the changes the needed parts' tools take once each of `required` is met
+    /// too, beyond `base` (what the change count already holds).
+    fn added_changes(&self, required: &[u32], base: f64) -> f64 {
+        let b = self.bound;
+        let changes = b.changes_with(self.parts, required, self.mounted);
+        (b.t_change * changes as f64 - base).max(0.0)
     }
 
     /// Whether variable `v` is weighed jointly with others by the belief's table. A table

@@ -957,6 +957,22 @@ fn bench_refuses_flags_of_other_stages() {
             &["bench", "uncertainty", "--glued", "1.5"][..],
             "`--glued` is a probability",
         ),
+        (
+            &["bench", "psi", "--slip", "0.1"][..],
+            "`--slip` is for `bench uncertainty`",
+        ),
+        (
+            &["bench", "uncertainty", "--slip", "1"][..],
+            "`--slip` is a probability",
+        ),
+        (
+            &["bench", "scale", "--cover-value", "100"][..],
+            "`--cover-value` is for `bench uncertainty`",
+        ),
+        (
+            &["bench", "uncertainty", "--cover-value=-1"][..],
+            "`--cover-value` is in seconds",
+        ),
     ] {
         let out = dsmc(args, &workspace());
         assert_eq!(out.status.code(), Some(2), "{args:?}");

@@ -334,11 +334,7 @@ fn variant(n: usize, draw: &mut Draw, inspection: bool) -> (MemProvider, PathBuf
 fn the_on_demand_bound_never_cuts_the_optimum_on_cover_variants() {
     let mut draw = Draw(0x5eed_c0de_d15c_0001);
     // The geometry is the same for a number of screws: computed once per number.
-    let cache = std::env::temp_dir().join(format!("dsm-cover-variants-{}", std::process::id()));
-    let options = CompileOptions {
-        cache_dir: Some(cache.clone()),
-        ..CompileOptions::default()
-    };
+    let (cache, options) = cached("dsm-cover-variants");
     for round in 0..16 {
         let n = 3 + round % 3;
         // The last rounds inspect for sure: an inspection can make learning cheaper than
@@ -357,11 +353,7 @@ fn the_on_demand_bound_never_cuts_the_optimum_on_cover_variants() {
 #[test]
 fn two_covers_sharing_a_mill_keep_the_bound_admissible() {
     use dsm_geometry::synthetic::{CoversSpec, covers, covers_spec};
-    let cache = std::env::temp_dir().join(format!("dsm-two-covers-{}", std::process::id()));
-    let options = CompileOptions {
-        cache_dir: Some(cache.clone()),
-        ..CompileOptions::default()
-    };
+    let (cache, options) = cached("dsm-two-covers");
     let parts = covers(2, 2);
     for (value, glued, doubt) in [
         (100.0, Some(0.1), None),
@@ -427,11 +419,7 @@ fn two_covers_sharing_a_mill_keep_the_bound_admissible() {
 fn the_bound_never_cuts_the_optimum_on_several_covers() {
     use dsm_geometry::synthetic::{CoversSpec, covers, covers_spec};
     let mut draw = Draw(0x5eed_c0de_d15c_0002);
-    let cache = std::env::temp_dir().join(format!("dsm-covers-variants-{}", std::process::id()));
-    let options = CompileOptions {
-        cache_dir: Some(cache.clone()),
-        ..CompileOptions::default()
-    };
+    let (cache, options) = cached("dsm-covers-variants");
     for round in 0..16 {
         let (k, n) = draw.pick(&[(2, 1), (2, 2), (3, 1), (3, 2), (2, 3)]);
         let parts = covers(k, n);
@@ -489,6 +477,17 @@ fn the_bound_never_cuts_the_optimum_on_several_covers() {
         holds_against_the_full_graph(&round.to_string(), &world, &path, &options, &budgets);
     }
     let _ = std::fs::remove_dir_all(&cache);
+}
+
+/// Compile options whose psi cache is a folder of this process's own (`name` and the
+/// process id), which the test removes at the end: variants of one geometry share psi.
+fn cached(name: &str) -> (PathBuf, CompileOptions) {
+    let cache = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
+    let options = CompileOptions {
+        cache_dir: Some(cache.clone()),
+        ..CompileOptions::default()
+    };
+    (cache, options)
 }
 
 /// The on-demand search against the full graph's optimum: the start's bound is not below
