@@ -95,9 +95,18 @@ impl<'p> MeshCache<'p> {
 }
 
 /// Welds coincident corners (STL keeps every triangle apart) at a size-relative epsilon.
+/// The size is twice the farthest corner's distance from the corners' mean, which turns
+/// with the part (a bounding box's diagonal does not): the slivers `Mesh::weld` drops must
+/// be the same whichever way the file was exported.
 fn weld(mesh: Mesh) -> Mesh {
-    let (lo, hi) = mesh.aabb();
-    let size = (hi - lo).norm();
+    let n = mesh.vertices.len().max(1) as f64;
+    let mean = mesh.vertices.iter().fold(V3::zeros(), |s, v| s + v) / n;
+    let size = 2.0
+        * mesh
+            .vertices
+            .iter()
+            .map(|v| (v - mean).norm())
+            .fold(0.0, f64::max);
     mesh.weld((size * 1e-7).max(1e-9))
 }
 

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use xxhash_rust::xxh3::Xxh3;
 
 /// Bump when the analysis changes meaning: old entries then miss.
-const FORMAT: u32 = 6;
+const FORMAT: u32 = 7;
 
 /// The key of an analysis: the format, the options, and every solid's name, vertices,
 /// triangles and feature axes, bit for bit.

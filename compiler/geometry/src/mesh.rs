@@ -137,7 +137,9 @@ impl Mesh {
                 m.mesh
                     .positions
                     .chunks_exact(3)
-                    .map(|p| V3::new(p[0] as f64, p[1] as f64, p[2] as f64)),
+                    // f64 positions (tobj's `use_f64`): a file's decimals are kept, so a
+                    // part exported a metre off the origin or turned keeps its shape.
+                    .map(|p| V3::new(p[0], p[1], p[2])),
             );
             mesh.triangles.extend(
                 m.mesh
@@ -229,10 +231,15 @@ impl Mesh {
             .iter()
             .map(|t| t.map(|i| remap[i as usize]))
             .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
-            // Slivers of no area add no surface, only spurious ray and contact hits.
+            // Slivers (a corner within `eps` of the line through the other two, as files
+            // store at T-junctions) add no surface, only spurious ray and contact hits. The
+            // test is on the height, a length, not on the area: a sliver written rotated
+            // (coordinates rounded off the axes) has a height of the rounding, and an area
+            // test of eps^2 would keep it there but drop it when stored axis-aligned.
             .filter(|t| {
                 let [a, b, c] = t.map(|i| vertices[i as usize]);
-                (b - a).cross(&(c - a)).norm() > eps * eps
+                let longest = (b - a).norm().max((c - b).norm()).max((a - c).norm());
+                (b - a).cross(&(c - a)).norm() > eps * longest
             })
             .collect();
         Mesh {

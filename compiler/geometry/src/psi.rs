@@ -821,7 +821,7 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
         // Each vertex is asked once, not once per triangle round it.
         let mut vertex_near: Vec<Option<bool>> = vec![None; m.vertices.len()];
         // Contact faces grouped by normal, with their area.
-        let mut groups: Vec<(V3, V3, f64)> = vec![];
+        let mut groups: Vec<Group> = vec![];
         for t in &m.triangles {
             let [x, y, z] = t.map(|k| m.vertices[k as usize]);
             let near = t.iter().any(|&k| {
@@ -832,6 +832,7 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
             }
             contact = true;
             let area = (y - x).cross(&(z - x)).norm() / 2.0;
+            let touching = near_area([x, y, z], &near_b, tol, NEAR_AREA_DEPTH);
             let n = m.normal(*t);
             if n == V3::zeros() {
                 continue;
@@ -845,24 +846,24 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
             }
             // Grouped by the first face's normal; the group's direction is the area-weighted
             // mean, which does not depend on which face came first (nor on mesh noise).
-            match groups.iter_mut().find(|(g, _, _)| g.dot(&n) > GROUP_COS) {
-                Some((_, sum, total)) => {
-                    *sum += n * area;
-                    *total += area;
+            match groups.iter_mut().find(|g| g.first.dot(&n) > GROUP_COS) {
+                Some(g) => {
+                    g.sum += n * area;
+                    g.area += area;
+                    g.touching += touching;
                 }
-                None => groups.push((n, n * area, area)),
+                None => groups.push(Group {
+                    first: n,
+                    sum: n * area,
+                    area,
+                    touching,
+                }),
             }
         }
-        // Planar contacts matter; the many small facets of a tessellated cylinder do not
-        // (its axis comes from the feature detection instead).
-        let total: f64 = groups.iter().map(|g| g.2).sum();
-        groups.retain(|g| g.2 >= MIN_CONTACT_SHARE * total);
-        groups.sort_by(|x, y| y.2.total_cmp(&x.2));
         normals.extend(
-            groups
+            contact_normals(groups)
                 .into_iter()
-                .take(MAX_CONTACT_NORMALS)
-                .map(|g| g.1.try_normalize(1e-300).unwrap_or(g.0)),
+                .take(MAX_CONTACT_NORMALS),
         );
     }
     Touch {
@@ -871,6 +872,76 @@ fn touching(solids: &[Solid], prep: &[Prepared], i: usize, j: usize, tol: f64) -
         normals,
         samples,
     }
+}
+
+/// Faces of one part near the other whose normals lie within `GROUP_COS` of `first`.
+struct Group {
+    first: V3,
+    /// Normals weighted by area.
+    sum: V3,
+    /// The faces' area.
+    area: f64,
+    /// The part of it within the contact band (`near_area`).
+    touching: f64,
+}
+
+/// The normals of the groups that carry a share of the contact: planar contacts matter;
+/// the many small facets of a tessellated cylinder do not (its axis comes from the
+/// feature detection instead). A group qualifies by its faces' area (faces flush with the
+/// other part's faces count whole: their normals are the directions a part slides along
+/// the contact) or by the area that really touches (a face resting on the other part
+/// beside a tall wall flush with it, whose facets outweigh it when counted whole). The
+/// first kind comes first, larger first, then the second.
+fn contact_normals(groups: Vec<Group>) -> Vec<V3> {
+    let area: f64 = groups.iter().map(|g| g.area).sum();
+    let touching: f64 = groups.iter().map(|g| g.touching).sum();
+    let (mut by_area, mut by_touch): (Vec<Group>, Vec<Group>) = groups
+        .into_iter()
+        .filter(|g| {
+            g.area >= MIN_CONTACT_SHARE * area || g.touching >= MIN_CONTACT_SHARE * touching
+        })
+        .partition(|g| g.area >= MIN_CONTACT_SHARE * area);
+    by_area.sort_by(|x, y| y.area.total_cmp(&x.area));
+    by_touch.sort_by(|x, y| y.touching.total_cmp(&x.touching));
+    by_area
+        .into_iter()
+        .chain(by_touch)
+        .map(|g| g.sum.try_normalize(1e-300).unwrap_or(g.first))
+        .collect()
+}
+
+/// Halvings of a triangle's edges at most when its contact area is measured.
+const NEAR_AREA_DEPTH: u32 = 8;
+
+/// The area of the triangle `[x, y, z]` that lies within the contact band (`near`), to
+/// weigh contact normals by what actually touches: a tall side wall flush with the other
+/// part's side touches it along one edge only, and counted whole its facets (a cylinder's
+/// dozens, each its own normal) would outweigh the faces that really rest on each other
+/// and push their normal under the share a contact normal needs. A triangle wholly in the
+/// band counts whole; one partly in is split in four until its edges are a few
+/// tolerances long (or `depth` halvings), the last pieces weighed by the share of their
+/// corners and centre in the band; a piece with none in it counts nothing.
+fn near_area(t: [V3; 3], near: &impl Fn(&V3) -> bool, tol: f64, depth: u32) -> f64 {
+    let [x, y, z] = t;
+    let area = (y - x).cross(&(z - x)).norm() / 2.0;
+    let inside = [x, y, z, (x + y + z) / 3.0]
+        .iter()
+        .filter(|p| near(p))
+        .count();
+    let longest = (y - x).norm().max((z - y).norm()).max((x - z).norm());
+    if inside == 4 {
+        return area;
+    }
+    // A piece with no sample in the band is taken as outside it (the caller only asks
+    // about triangles with a sample in it).
+    if inside == 0 || depth == 0 || longest < 4.0 * tol {
+        return area * inside as f64 / 4.0;
+    }
+    let (xy, yz, zx) = ((x + y) / 2.0, (y + z) / 2.0, (z + x) / 2.0);
+    [[x, xy, zx], [xy, y, yz], [zx, yz, z], [xy, yz, zx]]
+        .into_iter()
+        .map(|q| near_area(q, near, tol, depth - 1))
+        .sum()
 }
 
 /// The contact of the moving face at `point` (normal `n`) with the fixed face it lies on,

@@ -6,3 +6,4 @@ mod placement;
 mod psi;
 mod real_cad;
 mod step_fixture;
+mod tenons;

@@ -12,7 +12,7 @@
 //! mismatches and reports a short summary at the end, so one run shows the whole picture.
 
 use dsm_frontend::model::{MeshFormat, Placement};
-use dsm_frontend::source::FsProvider;
+use dsm_frontend::source::{FsProvider, MemProvider};
 use dsm_geometry::assemble::{MeshCache, MeshSpec};
 use dsm_geometry::directions::Origin;
 use dsm_geometry::mesh::{V3, rotation};
@@ -181,6 +181,62 @@ fn folder_solids(
         .collect()
 }
 
+/// Every OBJ of a fixture folder as CAD would export it already placed: each vertex turned
+/// and moved by `placement` in the file, written with 9 decimals (the way a rotated
+/// export rounds it), then loaded unplaced. Unlike `fixture_solids`, where the placement
+/// is applied after welding, every step of loading (welding, dropping slivers) sees the
+/// rounded, rotated coordinates.
+fn exported_solids(dir: &str, scale_to_mm: f64, placement: &Placement) -> Vec<Solid> {
+    let dir = fixture(dir);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("readable folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "obj"))
+        .collect();
+    files.sort();
+    let r = rotation(placement);
+    let shift = V3::from(placement.translation_mm) / scale_to_mm;
+    let turned = |line: &str| -> String {
+        let Some(rest) = line.strip_prefix("v ") else {
+            return line.to_string();
+        };
+        let c: Vec<f64> = rest
+            .split_whitespace()
+            .map(|x| x.parse().expect("OBJ coordinate"))
+            .collect();
+        let v = r * V3::new(c[0], c[1], c[2]) + shift;
+        format!("v {:.9} {:.9} {:.9}", v.x, v.y, v.z)
+    };
+    let provider = files.iter().fold(MemProvider::default(), |m, f| {
+        let text = std::fs::read_to_string(f).expect("readable OBJ");
+        let out: Vec<String> = text.lines().map(turned).collect();
+        m.with(f.clone(), out.join("\n"))
+    });
+    let mut cache = MeshCache::new(&provider);
+    let unplaced = Placement::default();
+    files
+        .iter()
+        .map(|f| {
+            let name = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let spec = MeshSpec {
+                name: name.clone(),
+                path: f,
+                format: MeshFormat::Obj,
+                object: None,
+                scale_to_mm,
+                placement: &unplaced,
+                at: None,
+            };
+            cache
+                .solid(&spec, &mut vec![])
+                .unwrap_or_else(|e| panic!("{name}: {}", e.diagnostic().message))
+        })
+        .collect()
+}
+
 fn example_paths() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -309,6 +365,15 @@ fn lack_runs() -> &'static Runs {
     R.get_or_init(|| {
         build("ikea_table_lack", |p| {
             fixture_solids("ikea_table_lack", LACK_TO_MM, p)
+        })
+    })
+}
+
+fn lack_exported_runs() -> &'static Runs {
+    static R: OnceLock<Runs> = OnceLock::new();
+    R.get_or_init(|| {
+        build("ikea_table_lack exported rotated", |p| {
+            exported_solids("ikea_table_lack", LACK_TO_MM, p)
         })
     })
 }
@@ -591,6 +656,17 @@ fn lack_table_psi_is_rotation_covariant() {
     let mut t = Tally::default();
     check_covariance(lack_runs(), &mut t);
     t.assert_clean("ikea_table_lack under 3 seeded placements");
+}
+
+/// The same table exported already rotated: its slivers (T-junction triangles of no
+/// height) then have a height of the rounding instead of 0, and must still be dropped as
+/// slivers. Kept as near-triangles they reshaped the patches, erosion grew the tabletop
+/// instead of shrinking it, and the top came out blocked by all five other parts.
+#[test]
+fn lack_table_psi_is_rotation_covariant_when_exported_rotated() {
+    let mut t = Tally::default();
+    check_covariance(lack_exported_runs(), &mut t);
+    t.assert_clean("ikea_table_lack exported under 3 seeded placements");
 }
 
 #[test]
