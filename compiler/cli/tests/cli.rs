@@ -187,7 +187,11 @@ fn analyze_prints_the_documented_json() {
         .iter()
         .filter_map(|p| p["name"].as_str())
         .collect();
-    assert_eq!(names, ["block", "peg"], "OBJ objects are parts, by name");
+    assert_eq!(
+        names,
+        ["peg_block:block", "peg_block:peg"],
+        "a mesh file's OBJ objects are parts named FILE:OBJECT"
+    );
     let peg = &v["parts"][1];
     assert!(
         peg["free_axes"]
@@ -202,9 +206,59 @@ fn analyze_prints_the_documented_json() {
             .contains(&serde_json::json!("-z")),
         "the peg cannot sink into the block"
     );
-    assert_eq!(peg["blocked_by"]["-z"], serde_json::json!(["block"]));
-    assert_eq!(v["liaisons"], serde_json::json!([["block", "peg"]]));
+    assert_eq!(
+        peg["blocked_by"]["-z"],
+        serde_json::json!(["peg_block:block"])
+    );
+    assert_eq!(
+        v["liaisons"],
+        serde_json::json!([["peg_block:block", "peg_block:peg"]])
+    );
     insta::assert_snapshot!(text(&out.stdout));
+    // Given as the assembly, the file's objects are the parts, by their own names.
+    let out = dsmc(
+        &[
+            "analyze",
+            "--assembly",
+            "tests/good/meshes/peg_block.obj",
+            "--directions",
+            "8",
+            "--json",
+        ],
+        &workspace(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["liaisons"], serde_json::json!([["block", "peg"]]));
+    // Six files of a chair, each of two to five objects: every part says its file.
+    let dir = "tests/fixtures/cad/ikea_chair_stefan";
+    let files: Vec<String> = (0..6).map(|i| format!("{dir}/{i:02}.obj")).collect();
+    let mut args = vec!["analyze", "--units", "m", "--directions", "8", "--json"];
+    args.extend(files.iter().map(String::as_str));
+    let out = dsmc(&args, &workspace());
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let names: Vec<&str> = v["parts"]
+        .as_array()
+        .expect("parts")
+        .iter()
+        .filter_map(|p| p["name"].as_str())
+        .collect();
+    assert_eq!(names.len(), 15, "{names:?}");
+    for (file, count) in [
+        ("00", 5),
+        ("01", 2),
+        ("02", 2),
+        ("03", 2),
+        ("04", 2),
+        ("05", 2),
+    ] {
+        let of_file = names
+            .iter()
+            .filter(|n| n.starts_with(&format!("{file}:model_normalized.")))
+            .count();
+        assert_eq!(of_file, count, "{file}: {names:?}");
+    }
 }
 
 #[test]

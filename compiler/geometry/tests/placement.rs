@@ -45,6 +45,8 @@ const BURR_MM_PER_VOXEL: f64 = 10.0;
 const ASAP_TO_MM: f64 = 10.0;
 /// The LACK coffee table (90 x 55 x 45 cm) from its unit-normalised OBJs (SOURCE.md).
 const LACK_TO_MM: f64 = 573.7;
+/// The STEFAN chair (90 cm tall) from its unit-normalised OBJs (SOURCE.md).
+const STEFAN_TO_MM: f64 = 647.2;
 
 // ---------------------------------------------------------------------------------------
 // Placements.
@@ -378,6 +380,24 @@ fn lack_exported_runs() -> &'static Runs {
     })
 }
 
+fn stefan_runs() -> &'static Runs {
+    static R: OnceLock<Runs> = OnceLock::new();
+    R.get_or_init(|| {
+        build("ikea_chair_stefan", |p| {
+            fixture_solids("ikea_chair_stefan", STEFAN_TO_MM, p)
+        })
+    })
+}
+
+fn stefan_exported_runs() -> &'static Runs {
+    static R: OnceLock<Runs> = OnceLock::new();
+    R.get_or_init(|| {
+        build("ikea_chair_stefan exported rotated", |p| {
+            exported_solids("ikea_chair_stefan", STEFAN_TO_MM, p)
+        })
+    })
+}
+
 fn as1_runs() -> &'static Runs {
     static R: OnceLock<Runs> = OnceLock::new();
     R.get_or_init(|| build_with("as1_stl", OPTS_HEAVY, as1_stl_solids))
@@ -667,6 +687,23 @@ fn lack_table_psi_is_rotation_covariant_when_exported_rotated() {
     let mut t = Tally::default();
     check_covariance(lack_exported_runs(), &mut t);
     t.assert_clean("ikea_table_lack exported under 3 seeded placements");
+}
+
+/// The STEFAN chair: open, low-poly parts of several objects each, plain and exported
+/// turned.
+#[test]
+fn stefan_chair_psi_is_rotation_covariant() {
+    let mut t = Tally::default();
+    check_covariance(stefan_runs(), &mut t);
+    check_covariance(stefan_exported_runs(), &mut t);
+    t.assert_clean("ikea_chair_stefan under 3 seeded placements, loaded and exported");
+}
+
+#[test]
+fn stefan_chair_psi_is_self_consistent() {
+    let mut t = Tally::default();
+    check_antisymmetry(stefan_runs(), &mut t);
+    t.assert_clean("ikea_chair_stefan, psi_ij(d) vs psi_ji(-d)");
 }
 
 #[test]

@@ -17,7 +17,7 @@ use std::process::ExitCode;
 #[derive(clap::Args)]
 pub struct Args {
     /// STL or OBJ files; each file is a part named by its stem, each object of a
-    /// multi-object OBJ a part named by the object.
+    /// multi-object OBJ a part named FILE:OBJECT (the file's stem and the object).
     meshes: Vec<PathBuf>,
     /// One OBJ file holding the whole assembly, one part per object.
     #[arg(long)]
@@ -155,7 +155,14 @@ fn mesh_solids(
             MeshFormat::Stl => vec![None],
         };
         for object in objects {
-            let name = object.clone().unwrap_or_else(|| stem(path));
+            // An assembly file's objects are its parts; the objects of one of several mesh
+            // files keep the file's name too (`chair:leg`), so six files of a chair do not
+            // become fifteen parts that say nothing of where they came from.
+            let name = match (&object, whole) {
+                (Some(o), true) => o.clone(),
+                (Some(o), false) => format!("{}:{o}", stem(path)),
+                (None, _) => stem(path),
+            };
             let spec = MeshSpec {
                 name,
                 path,
