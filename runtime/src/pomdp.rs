@@ -792,11 +792,13 @@ pub const DEFAULT_POMDP_MEMORY: usize = 2 << 30;
 
 /// What a model with these sizes takes to read and solve, about, per (action, state): its
 /// transition row (a tree node: every row has an entry, it sums to 1), its reward and
-/// observation rows, and the rows the point-based solvers build from them. Calibrated on a
-/// 400,000 x 50 x 2 model with identity transitions and uniform observations: SARSOP peaked
-/// at 8.5 GB (10 backups), this says 8.9 GiB. More entries per row take more.
+/// observation rows, and the rows the point-based solvers build from them. Calibrated on
+/// models of 5,000 to 89,000 states x 50 actions x 2 observations with identity transitions
+/// and uniform observations, whose peaks (SARSOP and PBVI, release build) were 820-865
+/// bytes per pair, linear in the pairs; 10 observations add 16 bytes each. More entries per
+/// row take more, and so do the alpha vectors a long solve adds.
 pub fn table_bytes(states: usize, actions: usize, observations: usize) -> usize {
-    const PER_PAIR: usize = 448;
+    const PER_PAIR: usize = 840;
     actions
         .saturating_mul(states)
         .saturating_mul(PER_PAIR.saturating_add(observations.max(1).saturating_mul(16)))

@@ -133,6 +133,39 @@ fn main() -> ExitCode {
     cli.command.run()
 }
 
+/// Whether `n` threads can run at once: each is started and waits until all have been (or
+/// one failed to start), then all are joined, so their stacks are given back.
+fn threads_start(n: usize) -> bool {
+    use std::sync::{Arc, Condvar, Mutex};
+    let gate = Arc::new((Mutex::new(false), Condvar::new()));
+    let mut started = vec![];
+    let mut ok = true;
+    for _ in 0..n {
+        let gate = gate.clone();
+        let spawned = std::thread::Builder::new().spawn(move || {
+            let (open, cv) = &*gate;
+            let mut is_open = open.lock().unwrap_or_else(|e| e.into_inner());
+            while !*is_open {
+                is_open = cv.wait(is_open).unwrap_or_else(|e| e.into_inner());
+            }
+        });
+        match spawned {
+            Ok(h) => started.push(h),
+            Err(_) => {
+                ok = false;
+                break;
+            }
+        }
+    }
+    let (open, cv) = &*gate;
+    *open.lock().unwrap_or_else(|e| e.into_inner()) = true;
+    cv.notify_all();
+    for h in started {
+        let _ = h.join();
+    }
+    ok
+}
+
 /// Starts the worker pool with `asked` threads (`--threads`, else the environment's count),
 /// else one per core. Where the system cannot start that many, fewer are started (halving,
 /// down to one) with a note, rather than the pool's first use panicking.
@@ -140,22 +173,21 @@ fn start_threads(asked: Option<usize>) -> Result<(), ExitCode> {
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let wanted = asked.unwrap_or(cores).clamp(1, MAX_THREADS);
     let mut n = wanted;
-    loop {
-        match rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-        {
-            Ok(()) => {
-                if n < wanted {
-                    eprintln!("note: started {n} worker threads of the {wanted} asked for");
-                }
-                return Ok(());
-            }
-            Err(e) if n == 1 => {
-                eprintln!("error: cannot start a worker thread: {e}");
-                return Err(ExitCode::from(1));
-            }
-            Err(_) => n /= 2,
-        }
+    // The global pool can be set up once only, even when that attempt fails to start its
+    // threads: each count is tried first with plain threads, which are joined (their stacks
+    // given back) before the next try, and the pool is built with the first that started.
+    while n > 1 && !threads_start(n) {
+        n /= 2;
     }
+    if let Err(e) = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global()
+    {
+        eprintln!("error: cannot start {n} worker threads: {e}");
+        return Err(ExitCode::from(1));
+    }
+    if n < wanted {
+        eprintln!("note: started {n} worker threads of the {wanted} asked for");
+    }
+    Ok(())
 }

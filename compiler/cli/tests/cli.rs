@@ -98,6 +98,12 @@ fn fmt_rewrites_and_check_mode_reports() {
     let dir = scratch("fmt");
     let file = dir.join("messy.dsm");
     std::fs::write(&file, "part a { shape: box(size:[1,2,3]mm) }\n").expect("write");
+    // A spec its owner keeps private stays private once formatted.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o600)).expect("chmod");
+    }
     let out = dsmc(&["fmt", "--check", "messy.dsm"], &dir);
     assert_eq!(out.status.code(), Some(1));
     assert!(text(&out.stderr).contains("not formatted"));
@@ -110,6 +116,12 @@ fn fmt_rewrites_and_check_mode_reports() {
     );
     let leftovers: Vec<_> = std::fs::read_dir(&dir).expect("dir").collect();
     assert_eq!(leftovers.len(), 1, "no temporary file may remain");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(&file).expect("meta").permissions().mode();
+        assert_eq!(mode & 0o777, 0o600, "{mode:o}");
+    }
 }
 
 #[test]
@@ -363,6 +375,35 @@ fn psi_draws_the_map_and_caches_the_analysis() {
     assert_eq!(std::fs::read(&entry).expect("rewritten"), good);
     let fifth = dsmc(&args, &dir);
     assert!(!text(&fifth.stderr).contains("checksum"), "told once");
+    // Every command that reads psi from the cache says so, not only `psi` and `compile`.
+    let made = dsmc(&["check", "every_feature.dsm"], &dir);
+    assert_eq!(made.status.code(), Some(0), "{}", text(&made.stderr));
+    let default_entry = std::fs::read_dir(dir.join(".dsm-cache"))
+        .expect("cache folder")
+        .map(|e| e.expect("entry").path())
+        .find(|p| *p != entry)
+        .expect("the default options' entry");
+    let good = std::fs::read(&default_entry).expect("entry");
+    let mut altered = good.clone();
+    let at = altered
+        .windows(3)
+        .rposition(|w| w == b"[1,")
+        .expect("a bit set to flip");
+    altered[at + 1] = b'3';
+    for command in ["solve", "check", "explain"] {
+        std::fs::write(&default_entry, &altered).expect("alter");
+        let out = dsmc(&[command, "every_feature.dsm"], &dir);
+        assert!(
+            text(&out.stderr).contains("does not match its checksum"),
+            "{command}: {}",
+            text(&out.stderr)
+        );
+        assert_eq!(
+            std::fs::read(&default_entry).expect("rewritten"),
+            good,
+            "{command}"
+        );
+    }
     let unknown = dsmc(&["psi", "every_feature.dsm", "peg", "nothing"], &dir);
     assert_eq!(unknown.status.code(), Some(2));
     assert!(text(&unknown.stderr).contains("no part `nothing`"));
@@ -1225,7 +1266,7 @@ fn pomdp_files_are_sized_before_they_are_read() {
     assert_eq!(out.status.code(), Some(1));
     let err = text(&out.stderr);
     assert!(
-        err.contains("400000 states x 50 actions would take about 9155 MiB to read and solve, above the limit of 2048 MiB"),
+        err.contains("400000 states x 50 actions would take about 16632 MiB to read and solve, above the limit of 2048 MiB"),
         "{err}"
     );
     let tiger = workspace().join("tests/fixtures/pomdp/tiger.95.pomdp");
@@ -1381,4 +1422,73 @@ fn every_file_a_command_writes_reads_back() {
     ok(&["fmt", spec.to_str().expect("utf-8")]);
     assert_eq!(std::fs::read_to_string(&spec).expect("again"), formatted);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Figures each within its own range can still make a time the graph format refuses (a
+/// speed of 1e-9 mm/s over a pull of 1e12 mm is 1e21 s): `compile` refuses to write a
+/// graph that `solve` and `export` would refuse to read, naming the field and the action.
+#[test]
+fn compile_never_writes_a_graph_that_solve_refuses() {
+    let dir = scratch("derived-range");
+    let meshes = dir.join("meshes/motor_one_lid");
+    std::fs::create_dir_all(&meshes).expect("dir");
+    for e in std::fs::read_dir(workspace().join("examples/meshes/motor_one_lid")).expect("meshes") {
+        let p = e.expect("entry").path();
+        std::fs::copy(&p, meshes.join(p.file_name().expect("name"))).expect("copy");
+    }
+    std::fs::copy(
+        workspace().join("examples/motor_one_lid.dsm"),
+        dir.join("motor_one_lid.dsm"),
+    )
+    .expect("copy");
+    let cells = std::fs::read_to_string(workspace().join("examples/cells.dsm")).expect("cells");
+    let slow = cells
+        .replacen("pull_distance: 100 mm", "pull_distance: 1e12 mm", 1)
+        .replacen("speed: 50 mm/s", "speed: 1e-9 mm/s", 1);
+    assert_ne!(slow, cells);
+    std::fs::write(dir.join("cells.dsm"), slow).expect("write");
+    let out = dsmc(&["compile", "motor_one_lid.dsm", "-o", "g.json"], &dir);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("the graph would not load again")
+            && err.contains(".time_s")
+            && err.contains("removing `"),
+        "{err}"
+    );
+    assert!(!dir.join("g.json").exists(), "nothing written");
+}
+
+/// `-o -` is standard output: the file alone goes down the pipe (the summary goes to
+/// standard error), and no file named `-` is made.
+#[test]
+fn dash_as_the_output_is_standard_output() {
+    let dir = scratch("dash-output");
+    let spec = workspace().join("examples/motor_one_lid.dsm");
+    let spec = spec.to_string_lossy();
+    let out = dsmc(&["compile", &spec, "-o", "-"], &dir);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let graph: serde_json::Value = serde_json::from_slice(&out.stdout).expect("the graph alone");
+    assert_eq!(graph["format"], "dsm-graph");
+    assert!(
+        text(&out.stderr).contains("on system B"),
+        "{}",
+        text(&out.stderr)
+    );
+    let out = dsmc(&["solve", &spec, "--scenario", "II", "-o", "-"], &dir);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let policy: serde_json::Value = serde_json::from_slice(&out.stdout).expect("the policy alone");
+    assert!(policy.get("graph").is_some(), "{policy}");
+    assert!(
+        text(&out.stderr).contains("expected time"),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(!dir.join("-").exists(), "a file named `-`");
+    std::fs::write(dir.join("policy.json"), &out.stdout).expect("policy");
+    let out = dsmc(
+        &["run", "--interactive", "--timeline", "-", "policy.json"],
+        &dir,
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
 }

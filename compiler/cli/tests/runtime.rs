@@ -714,6 +714,51 @@ fn a_timeline_over_the_policy_is_refused_before_the_run() {
     assert_eq!(std::fs::read_to_string(&policy).expect("policy"), before);
 }
 
+/// A timeline drawn over the run's own journal would leave nothing to resume from: refused
+/// before the run, for a new journal and for one resumed.
+#[test]
+fn a_timeline_over_the_journal_is_refused_before_the_run() {
+    let policy = policy_file("journal-timeline.policy.json", "motor_one_lid", "B", "II");
+    let journal = scratch("journal-timeline.journal");
+    let _ = std::fs::remove_file(&journal);
+    let out = dsmc()
+        .args(["run", "--interactive", "--journal"])
+        .arg(&journal)
+        .arg("--timeline")
+        .arg(&journal)
+        .arg(&policy)
+        .stdin(Stdio::null())
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(1));
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(msg.contains("it is this run's journal"), "{msg}");
+    assert!(!journal.exists(), "the run started");
+    // A run cut short (its input ends at the first question) leaves a journal; resumed with
+    // its timeline drawn over it, it is refused and the journal is kept.
+    let cut = dsmc()
+        .args(["run", "--interactive", "--journal"])
+        .arg(&journal)
+        .arg(&policy)
+        .stdin(Stdio::null())
+        .output()
+        .expect("runs");
+    assert_ne!(cut.status.code(), Some(0));
+    let before = std::fs::read_to_string(&journal).expect("journal");
+    let out = dsmc()
+        .args(["run", "--interactive", "--resume"])
+        .arg(&journal)
+        .arg("--timeline")
+        .arg(&journal)
+        .stdin(Stdio::null())
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(1));
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(msg.contains("it is this run's journal"), "{msg}");
+    assert_eq!(std::fs::read_to_string(&journal).expect("journal"), before);
+}
+
 /// A `--listen` that is refused leaves no journal behind (the retry needs no --resume), and
 /// a journal to resume that is a FIFO is refused at once instead of blocking on its read.
 #[cfg(unix)]

@@ -235,6 +235,11 @@ pub enum CheckError {
     Graph {
         message: String,
     },
+    /// The graph holds a figure beyond what graph files hold (a time or reward past 1e12):
+    /// figures each within range multiplied past it; the message names the field.
+    GraphOutOfRange {
+        message: String,
+    },
     /// `--system` names no system, or the product has none to default to.
     NoSystem {
         name: Option<String>,
@@ -623,6 +628,8 @@ impl CheckError {
             }
             Graph { message } => Diagnostic::error("graph", message.clone())
                 .hint("see docs/model.md for what makes graphs grow"),
+            GraphOutOfRange { message } => Diagnostic::error("graph-out-of-range", message.clone())
+                .hint("a time is distance / speed (plus changes), a reward a value or a time: each figure may be in range and their product not"),
             NoSystem { name, available } => Diagnostic::error(
                 "no-system",
                 match name {

@@ -56,6 +56,14 @@ pub enum StepError {
 /// levels (a list of lists of points); the parser recurses once per level.
 pub const MAX_NESTING: usize = 64;
 
+/// The deepest product tree a STEP assembly may have (sub-assemblies within
+/// sub-assemblies); real products have a handful of levels.
+pub const MAX_TREE_DEPTH: usize = 64;
+
+/// The most part instances (shells placed) one assembly may expand to: a sub-assembly used
+/// ten times in each of ten levels would otherwise expand to 10^10 of them.
+pub const MAX_INSTANCES: usize = 100_000;
+
 impl fmt::Display for StepError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -523,21 +531,47 @@ fn walk(r: &Reader<'_>) -> Result<Vec<Instance>, StepError> {
         .filter(|id| !is_child.contains(id))
         .collect();
     let mut instances = vec![];
-    let mut stack: Vec<(u64, Matrix4<f64>, String)> = roots
+    // Each entry carries the product definitions above it: a file whose tree leads back to
+    // an ancestor (an assembly that contains itself) would otherwise be walked for ever.
+    let mut stack: Vec<(u64, Matrix4<f64>, String, Vec<u64>)> = roots
         .iter()
         .rev()
-        .map(|&pd| Ok((pd, Matrix4::identity(), r.product_name(pd)?)))
+        .map(|&pd| Ok((pd, Matrix4::identity(), r.product_name(pd)?, vec![])))
         .collect::<Result<_, StepError>>()?;
-    while let Some((pd, m, path)) = stack.pop() {
+    while let Some((pd, m, path, above)) = stack.pop() {
         if let Some(shape) = r.shape_of(pd) {
             for shell in r.shells(shape)? {
                 instances.push((r.product_name(pd)?, path.clone(), shell, m, pd));
             }
         }
         if let Some(kids) = children.get(&pd) {
+            let mut above = above;
+            above.push(pd);
             for (nauo, child, name) in kids.iter().rev() {
+                let bad = |what: String| StepError::Bad {
+                    id: *nauo,
+                    line: r.line(*nauo),
+                    what,
+                };
+                if above.contains(child) {
+                    return Err(bad(format!(
+                        "the occurrence places #{child} inside itself (the product tree has a cycle)"
+                    )));
+                }
+                if above.len() >= MAX_TREE_DEPTH {
+                    return Err(bad(format!(
+                        "the product tree is deeper than {MAX_TREE_DEPTH} levels"
+                    )));
+                }
+                // Shared sub-assemblies multiply: count what the walk would make before
+                // making it.
+                if instances.len() + stack.len() >= MAX_INSTANCES {
+                    return Err(bad(format!(
+                        "the assembly places more than {MAX_INSTANCES} instances"
+                    )));
+                }
                 let t = m * r.placement(*nauo)?;
-                stack.push((*child, t, format!("{path}/{name}")));
+                stack.push((*child, t, format!("{path}/{name}"), above.clone()));
             }
         }
     }

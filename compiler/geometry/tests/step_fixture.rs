@@ -323,3 +323,31 @@ fn assert_box_solid(s: &Solid, lo: [f64; 3], hi: [f64; 3]) {
         s.name
     );
 }
+
+/// An assembly occurrence that places a product inside itself (here the screw in the
+/// screw) is refused with the occurrence and its line; the tree walk used to push the
+/// child for ever, until the allocator aborted at 3.8 GB (`analyze`, `check` and the
+/// language server alike).
+#[test]
+fn an_assembly_that_contains_itself_is_refused_with_the_occurrence() {
+    let text = text("lidbox.step");
+    let end = text.rfind("ENDSEC;").expect("DATA section");
+    let line = text[..end].lines().count() + 1;
+    let looped = format!(
+        "{}{}{}",
+        &text[..end],
+        "#5001 = NEXT_ASSEMBLY_USAGE_OCCURRENCE('99','loop','',#890,#890,$);\n\
+         #5002 = PRODUCT_DEFINITION_SHAPE('Placement','Placement of an item',#5001);\n\
+         #5003 = ITEM_DEFINED_TRANSFORMATION('','',#895,#1023);\n\
+         #5004 = ( REPRESENTATION_RELATIONSHIP('','',#896,#1030) REPRESENTATION_RELATIONSHIP_WITH_TRANSFORMATION(#5003) SHAPE_REPRESENTATION_RELATIONSHIP() );\n\
+         #5005 = CONTEXT_DEPENDENT_SHAPE_REPRESENTATION(#5004,#5002);\n",
+        &text[end..]
+    );
+    let err = read(&looped, STEP_CHORD_MM)
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        err.contains(&format!("entity #5001 (line {line})")) && err.contains("cycle"),
+        "{err}"
+    );
+}

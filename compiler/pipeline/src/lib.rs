@@ -221,6 +221,36 @@ pub fn compile(
     compile_noting_reach(model, db, world, system, options).map(|(g, w, t, _)| (g, w, t))
 }
 
+/// ", removing PART with TOOL" where `field` is an action's (`actions[6].time_s`).
+fn action_named(graph: &Graph, field: &str) -> String {
+    use dsm_runtime::model::graph::ActionKind;
+    let index = field
+        .strip_prefix("actions[")
+        .and_then(|r| r.split(']').next())
+        .and_then(|i| i.parse::<usize>().ok());
+    let Some(a) = index.and_then(|i| graph.actions.get(i)) else {
+        return String::new();
+    };
+    let verb = match a.kind {
+        ActionKind::Remove => "removing",
+        ActionKind::Destroy => "cutting",
+        ActionKind::GiveUp => "giving up",
+        ActionKind::Inspect => "inspecting",
+    };
+    let part = a
+        .part
+        .and_then(|p| graph.parts.get(p))
+        .map(|p| p.name.as_str());
+    let tool = a.tool.and_then(|t| graph.tools.get(t));
+    match (part, tool, a.kind) {
+        (Some(p), Some(t), ActionKind::Remove | ActionKind::Destroy) => {
+            format!(", {verb} `{p}` with `{t}`")
+        }
+        (Some(p), _, _) => format!(", {verb} `{p}`"),
+        _ => format!(", {verb}"),
+    }
+}
+
 /// A graph, its warnings and timings, and the tools out of reach in words.
 type CompiledParts = (Graph, Vec<CheckError>, Timings, Vec<String>);
 
@@ -249,6 +279,19 @@ fn compile_noting_reach(
         })?;
     timings.graph = t.elapsed();
     graph.sources = source_hashes(model, db, world);
+    // What `compile` writes, `solve` and `export` read back: figures each within their own
+    // range (a slow speed over a long pull, a value of 1e12 s) can still make a time or a
+    // reward the graph format refuses, so the graph is checked as the reader will check it.
+    graph.validate().map_err(|e| {
+        vec![CheckError::GraphOutOfRange {
+            message: format!(
+                "the graph would not load again ({}: {}{})",
+                e.field,
+                e.problem,
+                action_named(&graph, &e.field)
+            ),
+        }]
+    })?;
     warnings.extend(never_removed(model, system, &analysis, &solids, &graph));
     // Only the parts the plan may act on: a tool that cannot reach a part the plan leaves
     // in place explains nothing about the plan.

@@ -44,6 +44,7 @@ fn never_removed(
                 matches!(
                     w,
                     dsm_frontend::error::CheckError::TargetNeverRemoved { .. }
+                        | dsm_frontend::error::CheckError::CacheDamaged { .. }
                 )
             })
             .map(dsm_frontend::error::CheckError::diagnostic)

@@ -198,6 +198,18 @@ pub fn render_warnings(compiled: &dsm_pipeline::Compiled) {
     render(&diags, &compiled.db);
 }
 
+/// Prints the warnings about the inputs themselves that a command which prints no other
+/// warning must still give: a psi cache entry that was altered or damaged (recomputed,
+/// and said once, whichever command found it).
+pub fn render_input_warnings(warnings: &[CheckError], db: &SourceDb) {
+    let diags: Vec<Diagnostic> = warnings
+        .iter()
+        .filter(|w| matches!(w, CheckError::CacheDamaged { .. }))
+        .map(CheckError::diagnostic)
+        .collect();
+    render(&diags, db);
+}
+
 /// Prints why a spec did not compile, in the pipeline's order: the check's findings in
 /// source order, then the later stages' (no such system, a graph too large).
 pub fn render_failure(failed: &dsm_pipeline::Failed) {
@@ -223,7 +235,29 @@ pub fn usage(message: impl std::fmt::Display) -> ExitCode {
 
 /// Prints a JSON document on stdout, pretty.
 pub fn print_json(doc: &serde_json::Value) {
-    println!("{}", serde_json::to_string_pretty(doc).unwrap_or_default());
+    say(format_args!(
+        "{}",
+        serde_json::to_string_pretty(doc).unwrap_or_default()
+    ));
+}
+
+/// Set once `-o -` gave standard output to the command's file.
+static STDOUT_IS_THE_OUTPUT: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
+/// The path that names standard output (`-o -`).
+pub fn is_stdout(path: &Path) -> bool {
+    path == Path::new("-")
+}
+
+/// A summary line: on standard output, or on standard error where `-o -` gave standard
+/// output to the file itself, so that what a pipe receives is the file alone.
+pub fn say(line: std::fmt::Arguments<'_>) {
+    if STDOUT_IS_THE_OUTPUT.load(std::sync::atomic::Ordering::Relaxed) {
+        eprintln!("{line}");
+    } else {
+        println!("{line}");
+    }
 }
 
 /// An input file's text, through the World (buffers, caching, the size limit).
@@ -304,9 +338,16 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
             Err(e) => return Err(e),
         }
     };
+    // A file replaced keeps its permissions (a spec kept private by its owner stays so);
+    // a new one gets the temporary file's, which follow the umask.
+    let keep = std::fs::metadata(path).ok().map(|m| m.permissions());
     let written = f
         .write_all(contents)
         .and_then(|()| f.sync_all())
+        .and_then(|()| match keep {
+            Some(p) => std::fs::set_permissions(&tmp, p),
+            None => Ok(()),
+        })
         .and_then(|()| std::fs::rename(&tmp, path));
     if written.is_err() {
         let _ = std::fs::remove_file(&tmp);
@@ -317,6 +358,10 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
 /// `error: will not write PATH: ...` (exit 1) where an output may not go (see
 /// `destination_refused`): a command checks before its work what it writes after it.
 pub fn check_destination(path: &Path) -> Result<(), ExitCode> {
+    if is_stdout(path) {
+        STDOUT_IS_THE_OUTPUT.store(true, std::sync::atomic::Ordering::Relaxed);
+        return Ok(());
+    }
     match destination_refused(path) {
         Some(why) => Err(fail(format_args!(
             "will not write {}: {why}",
@@ -341,6 +386,14 @@ pub fn write_output(path: &Path, contents: &str) -> Result<(), ExitCode> {
             contents.len() >> 20,
             limit >> 20
         )));
+    }
+    if is_stdout(path) {
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        return out
+            .write_all(contents.as_bytes())
+            .and_then(|()| out.flush())
+            .map_err(|e| fail(format_args!("cannot write standard output: {e}")));
     }
     write_atomic(path, &dsm_runtime::model::encoding::encode(path, contents))
         .map_err(|e| fail(format_args!("cannot write {}: {e}", path.display())))

@@ -116,7 +116,7 @@ impl Args {
                 },
             }));
         } else {
-            println!(
+            super::common::say(format_args!(
                 "{} on system {}: {} parts, {} hidden variables, {} states, {} actions, {} edges -> {}",
                 graph.product,
                 graph.system,
@@ -126,13 +126,13 @@ impl Args {
                 graph.actions.len(),
                 graph.edges(),
                 out.display()
-            );
-            println!(
+            ));
+            super::common::say(format_args!(
                 "time: check {:.0} ms, geometry {:.0} ms, graph {:.0} ms",
                 ms(timings.check),
                 ms(timings.geometry),
                 ms(timings.graph)
-            );
+            ));
         }
         ExitCode::SUCCESS
     }

@@ -89,6 +89,7 @@ impl Args {
             &options,
         ) {
             Ok(c) => {
+                super::common::render_input_warnings(&c.warnings, &c.db);
                 let held = explain::held_from(&c.warnings);
                 Ok((c.graph, held, c.out_of_reach))
             }

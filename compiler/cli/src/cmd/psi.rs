@@ -27,6 +27,13 @@ pub struct Args {
 impl Args {
     pub fn run(self) -> ExitCode {
         let file = &self.file;
+        // Refused (or, as `-`, given standard output) before the work is done.
+        if let Some(out) = &self.svg {
+            super::common::note_input(file);
+            if let Err(code) = super::common::check_destination(out) {
+                return code;
+            }
+        }
         let (part_i, part_j) = (self.part_i.as_str(), self.part_j.as_deref());
         let checked = dsm_frontend::check(file, crate::world());
         let diags = checked.diagnostics();
@@ -101,8 +108,8 @@ impl Args {
             .filter(|&k| bits.get(k))
             .map(|k| AXIS_NAMES[k])
             .collect();
-        println!("{title}");
-        println!(
+        super::common::say(format_args!("{title}"));
+        super::common::say(format_args!(
             "free in {} of {} directions; axes: {}",
             bits.count(),
             a.directions.len(),
@@ -111,7 +118,7 @@ impl Args {
             } else {
                 axes.join(" ")
             }
-        );
+        ));
         if j.is_none() {
             // What is in the way along each axis, the first thing a user asks.
             for (k, name) in AXIS_NAMES.iter().enumerate() {
@@ -121,12 +128,18 @@ impl Args {
                     .map(|b| a.names[b].as_str())
                     .collect();
                 if !blockers.is_empty() {
-                    println!("  {name}: blocked by {}", blockers.join(", "));
+                    super::common::say(format_args!(
+                        "  {name}: blocked by {}",
+                        blockers.join(", ")
+                    ));
                 }
             }
             if let Some(k) = a.best_pull(i, &vec![true; n]) {
                 let v = a.directions.get(k);
-                println!("  pull along [{:.4}, {:.4}, {:.4}]", v.x, v.y, v.z);
+                super::common::say(format_args!(
+                    "  pull along [{:.4}, {:.4}, {:.4}]",
+                    v.x, v.y, v.z
+                ));
             }
         }
         if let Some(out) = &self.svg {
@@ -140,7 +153,9 @@ impl Args {
             if let Err(code) = write_output(out, &svg) {
                 return code;
             }
-            eprintln!("wrote {}", out.display());
+            if !super::common::is_stdout(out) {
+                eprintln!("wrote {}", out.display());
+            }
         }
         ExitCode::SUCCESS
     }

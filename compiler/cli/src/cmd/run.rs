@@ -74,10 +74,26 @@ impl Args {
             Err(code) => return code,
         };
         // Refused before the run rather than after it.
-        if let Some(svg) = &self.timeline
-            && let Err(code) = check_destination(svg)
-        {
-            return code;
+        if let Some(svg) = &self.timeline {
+            if super::common::is_stdout(svg) {
+                return usage(
+                    "--timeline -: standard output carries the run itself; give the timeline a file",
+                );
+            }
+            // The journal is the run's own record, written as it goes and read to resume:
+            // a timeline drawn over it would leave nothing to resume from.
+            let journal = self.journal.as_ref().or(self.resume.as_ref());
+            if let Some(j) = journal
+                && same_file(svg, j)
+            {
+                return fail(format_args!(
+                    "will not write {}: it is this run's journal",
+                    svg.display()
+                ));
+            }
+            if let Err(code) = check_destination(svg) {
+                return code;
+            }
         }
         // The address is bound before the journal is made: a refused --listen leaves
         // nothing behind that the retry would have to --resume.
@@ -160,4 +176,17 @@ fn bind(addr: &str, allow_remote: bool) -> Result<std::net::TcpListener, ExitCod
         eprintln!("listening on {a}");
     }
     Ok(listener)
+}
+
+/// Whether two paths name one file: the same absolute path, or (both existing) the same
+/// file after links are resolved.
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    let absolute = |p: &std::path::Path| std::path::absolute(p).ok();
+    if absolute(a).is_some() && absolute(a) == absolute(b) {
+        return true;
+    }
+    matches!(
+        (std::fs::canonicalize(a), std::fs::canonicalize(b)),
+        (Ok(x), Ok(y)) if x == y
+    )
 }

@@ -221,6 +221,7 @@ impl Args {
             }
             Err(SolveSpecError::Solve(e)) => return fail(e),
         };
+        super::common::render_input_warnings(&solved.warnings, &solved.db);
         if let Some(out) = &self.output {
             if let Err(code) = write_output(out, &solved.file.to_json()) {
                 return code;
@@ -263,7 +264,7 @@ impl Args {
                 }
                 _ => String::new(),
             };
-            println!(
+            super::common::say(format_args!(
                 "{} on {} / {}, scenario {}: expected time {:.1} s (std {:.1} s), success {:.1} %, value {:.1}{bounds} ({})",
                 file.planner,
                 g.product,
@@ -274,11 +275,11 @@ impl Args {
                 100.0 * e.success_probability,
                 e.value,
                 file.evaluation_method,
-            );
+            ));
             if let Some((made, expanded)) = states {
-                println!(
+                super::common::say(format_args!(
                     "on demand: {made} states made, {expanded} expanded (`--full-graph` builds every reachable one)"
-                );
+                ));
             }
             if let Rule::Exact {
                 search: Some(s), ..
@@ -286,14 +287,14 @@ impl Args {
                 && !s.complete
             {
                 let lower = e.total_reward;
-                println!(
+                super::common::say(format_args!(
                     "not proven optimal: the budget (--max-expansions) ran out after {} beliefs; the optimal total reward is at most {:.3}, this policy's is {lower:.3} (gap {:.3}, {:.2} %); {} beliefs past the budget follow their best-bound action",
                     s.expansions,
                     s.upper,
                     s.upper - lower,
                     100.0 * relative_gap(lower, s.upper),
                     s.completions,
-                );
+                ));
             }
         }
     }
@@ -420,7 +421,7 @@ impl Args {
         if self.json {
             print_json(summary);
         } else {
-            println!("{text}");
+            super::common::say(format_args!("{text}"));
         }
         ExitCode::SUCCESS
     }
