@@ -144,6 +144,18 @@ fn folder_solids(
     placement: &Placement,
     offsets: &BTreeMap<String, V3>,
 ) -> Vec<Solid> {
+    let files = mesh_files(dir, format);
+    load_files(&files, &FsProvider, format, scale_to_mm, |name| {
+        let local = Placement {
+            translation_mm: offsets.get(name).map_or([0.0; 3], |o| [o.x, o.y, o.z]),
+            rotation_deg: [0.0; 3],
+        };
+        compose(placement, &local)
+    })
+}
+
+/// The mesh files of `format` in `dir`, in name order.
+fn mesh_files(dir: &Path, format: MeshFormat) -> Vec<PathBuf> {
     let ext = match format {
         MeshFormat::Obj => "obj",
         MeshFormat::Stl => "stl",
@@ -154,7 +166,19 @@ fn folder_solids(
         .filter(|p| p.extension().is_some_and(|e| e == ext))
         .collect();
     files.sort();
-    let mut cache = MeshCache::new(&FsProvider);
+    files
+}
+
+/// Each file a part named by its stem, read through `provider`, scaled to mm and placed
+/// by `placement_of(name)`, as a spec's `mesh:` loads it.
+fn load_files(
+    files: &[PathBuf],
+    provider: &dyn dsm_frontend::source::Provider,
+    format: MeshFormat,
+    scale_to_mm: f64,
+    placement_of: impl Fn(&str) -> Placement,
+) -> Vec<Solid> {
+    let mut cache = MeshCache::new(provider);
     files
         .iter()
         .map(|f| {
@@ -162,11 +186,7 @@ fn folder_solids(
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default();
-            let local = Placement {
-                translation_mm: offsets.get(&name).map_or([0.0; 3], |o| [o.x, o.y, o.z]),
-                rotation_deg: [0.0; 3],
-            };
-            let placed = compose(placement, &local);
+            let placed = placement_of(&name);
             let spec = MeshSpec {
                 name: name.clone(),
                 path: f,
@@ -178,7 +198,7 @@ fn folder_solids(
             };
             cache
                 .solid(&spec, &mut vec![])
-                .unwrap_or_else(|e| panic!("{}/{name}: {}", dir.display(), e.diagnostic().message))
+                .unwrap_or_else(|e| panic!("{}: {}", f.display(), e.diagnostic().message))
         })
         .collect()
 }
@@ -189,13 +209,7 @@ fn folder_solids(
 /// is applied after welding, every step of loading (welding, dropping slivers) sees the
 /// rounded, rotated coordinates.
 fn exported_solids(dir: &str, scale_to_mm: f64, placement: &Placement) -> Vec<Solid> {
-    let dir = fixture(dir);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .expect("readable folder")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "obj"))
-        .collect();
-    files.sort();
+    let files = mesh_files(&fixture(dir), MeshFormat::Obj);
     let r = rotation(placement);
     let shift = V3::from(placement.translation_mm) / scale_to_mm;
     let turned = |line: &str| -> String {
@@ -214,29 +228,9 @@ fn exported_solids(dir: &str, scale_to_mm: f64, placement: &Placement) -> Vec<So
         let out: Vec<String> = text.lines().map(turned).collect();
         m.with(f.clone(), out.join("\n"))
     });
-    let mut cache = MeshCache::new(&provider);
-    let unplaced = Placement::default();
-    files
-        .iter()
-        .map(|f| {
-            let name = f
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            let spec = MeshSpec {
-                name: name.clone(),
-                path: f,
-                format: MeshFormat::Obj,
-                object: None,
-                scale_to_mm,
-                placement: &unplaced,
-                at: None,
-            };
-            cache
-                .solid(&spec, &mut vec![])
-                .unwrap_or_else(|e| panic!("{name}: {}", e.diagnostic().message))
-        })
-        .collect()
+    load_files(&files, &provider, MeshFormat::Obj, scale_to_mm, |_| {
+        Placement::default()
+    })
 }
 
 fn example_paths() -> Vec<PathBuf> {
