@@ -235,6 +235,14 @@ impl<'p> Session<'p> {
         let journal = match journal {
             None => None,
             Some(path) => {
+                // Something there that is not a file (a FIFO, a device, a folder) is neither
+                // a journal to resume nor one to make.
+                if std::fs::symlink_metadata(path).is_ok_and(|m| !m.is_file()) {
+                    return Err(JournalError::NotAFile {
+                        path: path.to_path_buf(),
+                    }
+                    .into());
+                }
                 let mut f = OpenOptions::new()
                     .write(true)
                     .create_new(true)

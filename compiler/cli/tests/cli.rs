@@ -853,6 +853,27 @@ fn numeric_flags_out_of_range_are_refused_before_any_work() {
         );
     }
     assert!(!dir.join("g.json").exists());
+    // Training that would never end is refused too (solve and experiment).
+    for args in [
+        &[
+            "solve",
+            spec,
+            "--planner",
+            "qlearning",
+            "--episodes",
+            "1000000000000",
+        ][..],
+        &["solve", spec, "--planner", "qlearning", "--episodes", "0"][..],
+        &["experiment", spec, "--q-episodes", "1000000000000"][..],
+    ] {
+        let out = dsmc(args, &dir);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(
+            text(&out.stderr).contains("from 1 to 10000000 training episodes"),
+            "{args:?}: {}",
+            text(&out.stderr)
+        );
+    }
 }
 
 #[test]
@@ -1491,4 +1512,31 @@ fn dash_as_the_output_is_standard_output() {
         &dir,
     );
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+}
+
+/// A file past the input limit is refused with the limit, before it is read (a sparse
+/// 2 GiB file costs nothing to make and would cost a gigabyte to read); it used to be
+/// called "not UTF-8 text".
+#[test]
+fn an_oversized_input_is_refused_by_its_size() {
+    let dir = scratch("oversized");
+    for (name, says) in [
+        ("big.dsm", "larger than 1073741824 bytes"),
+        ("big.graph.json", "larger than 268435456 bytes"),
+    ] {
+        let f = std::fs::File::create(dir.join(name)).expect("file");
+        f.set_len(2 << 30).expect("sparse");
+        let command = if name.ends_with(".dsm") {
+            "check"
+        } else {
+            "solve"
+        };
+        let out = dsmc(&[command, name], &dir);
+        assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+        assert!(
+            text(&out.stderr).contains(says),
+            "{name}: {}",
+            text(&out.stderr)
+        );
+    }
 }

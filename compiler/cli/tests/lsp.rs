@@ -989,3 +989,27 @@ fn an_oversized_frame_is_refused_not_allocated() {
         "{err}"
     );
 }
+
+/// A frame that is not a JSON-RPC message (JSON nested past the parser's limit, or no JSON
+/// at all) is skipped, and the session goes on: the next request is answered.
+#[test]
+fn a_malformed_frame_is_skipped_and_the_session_goes_on() {
+    let mut c = Client::initialized();
+    for body in [
+        format!("{}{}", "[".repeat(100_000), "]".repeat(100_000)),
+        "not json".to_string(),
+    ] {
+        write!(c.stdin, "Content-Length: {}\r\n\r\n{body}", body.len()).expect("writes");
+        c.stdin.flush().expect("flush");
+    }
+    let uri = c.uri("examples/motor_one_lid.dsm");
+    c.open(&uri, &repo_file("examples/motor_one_lid.dsm"));
+    let hover = c.request(
+        "textDocument/hover",
+        json!({"textDocument": {"uri": uri}, "position": {"line": 0, "character": 3}}),
+    );
+    assert!(hover.get("result").is_some(), "{hover}");
+    c.request("shutdown", json!(null));
+    c.notify("exit", json!(null));
+    assert!(c.child.wait().expect("ends").success());
+}

@@ -793,6 +793,20 @@ fn journals_are_made_after_the_listener_and_resumed_only_from_files() {
         let msg = String::from_utf8_lossy(&out.stderr);
         assert!(msg.contains("not a regular file"), "{args:?}: {msg}");
     }
+    // Nor is a FIFO a journal to make (it used to say "exists, use --resume").
+    let out = dsmc()
+        .args(["run", "--stdio", "--journal"])
+        .arg(&fifo)
+        .arg(&policy)
+        .stdin(Stdio::null())
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(1));
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        msg.contains("not a regular file") && !msg.contains("--resume"),
+        "{msg}"
+    );
     let _ = std::fs::remove_file(&fifo);
 }
 

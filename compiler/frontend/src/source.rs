@@ -199,14 +199,24 @@ pub const MAX_FILE_BYTES: u64 = 1 << 30;
 
 fn read_limited(path: &Path) -> io::Result<Vec<u8>> {
     use std::io::Read;
+    let too_large = || {
+        io::Error::new(
+            io::ErrorKind::FileTooLarge,
+            format!("larger than {MAX_FILE_BYTES} bytes"),
+        )
+    };
     let file = std::fs::File::open(path)?;
+    // A regular file says its size: one past the limit is refused before a byte is read.
+    if file
+        .metadata()
+        .is_ok_and(|m| m.is_file() && m.len() > MAX_FILE_BYTES)
+    {
+        return Err(too_large());
+    }
     let mut bytes = Vec::new();
     file.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes)?;
     if bytes.len() as u64 > MAX_FILE_BYTES {
-        return Err(io::Error::new(
-            io::ErrorKind::InvalidData,
-            format!("larger than {MAX_FILE_BYTES} bytes"),
-        ));
+        return Err(too_large());
     }
     Ok(bytes)
 }

@@ -44,7 +44,15 @@ pub type ReadError = DecodeError;
 /// such as `/dev/zero`) before they exhaust memory; gzip-compressed files
 /// ([`encoding`](crate::model::encoding)) are decompressed under the same limit.
 pub fn read_text(path: &Path) -> Result<String, ReadError> {
-    read_limited(std::fs::File::open(path)?)
+    let file = std::fs::File::open(path)?;
+    // A regular file says its size: one past the limit is refused before a byte is read.
+    if file
+        .metadata()
+        .is_ok_and(|m| m.is_file() && m.len() > MAX_INPUT_BYTES)
+    {
+        return Err(ReadError::TooLarge);
+    }
+    read_limited(file)
 }
 
 /// [`read_text`] of an open file, from where it is.

@@ -133,8 +133,8 @@ pub struct PlannerArgs {
     /// The planner (for `explain`: the policy whose decisions are explained).
     #[arg(long, value_enum, default_value_t = PlannerKind::Exact)]
     pub planner: PlannerKind,
-    /// Q-learning: training episodes.
-    #[arg(long, default_value_t = 5000)]
+    /// Q-learning: training episodes (1 to 10,000,000).
+    #[arg(long, default_value_t = 5000, value_parser = q_episodes)]
     pub episodes: usize,
     /// Q-learning: the random seed (same seed, same policy).
     #[arg(long, default_value_t = 1)]
@@ -221,6 +221,22 @@ pub fn render_failure(failed: &dsm_pipeline::Failed) {
 pub fn fail(message: impl std::fmt::Display) -> ExitCode {
     eprintln!("error: {message}");
     ExitCode::from(1)
+}
+
+/// The most training episodes Q-learning takes (`--episodes`, `--q-episodes`): about a
+/// minute of training per million on the paper's products, so ten million stays within an
+/// afternoon; a mistyped 1e12 would never end.
+pub const MAX_Q_EPISODES: usize = 10_000_000;
+
+/// Parses a count of Q-learning training episodes, 1 to [`MAX_Q_EPISODES`].
+pub fn q_episodes(s: &str) -> Result<usize, String> {
+    let n: usize = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a whole number of episodes"))?;
+    if n == 0 || n > MAX_Q_EPISODES {
+        return Err(format!("{n}: from 1 to {MAX_Q_EPISODES} training episodes"));
+    }
+    Ok(n)
 }
 
 /// The most episodes `simulate` (or `experiment`, per cell) runs: each is kept, its steps

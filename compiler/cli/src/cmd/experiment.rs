@@ -27,8 +27,8 @@ pub struct Args {
     /// Simulated episodes per cell (at most 1,000,000).
     #[arg(long, default_value_t = 1000)]
     episodes: usize,
-    /// Q-learning's training episodes.
-    #[arg(long, default_value_t = 5000)]
+    /// Q-learning's training episodes (1 to 10,000,000).
+    #[arg(long, default_value_t = 5000, value_parser = super::common::q_episodes)]
     q_episodes: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,

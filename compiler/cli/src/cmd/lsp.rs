@@ -873,8 +873,16 @@ fn stdio() -> (Connection, std::thread::JoinHandle<std::io::Result<()>>) {
                     &body,
                 ]
                 .concat();
-                let Some(msg) = Message::read(&mut std::io::Cursor::new(frame))? else {
-                    break;
+                // A frame that is not a JSON-RPC message (malformed, or JSON nested past
+                // the parser's limit) is skipped with a note: its length was read, so the
+                // next frame is found all the same, and one bad message ends no session.
+                let msg = match Message::read(&mut std::io::Cursor::new(frame)) {
+                    Ok(Some(msg)) => msg,
+                    Ok(None) => break,
+                    Err(e) => {
+                        eprintln!("dsmc lsp: skipped a frame that is not a JSON-RPC message: {e}");
+                        continue;
+                    }
                 };
                 let exit = matches!(&msg, Message::Notification(n) if n.method == "exit");
                 if to_server.send(msg).is_err() || exit {
