@@ -228,28 +228,14 @@ fn analyze_prints_the_documented_json() {
     );
     insta::assert_snapshot!(text(&out.stdout));
     // Given as the assembly, the file's objects are the parts, by their own names.
-    let out = dsmc(
-        &[
-            "analyze",
-            "--assembly",
-            "tests/good/meshes/peg_block.obj",
-            "--directions",
-            "8",
-            "--json",
-        ],
-        &workspace(),
-    );
-    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let v = analyze_json(&["--assembly", "tests/good/meshes/peg_block.obj"]);
     assert_eq!(v["liaisons"], serde_json::json!([["block", "peg"]]));
     // Six files of a chair, each of two to five objects: every part says its file.
     let dir = "tests/fixtures/cad/ikea_chair_stefan";
     let files: Vec<String> = (0..6).map(|i| format!("{dir}/{i:02}.obj")).collect();
-    let mut args = vec!["analyze", "--units", "m", "--directions", "8", "--json"];
+    let mut args = vec!["--units", "m"];
     args.extend(files.iter().map(String::as_str));
-    let out = dsmc(&args, &workspace());
-    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let v = analyze_json(&args);
     let names: Vec<&str> = v["parts"]
         .as_array()
         .expect("parts")
@@ -271,6 +257,16 @@ fn analyze_prints_the_documented_json() {
             .count();
         assert_eq!(of_file, count, "{file}: {names:?}");
     }
+}
+
+/// `dsmc analyze ARGS --directions 8 --json` from the workspace, which must succeed: its
+/// JSON.
+fn analyze_json(args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["analyze", "--directions", "8", "--json"];
+    all.extend(args);
+    let out = dsmc(&all, &workspace());
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("JSON")
 }
 
 #[test]

@@ -721,17 +721,16 @@ fn a_timeline_over_the_journal_is_refused_before_the_run() {
     let policy = policy_file("journal-timeline.policy.json", "motor_one_lid", "B", "II");
     let journal = scratch("journal-timeline.journal");
     let _ = std::fs::remove_file(&journal);
-    let out = dsmc()
-        .args(["run", "--interactive", "--journal"])
-        .arg(&journal)
-        .arg("--timeline")
-        .arg(&journal)
-        .arg(&policy)
-        .stdin(Stdio::null())
-        .output()
-        .expect("runs");
-    assert_eq!(out.status.code(), Some(1));
-    let msg = String::from_utf8_lossy(&out.stderr);
+    let p = policy.as_os_str();
+    let j = journal.as_os_str();
+    let msg = run_refused(&[
+        "--interactive".as_ref(),
+        "--journal".as_ref(),
+        j,
+        "--timeline".as_ref(),
+        j,
+        p,
+    ]);
     assert!(msg.contains("it is this run's journal"), "{msg}");
     assert!(!journal.exists(), "the run started");
     // A run cut short (its input ends at the first question) leaves a journal; resumed with
@@ -745,18 +744,28 @@ fn a_timeline_over_the_journal_is_refused_before_the_run() {
         .expect("runs");
     assert_ne!(cut.status.code(), Some(0));
     let before = std::fs::read_to_string(&journal).expect("journal");
+    let msg = run_refused(&[
+        "--interactive".as_ref(),
+        "--resume".as_ref(),
+        j,
+        "--timeline".as_ref(),
+        j,
+    ]);
+    assert!(msg.contains("it is this run's journal"), "{msg}");
+    assert_eq!(std::fs::read_to_string(&journal).expect("journal"), before);
+}
+
+/// `dsmc run ARGS` with nothing on standard input, which must end with exit 1: its
+/// standard error.
+fn run_refused(args: &[&std::ffi::OsStr]) -> String {
     let out = dsmc()
-        .args(["run", "--interactive", "--resume"])
-        .arg(&journal)
-        .arg("--timeline")
-        .arg(&journal)
+        .arg("run")
+        .args(args)
         .stdin(Stdio::null())
         .output()
         .expect("runs");
-    assert_eq!(out.status.code(), Some(1));
-    let msg = String::from_utf8_lossy(&out.stderr);
-    assert!(msg.contains("it is this run's journal"), "{msg}");
-    assert_eq!(std::fs::read_to_string(&journal).expect("journal"), before);
+    assert_eq!(out.status.code(), Some(1), "{args:?}");
+    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 /// A `--listen` that is refused leaves no journal behind (the retry needs no --resume), and
@@ -794,15 +803,12 @@ fn journals_are_made_after_the_listener_and_resumed_only_from_files() {
         assert!(msg.contains("not a regular file"), "{args:?}: {msg}");
     }
     // Nor is a FIFO a journal to make (it used to say "exists, use --resume").
-    let out = dsmc()
-        .args(["run", "--stdio", "--journal"])
-        .arg(&fifo)
-        .arg(&policy)
-        .stdin(Stdio::null())
-        .output()
-        .expect("runs");
-    assert_eq!(out.status.code(), Some(1));
-    let msg = String::from_utf8_lossy(&out.stderr);
+    let msg = run_refused(&[
+        "--stdio".as_ref(),
+        "--journal".as_ref(),
+        fifo.as_os_str(),
+        policy.as_os_str(),
+    ]);
     assert!(
         msg.contains("not a regular file") && !msg.contains("--resume"),
         "{msg}"
