@@ -841,6 +841,8 @@ pub fn parse_with(text: &str, limits: PomdpLimits) -> Result<Pomdp, ParseError> 
     let (mut discount, mut cost) = (None, false);
     let (mut states, mut actions, mut observations): (Vec<String>, Vec<String>, Vec<String>) =
         (vec![], vec![], vec![]);
+    // The line that declares the states, where a refusal of the sizes points.
+    let mut sizes_line = 0;
     // Preamble.
     while let Some(t) = p.peek() {
         match t {
@@ -861,6 +863,7 @@ pub fn parse_with(text: &str, limits: PomdpLimits) -> Result<Pomdp, ParseError> 
                 };
             }
             "states" => {
+                sizes_line = p.line();
                 p.next()?;
                 p.expect(":")?;
                 states = p.names("s", "states", limits.states)?;
@@ -885,19 +888,25 @@ pub fn parse_with(text: &str, limits: PomdpLimits) -> Result<Pomdp, ParseError> 
     // The tables are allocated per (action, state) and, for O, per observation too.
     let cells = na.saturating_mul(ns).saturating_mul(no.max(1));
     if cells > limits.entries {
-        return p.err(ParseErrorKind::TooLarge {
-            what: "table entries (actions x states x observations)",
-            declared: cells,
-            limit: limits.entries,
+        return Err(ParseError {
+            line: if sizes_line > 0 { sizes_line } else { p.line() },
+            kind: ParseErrorKind::TooLarge {
+                what: "table entries (actions x states x observations)",
+                declared: cells,
+                limit: limits.entries,
+            },
         });
     }
     let bytes = table_bytes(ns, na, no);
     if bytes > limits.memory_bytes {
-        return p.err(ParseErrorKind::TooMuchMemory {
-            states: ns,
-            actions: na,
-            mib: bytes >> 20,
-            limit_mib: limits.memory_bytes >> 20,
+        return Err(ParseError {
+            line: if sizes_line > 0 { sizes_line } else { p.line() },
+            kind: ParseErrorKind::TooMuchMemory {
+                states: ns,
+                actions: na,
+                mib: bytes >> 20,
+                limit_mib: limits.memory_bytes >> 20,
+            },
         });
     }
     // Expected rewards R(s, a) given as `R: a : s : * : * r`, by (action, state).

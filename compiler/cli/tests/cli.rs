@@ -1263,8 +1263,8 @@ fn outputs_never_replace_inputs_links_or_special_files() {
 }
 
 /// A .pomdp file is paid for only once its sizes are: a 103-byte model declaring 400,000
-/// states x 50 actions is refused with the memory it would take before any table is made
-/// (it took 8.5 GB to solve), `--memory` moves the limit both ways, and is refused where it
+/// states x 50 actions is refused with the memory it would take before any table is made,
+/// at the line that declares the states, `--memory` moves the limit both ways, and is refused where it
 /// cannot act; a reward no sum over a plan could keep finite is refused with its line.
 #[test]
 fn pomdp_files_are_sized_before_they_are_read() {
@@ -1283,7 +1283,7 @@ fn pomdp_files_are_sized_before_they_are_read() {
     assert_eq!(out.status.code(), Some(1));
     let err = text(&out.stderr);
     assert!(
-        err.contains("400000 states x 50 actions would take about 16632 MiB to read and solve, above the limit of 2048 MiB"),
+        err.contains("big.pomdp: line 3: 400000 states x 50 actions would take about 16632 MiB to read and solve, above the limit of 2048 MiB"),
         "{err}"
     );
     let tiger = workspace().join("tests/fixtures/pomdp/tiger.95.pomdp");
