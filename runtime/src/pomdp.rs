@@ -885,28 +885,30 @@ pub fn parse_with(text: &str, limits: PomdpLimits) -> Result<Pomdp, ParseError> 
     if ns == 0 || na == 0 {
         return p.err(ParseErrorKind::NoStatesOrActions);
     }
+    // A refusal of the sizes points at the `states:` line (where the preamble ended when
+    // the file declares none).
+    let sizes_refused = |kind| -> Result<Pomdp, ParseError> {
+        Err(ParseError {
+            line: if sizes_line > 0 { sizes_line } else { p.line() },
+            kind,
+        })
+    };
     // The tables are allocated per (action, state) and, for O, per observation too.
     let cells = na.saturating_mul(ns).saturating_mul(no.max(1));
     if cells > limits.entries {
-        return Err(ParseError {
-            line: if sizes_line > 0 { sizes_line } else { p.line() },
-            kind: ParseErrorKind::TooLarge {
-                what: "table entries (actions x states x observations)",
-                declared: cells,
-                limit: limits.entries,
-            },
+        return sizes_refused(ParseErrorKind::TooLarge {
+            what: "table entries (actions x states x observations)",
+            declared: cells,
+            limit: limits.entries,
         });
     }
     let bytes = table_bytes(ns, na, no);
     if bytes > limits.memory_bytes {
-        return Err(ParseError {
-            line: if sizes_line > 0 { sizes_line } else { p.line() },
-            kind: ParseErrorKind::TooMuchMemory {
-                states: ns,
-                actions: na,
-                mib: bytes >> 20,
-                limit_mib: limits.memory_bytes >> 20,
-            },
+        return sizes_refused(ParseErrorKind::TooMuchMemory {
+            states: ns,
+            actions: na,
+            mib: bytes >> 20,
+            limit_mib: limits.memory_bytes >> 20,
         });
     }
     // Expected rewards R(s, a) given as `R: a : s : * : * r`, by (action, state).

@@ -373,6 +373,9 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
 
 /// `error: will not write PATH: ...` (exit 1) where an output may not go (see
 /// `destination_refused`): a command checks before its work what it writes after it.
+/// `-` is standard output: from then on the command's summary lines ([`say`]) go to
+/// standard error, so a command that checks its `-o` before it prints anything keeps its
+/// standard output for the file alone.
 pub fn check_destination(path: &Path) -> Result<(), ExitCode> {
     if is_stdout(path) {
         STDOUT_IS_THE_OUTPUT.store(true, std::sync::atomic::Ordering::Relaxed);

@@ -181,12 +181,7 @@ fn bind(addr: &str, allow_remote: bool) -> Result<std::net::TcpListener, ExitCod
 /// Whether two paths name one file: the same absolute path, or (both existing) the same
 /// file after links are resolved.
 fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
-    let absolute = |p: &std::path::Path| std::path::absolute(p).ok();
-    if absolute(a).is_some() && absolute(a) == absolute(b) {
-        return true;
-    }
-    matches!(
-        (std::fs::canonicalize(a), std::fs::canonicalize(b)),
-        (Ok(x), Ok(y)) if x == y
-    )
+    let same = |x: std::io::Result<std::path::PathBuf>, y: std::io::Result<std::path::PathBuf>| matches!((x, y), (Ok(x), Ok(y)) if x == y);
+    same(std::path::absolute(a), std::path::absolute(b))
+        || same(std::fs::canonicalize(a), std::fs::canonicalize(b))
 }
